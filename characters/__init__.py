@@ -1,0 +1,1 @@
+"""Shipped MJCF characters (package data of wmimic)."""

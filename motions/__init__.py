@@ -1,0 +1,1 @@
+"""Shipped motion clips (package data of wmimic)."""

@@ -1,0 +1,88 @@
+"""Shared fixtures and helpers: models, random states and named comparisons against MuJoCo."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import mujoco
+import numpy as np
+import pytest
+import warp as wp
+
+import wmimic
+
+TESTS = pathlib.Path(__file__).parent
+SHARED = TESTS.parent.parent / "shared"
+DEEPMIMIC = SHARED / "deepmimic"
+
+MODELS = {
+    "humanoid": wmimic.character_path("humanoid"),
+    "hinge_humanoid": str(TESTS / "models" / "hinge_humanoid.xml"),
+    "chain": str(TESTS / "models" / "chain.xml"),
+    "floating": str(TESTS / "models" / "floating.xml"),
+}
+
+DEVICE = os.environ.get("WMIMIC_TEST_DEVICE", "cpu")
+"""Warp device the tests run on; set WMIMIC_TEST_DEVICE=cuda on a GPU machine."""
+
+needs_deepmimic = pytest.mark.skipif(
+    not (DEEPMIMIC / "motions").is_dir(),
+    reason=f"DeepMimic reference data not found at {DEEPMIMIC} (the ../shared folder beside the checkout)",
+)
+
+
+def random_qpos(mjm: mujoco.MjModel, rng: np.random.Generator, scale: float = 1.0) -> np.ndarray:
+    """A random configuration: joint angles and offsets of order ``scale``, random unit quaternions."""
+    qpos = mjm.qpos0.copy()
+    for j in range(mjm.njnt):
+        adr = mjm.jnt_qposadr[j]
+        t = mjm.jnt_type[j]
+        if t == mujoco.mjtJoint.mjJNT_FREE:
+            qpos[adr : adr + 3] = rng.normal(size=3) * 0.5 + np.array([0, 0, 1.0])
+            q = rng.normal(size=4)
+            qpos[adr + 3 : adr + 7] = q / np.linalg.norm(q)
+        elif t == mujoco.mjtJoint.mjJNT_BALL:
+            v = rng.normal(size=3) * 0.5 * scale
+            q = np.zeros(4)
+            mujoco.mju_axisAngle2Quat(q, v / np.linalg.norm(v), np.linalg.norm(v))
+            qpos[adr : adr + 4] = q
+        else:
+            qpos[adr] += rng.normal() * 0.5 * scale
+    return qpos
+
+
+def setup(name: str, nworld: int = 4, seed: int = 0, requires_grad: bool = False, vel_scale: float = 1.0):
+    """``(mjm, mjds, m, d)`` for a named model: ``nworld`` MuJoCo datas with random states and the wmimic Data
+    holding the same states."""
+    mjm = mujoco.MjModel.from_xml_path(MODELS[name])
+    rng = np.random.default_rng(seed)
+    mjds = []
+    for _ in range(nworld):
+        mjd = mujoco.MjData(mjm)
+        mjd.qpos[:] = random_qpos(mjm, rng)
+        mjd.qvel[:] = rng.normal(size=mjm.nv) * vel_scale
+        mjds.append(mjd)
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d = wmimic.make_data(m, nworld, requires_grad=requires_grad)
+    d.qpos.assign(np.stack([x.qpos for x in mjds]))
+    d.qvel.assign(np.stack([x.qvel for x in mjds]))
+    return mjm, mjds, m, d
+
+
+def poison(*arrays: wp.array):
+    """Fills outputs with NaN before a stage runs, so that an element it fails to write shows up."""
+    for a in arrays:
+        a.fill_(float("nan"))
+
+
+def assert_close(actual, expected, name: str, atol: float = 0.0, rtol: float = 0.0):
+    actual = np.asarray(actual, dtype=np.float64)
+    expected = np.asarray(expected, dtype=np.float64)
+    assert actual.shape == expected.shape, f"{name}: shape {actual.shape} != {expected.shape}"
+    err = np.abs(actual - expected)
+    bound = atol + rtol * np.abs(expected)
+    worst = np.unravel_index(np.argmax(err - bound), err.shape) if err.size else ()
+    assert np.all(err <= bound), (
+        f"{name}: max error {err.max():.3e} at {worst}: got {actual[worst]:.6g}, expected {expected[worst]:.6g}"
+    )

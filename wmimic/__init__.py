@@ -1,0 +1,34 @@
+"""wmimic: DeepMimic on NVIDIA Warp.
+
+The public API mirrors MuJoCo's: :func:`put_model` and :func:`make_data` build the device model and batched data,
+and each pipeline stage is a function of ``(m, d)`` named as MuJoCo's.
+"""
+
+from __future__ import annotations
+
+from wmimic.io import character_path, load_mjcf, make_data, put_model
+from wmimic.motion import Motion, MotionError, load_motion, save_motion
+from wmimic.reference import reference_state
+from wmimic.reward import imitation_reward, pose_metrics, reward_buffers
+from wmimic.smooth import com_pos, com_vel, kinematics
+from wmimic.types import Data, Model
+
+__all__ = [
+    "Data",
+    "Model",
+    "Motion",
+    "MotionError",
+    "character_path",
+    "com_pos",
+    "com_vel",
+    "imitation_reward",
+    "kinematics",
+    "load_mjcf",
+    "load_motion",
+    "make_data",
+    "pose_metrics",
+    "put_model",
+    "reference_state",
+    "reward_buffers",
+    "save_motion",
+]

@@ -1,0 +1,5 @@
+import sys
+
+from wmimic.cli import main
+
+sys.exit(main())

@@ -1,0 +1,380 @@
+"""Reference motions: the wmimic clip format, DeepMimic's motion files, and loop semantics.
+
+wmimic clip format, version 1 (``.npz``, written by :func:`save_motion`):
+
+=============== ============== ===============================================================================
+key             shape, dtype   meaning
+=============== ============== ===============================================================================
+``format``      (), str        ``"wmimic.motion"``
+``version``     (), int        ``1``
+``qpos``        (nframe, nq)   MuJoCo qpos of the character per frame (z-up, quaternions w, x, y, z)
+``frame_times`` (nframe,)      time of each frame [s]; starts at 0, strictly increasing
+``loop``        (), str        ``"wrap"`` or ``"none"``
+``source``      (), str        where the clip came from (free text)
+``character``   (), str        model name of the character the qpos layout belongs to
+=============== ============== ===============================================================================
+
+Loop modes. ``none`` holds the first frame before t = 0 and the last after the end (with zero velocity).
+``wrap`` repeats the clip with period ``duration`` (the last frame is the first of the next cycle); the root's
+horizontal displacement and heading change over one cycle, from the first to the last frame, are accumulated
+cycle after cycle, so a walking character keeps walking forward.
+
+Reference velocities are per-frame central differences on the rotation manifold in MuJoCo's qvel layout: world
+linear velocity and body-frame angular velocity for the free joint, body-frame angular velocity for ball joints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+import json
+import os
+import tempfile
+
+import numpy as np
+import warp as wp
+
+from wmimic import quat
+from wmimic.types import Model
+
+FORMAT = "wmimic.motion"
+VERSION = 1
+LOOP_MODES = ("wrap", "none")
+QUAT_TOL = 1e-3
+"""Largest accepted deviation of a quaternion norm from 1 in a wmimic clip (quaternions are renormalized)."""
+DEEPMIMIC_QUAT_TOL = 0.5
+"""The same for DeepMimic files, whose clips carry quaternions with norms from 0.58 to 1.42 (DeepMimic normalizes
+them on load); a zero or wildly scaled quaternion is still rejected."""
+
+# DeepMimic humanoid3d joint order in a motion frame, with the number of values each takes.
+DEEPMIMIC_JOINTS = (
+    ("chest", 4),
+    ("neck", 4),
+    ("right_hip", 4),
+    ("right_knee", 1),
+    ("right_ankle", 4),
+    ("right_shoulder", 4),
+    ("right_elbow", 1),
+    ("left_hip", 4),
+    ("left_knee", 1),
+    ("left_ankle", 4),
+    ("left_shoulder", 4),
+    ("left_elbow", 1),
+)
+DEEPMIMIC_FRAME = 1 + 3 + 4 + sum(n for _, n in DEEPMIMIC_JOINTS)
+
+_JNT_FREE, _JNT_BALL = 0, 1
+
+
+class MotionError(ValueError):
+    """A motion file that cannot be used; the message names the file, the field or frame, and what was expected."""
+
+
+@dataclasses.dataclass
+class Motion:
+    """A reference clip in the qpos layout of one character."""
+
+    qpos: np.ndarray
+    """Generalized coordinates per frame (nframe, nq), float64."""
+    frame_times: np.ndarray
+    """Time of each frame [s] (nframe,), starting at 0."""
+    loop: str
+    """``"wrap"`` or ``"none"``."""
+    source: str = ""
+    """Where the clip came from."""
+    character: str = ""
+    """Model name of the character."""
+    name: str = ""
+    """Short name (file stem)."""
+    qvel: np.ndarray | None = None
+    """Reference velocities per frame (nframe, nv), set by :func:`load_motion`."""
+    free_root: bool = False
+    """Whether the model's first joint is a free joint at qpos[0:7] (the root that wrap cycles move)."""
+    _device: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    @property
+    def nframe(self) -> int:
+        return self.qpos.shape[0]
+
+    @property
+    def duration(self) -> float:
+        """Length of the clip (one cycle, for ``wrap``) [s]."""
+        return float(self.frame_times[-1])
+
+    def cycle_transform(self) -> tuple[float, np.ndarray]:
+        """The planar transform of one wrap cycle: yaw angle [rad] and translation [m] (2,), mapping the root's
+        horizontal pose at the first frame to that at the last: ``p -> R(yaw) p + t``."""
+        if self.loop != "wrap" or not self.free_root:
+            return 0.0, np.zeros(2)
+        q0, q1 = self.qpos[0, 3:7], self.qpos[-1, 3:7]
+        dyaw = float(quat.heading(q1) - quat.heading(q0))
+        dyaw = float(np.arctan2(np.sin(dyaw), np.cos(dyaw)))
+        c, s = np.cos(dyaw), np.sin(dyaw)
+        rot = np.array([[c, -s], [s, c]])
+        return dyaw, self.qpos[-1, :2] - rot @ self.qpos[0, :2]
+
+    def device_arrays(self, device: str) -> dict[str, wp.array]:
+        """The clip's arrays on a Warp device (cached)."""
+        if device not in self._device:
+            dyaw, trans = self.cycle_transform()
+            self._device[device] = {
+                "qpos": wp.array(self.qpos, dtype=float, device=device),
+                "qvel": wp.array(self.qvel, dtype=float, device=device),
+                "frame_times": wp.array(self.frame_times, dtype=float, device=device),
+                "cycle": wp.vec4(np.cos(dyaw), np.sin(dyaw), trans[0], trans[1]),
+            }
+        return self._device[device]
+
+
+def _layout(m: Model) -> list[tuple[str, int, int, int]]:
+    """(name, type, qposadr, dofadr) of each joint of the model."""
+    h = m.host
+    return [(m.jnt_names[j], int(h["jnt_type"][j]), int(h["jnt_qposadr"][j]), int(h["jnt_dofadr"][j]))
+            for j in range(m.njnt)]
+
+
+def _check_quats(qpos: np.ndarray, m: Model, where: str, tol: float):
+    """Validates and renormalizes the quaternions of free and ball joints in place."""
+    for name, jtype, qadr, _ in _layout(m):
+        if jtype not in (_JNT_FREE, _JNT_BALL):
+            continue
+        a = qadr + 3 if jtype == _JNT_FREE else qadr
+        n = np.linalg.norm(qpos[:, a : a + 4], axis=1)
+        bad = np.flatnonzero(~(np.abs(n - 1.0) <= tol))
+        if bad.size:
+            f = int(bad[0])
+            raise MotionError(
+                f"{where}: frame {f}, joint {name!r}: quaternion norm {n[f]:.6f}, expected 1 within {tol}"
+            )
+        qpos[:, a : a + 4] /= n[:, None]
+
+
+def _cycle_apply(qpos: np.ndarray, dyaw: float, trans: np.ndarray, k: int) -> np.ndarray:
+    """qpos frames moved by ``k`` wrap cycles (root horizontal position and heading)."""
+    out = qpos.copy()
+    c, s = np.cos(dyaw), np.sin(dyaw)
+    rot = np.array([[c, -s], [s, c]])
+    for _ in range(abs(k)):
+        if k > 0:
+            out[:, :2] = out[:, :2] @ rot.T + trans
+        else:
+            out[:, :2] = (out[:, :2] - trans) @ rot
+    out[:, 3:7] = quat.mul(quat.yaw(k * dyaw), out[:, 3:7])
+    return out
+
+
+def differentiate_pos(m: Model, qpos0: np.ndarray, qpos1: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """Velocities (n, nv) that move ``qpos0`` to ``qpos1`` (n, nq) in ``dt`` (n,), as mj_differentiatePos."""
+    qvel = np.zeros((qpos0.shape[0], m.nv))
+    dt = np.asarray(dt, dtype=np.float64)[:, None]
+    for _, jtype, qadr, dadr in _layout(m):
+        if jtype == _JNT_FREE:
+            qvel[:, dadr : dadr + 3] = (qpos1[:, qadr : qadr + 3] - qpos0[:, qadr : qadr + 3]) / dt
+            dq = quat.mul(quat.conj(qpos0[:, qadr + 3 : qadr + 7]), qpos1[:, qadr + 3 : qadr + 7])
+            qvel[:, dadr + 3 : dadr + 6] = quat.log(dq) / dt
+        elif jtype == _JNT_BALL:
+            dq = quat.mul(quat.conj(qpos0[:, qadr : qadr + 4]), qpos1[:, qadr : qadr + 4])
+            qvel[:, dadr : dadr + 3] = quat.log(dq) / dt
+        else:
+            qvel[:, dadr] = (qpos1[:, qadr] - qpos0[:, qadr]) / dt[:, 0]
+    return qvel
+
+
+def frame_velocities(motion: Motion, m: Model) -> np.ndarray:
+    """Reference qvel per frame by central differences (one-sided at the ends of a ``none`` clip)."""
+    q = motion.qpos
+    t = motion.frame_times
+    n = motion.nframe
+    if n == 1:
+        return np.zeros((1, m.nv))
+    if motion.loop == "wrap":
+        dyaw, trans = motion.cycle_transform()
+        prev = _cycle_apply(q[-2:-1], dyaw, trans, -1)
+        nxt = _cycle_apply(q[1:2], dyaw, trans, 1)
+        qs = np.concatenate([prev, q, nxt])
+        ts = np.concatenate([[t[-2] - t[-1]], t, [t[-1] + t[1]]])
+    else:
+        qs = np.concatenate([q[:1], q, q[-1:]])
+        ts = np.concatenate([[t[0]], t, [t[-1]]])
+    return differentiate_pos(m, qs[:-2], qs[2:], ts[2:] - ts[:-2])
+
+
+def _finish(motion: Motion, m: Model, where: str, quat_tol: float = QUAT_TOL) -> Motion:
+    if motion.loop not in LOOP_MODES:
+        raise MotionError(f"{where}: field 'loop' is {motion.loop!r}, expected one of {LOOP_MODES}")
+    if motion.nframe == 0:
+        raise MotionError(f"{where}: the clip has no frames")
+    if motion.qpos.ndim != 2 or motion.qpos.shape[1] != m.nq:
+        raise MotionError(f"{where}: field 'qpos' has shape {motion.qpos.shape}, expected (nframe, {m.nq})")
+    if not np.all(np.isfinite(motion.qpos)):
+        f = int(np.flatnonzero(~np.all(np.isfinite(motion.qpos), axis=1))[0])
+        raise MotionError(f"{where}: frame {f}: qpos is not finite")
+    t = motion.frame_times
+    if t.shape != (motion.nframe,) or t[0] != 0.0:
+        raise MotionError(f"{where}: field 'frame_times' must have one time per frame starting at 0")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        f = int(np.flatnonzero(steps <= 0)[0])
+        raise MotionError(f"{where}: frame {f}: duration {steps[f]} s, expected a positive frame duration")
+    _check_quats(motion.qpos, m, where, quat_tol)
+    layout = _layout(m)
+    motion.free_root = bool(layout) and layout[0][1] == _JNT_FREE and layout[0][2] == 0
+    motion.qvel = frame_velocities(motion, m)
+    return motion
+
+
+def _deepmimic_to_qpos(frames: np.ndarray, m: Model, where: str) -> np.ndarray:
+    """DeepMimic frames (nframe, 44) to qpos (nframe, nq) of a model with DeepMimic's joint names."""
+    layout = {name: (jtype, qadr) for name, jtype, qadr, _ in _layout(m)}
+    if "root" not in layout or layout["root"][0] != _JNT_FREE:
+        raise MotionError(f"{where}: the model has no free joint named 'root' to receive a DeepMimic motion")
+    qpos = np.tile(m.host["qpos0"], (frames.shape[0], 1))
+    pos = frames[:, 1:4]
+    qpos[:, 0:3] = np.stack([pos[:, 0], -pos[:, 2], pos[:, 1]], axis=1)
+    col = 4
+    for name, n in (("root", 4),) + DEEPMIMIC_JOINTS:
+        if name not in layout:
+            raise MotionError(f"{where}: the model has no joint {name!r} for DeepMimic's frame layout")
+        jtype, qadr = layout[name]
+        values = frames[:, col : col + n]
+        if n == 4:
+            adr = qadr + 3 if jtype == _JNT_FREE else qadr
+            qpos[:, adr : adr + 4] = np.stack([values[:, 0], values[:, 1], -values[:, 3], values[:, 2]], axis=1)
+        else:
+            qpos[:, qadr] = values[:, 0]
+        col += n
+    return qpos
+
+
+def load_deepmimic(path: str | os.PathLike, m: Model) -> Motion:
+    """Loads a DeepMimic motion file (JSON with ``Loop`` and ``Frames``) into the qpos layout of ``m``.
+
+    Each DeepMimic frame is: duration [s], root position (3), root rotation (w, x, y, z), then each joint's
+    rotation in the skeleton's order (a w, x, y, z quaternion for spherical joints, an angle for revolute ones).
+    Positions and rotations are mapped from DeepMimic's y-up frame to wmimic's z-up frame.
+    """
+    where = os.fspath(path)
+    try:
+        with open(where) as f:
+            doc = json.load(f)
+    except json.JSONDecodeError as e:
+        raise MotionError(f"{where}: not a JSON DeepMimic motion file: {e}") from e
+    if not isinstance(doc, dict) or "Frames" not in doc or "Loop" not in doc:
+        raise MotionError(f"{where}: expected a JSON object with fields 'Loop' and 'Frames'")
+    frames = doc["Frames"]
+    if not isinstance(frames, list) or not frames:
+        raise MotionError(f"{where}: field 'Frames' is empty, expected a list of frames")
+    for i, fr in enumerate(frames):
+        if not isinstance(fr, list) or len(fr) != DEEPMIMIC_FRAME:
+            got = len(fr) if isinstance(fr, list) else type(fr).__name__
+            raise MotionError(f"{where}: frame {i} has {got} values, expected {DEEPMIMIC_FRAME}")
+    try:
+        arr = np.asarray(frames, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise MotionError(f"{where}: field 'Frames' holds non-numbers: {e}") from e
+    loop = doc["Loop"]
+    if loop not in LOOP_MODES:
+        raise MotionError(f"{where}: field 'Loop' is {loop!r}, expected one of {LOOP_MODES}")
+    durations = arr[:-1, 0]
+    if np.any(durations <= 0):
+        f = int(np.flatnonzero(durations <= 0)[0])
+        raise MotionError(f"{where}: frame {f}: duration {durations[f]} s, expected a positive frame duration")
+    motion = Motion(
+        qpos=_deepmimic_to_qpos(arr, m, where),
+        frame_times=np.concatenate([[0.0], np.cumsum(durations)]),
+        loop=loop,
+        source=f"DeepMimic motion {os.path.basename(where)}",
+        character="humanoid",
+        name=os.path.splitext(os.path.basename(where))[0],
+    )
+    return _finish(motion, m, where, DEEPMIMIC_QUAT_TOL)
+
+
+def _npz_field(doc, key: str, where: str):
+    if key not in doc:
+        raise MotionError(f"{where}: missing field {key!r} of the {FORMAT} format")
+    return doc[key]
+
+
+def load_npz(path: str | os.PathLike, m: Model) -> Motion:
+    """Loads a clip in the wmimic format (see the module docstring)."""
+    where = os.fspath(path)
+    try:
+        doc = np.load(where, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise MotionError(f"{where}: not a readable {FORMAT} .npz file: {e}") from e
+    with doc:
+        fmt = str(_npz_field(doc, "format", where))
+        if fmt != FORMAT:
+            raise MotionError(f"{where}: field 'format' is {fmt!r}, expected {FORMAT!r}")
+        version = int(_npz_field(doc, "version", where))
+        if version != VERSION:
+            raise MotionError(f"{where}: field 'version' is {version}, this wmimic reads version {VERSION}")
+        motion = Motion(
+            qpos=np.array(_npz_field(doc, "qpos", where), dtype=np.float64),
+            frame_times=np.array(_npz_field(doc, "frame_times", where), dtype=np.float64),
+            loop=str(_npz_field(doc, "loop", where)),
+            source=str(_npz_field(doc, "source", where)),
+            character=str(_npz_field(doc, "character", where)),
+            name=os.path.splitext(os.path.basename(where))[0],
+        )
+    return _finish(motion, m, where)
+
+
+def shipped_motions() -> list[str]:
+    """Names of the clips shipped in ``motions/``."""
+    return sorted(p.name[:-4] for p in importlib.resources.files("wmimic.motions").iterdir()
+                  if p.name.endswith(".npz"))
+
+
+def motion_path(path_or_name: str | os.PathLike) -> str:
+    """Resolves a shipped clip name (``walk``) or a path to a file path."""
+    s = os.fspath(path_or_name)
+    if os.path.exists(s) or os.sep in s or s.endswith((".npz", ".txt", ".json")):
+        if not os.path.isfile(s):
+            raise FileNotFoundError(f"{s}: no such motion file")
+        return s
+    shipped = shipped_motions()
+    if s not in shipped:
+        raise FileNotFoundError(f"unknown motion {s!r}: not a file, and the shipped clips are {shipped}")
+    return str(importlib.resources.files("wmimic.motions") / f"{s}.npz")
+
+
+def load_motion(path_or_name: str | os.PathLike, m: Model) -> Motion:
+    """Loads a clip for the model ``m``: a shipped clip by name, a wmimic ``.npz``, or a DeepMimic ``.txt``/``.json``.
+
+    Returns:
+      the :class:`Motion` with ``qpos`` (nframe, nq), ``frame_times``, ``loop`` and per-frame ``qvel``.
+
+    Raises:
+      MotionError: for a malformed file, naming the file, the frame or field and what was expected.
+      FileNotFoundError: for a missing file or an unknown clip name.
+    """
+    path = motion_path(path_or_name)
+    if path.endswith(".npz"):
+        return load_npz(path, m)
+    return load_deepmimic(path, m)
+
+
+def save_motion(motion: Motion, path: str | os.PathLike):
+    """Writes ``motion`` in the wmimic format, atomically (a temporary file renamed into place)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(suffix=".npz", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                format=np.array(FORMAT),
+                version=np.array(VERSION),
+                qpos=np.asarray(motion.qpos, dtype=np.float64),
+                frame_times=np.asarray(motion.frame_times, dtype=np.float64),
+                loop=np.array(motion.loop),
+                source=np.array(motion.source),
+                character=np.array(motion.character),
+            )
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise

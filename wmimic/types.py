@@ -1,0 +1,189 @@
+"""Model and Data: the device-side counterparts of MuJoCo's mjModel and mjData.
+
+Field names are MuJoCo's. Every Data field carries a leading ``nworld`` axis. Quaternions in ``qpos`` and ``xquat``
+are ``w, x, y, z``; quaternion constants of the Model (``body_quat``, ...) are ``wp.quat`` (``x, y, z, w``),
+converted once by :func:`wmimic.put_model`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import warp as wp
+
+from wmimic.kernels.math import vec10
+
+
+@dataclasses.dataclass
+class Model:
+    """Constants of one MJCF model, on one Warp device. Built by :func:`wmimic.put_model`."""
+
+    device: str
+    """Warp device the arrays live on ("cpu", "cuda:0")."""
+    nq: int
+    """Number of generalized coordinates."""
+    nv: int
+    """Number of degrees of freedom."""
+    nbody: int
+    """Number of bodies, the world body 0 included."""
+    njnt: int
+    """Number of joints."""
+    ngeom: int
+    """Number of geoms."""
+    nu: int
+    """Number of actuators."""
+    body_names: list[str]
+    """Body names, by body id."""
+    jnt_names: list[str]
+    """Joint names, by joint id."""
+    geom_names: list[str]
+    """Geom names, by geom id."""
+    opt_timestep: float
+    """Physics time step [s]."""
+    opt_gravity: wp.vec3
+    """Gravitational acceleration [m/s^2]."""
+    qpos0: wp.array
+    """Reference configuration (nq,)."""
+    qpos_spring: wp.array
+    """Spring reference configuration (nq,)."""
+    body_parentid: wp.array
+    """Parent body id (nbody,)."""
+    body_rootid: wp.array
+    """Id of the root body of each body's kinematic tree (nbody,)."""
+    body_treeend: wp.array
+    """One past the last body id of each body's subtree (nbody,); subtrees are contiguous in depth-first order."""
+    body_jntadr: wp.array
+    """First joint id of each body, -1 if none (nbody,)."""
+    body_jntnum: wp.array
+    """Number of joints of each body (nbody,)."""
+    body_dofadr: wp.array
+    """First dof of each body, -1 if none (nbody,)."""
+    body_dofnum: wp.array
+    """Number of dofs of each body (nbody,)."""
+    body_pos: wp.array
+    """Body frame position in the parent frame [m] (nbody,) vec3."""
+    body_quat: wp.array
+    """Body frame orientation in the parent frame (nbody,) wp.quat."""
+    body_ipos: wp.array
+    """Inertial frame position in the body frame [m] (nbody,) vec3."""
+    body_iquat: wp.array
+    """Inertial frame orientation in the body frame (nbody,) wp.quat."""
+    body_mass: wp.array
+    """Body mass [kg] (nbody,)."""
+    body_subtreemass: wp.array
+    """Mass of each body's subtree [kg] (nbody,)."""
+    body_inertia: wp.array
+    """Principal inertia in the inertial frame [kg m^2] (nbody,) vec3."""
+    jnt_type: wp.array
+    """Joint type as mjtJoint: 0 free, 1 ball, 2 slide, 3 hinge (njnt,)."""
+    jnt_qposadr: wp.array
+    """First qpos address of each joint (njnt,)."""
+    jnt_dofadr: wp.array
+    """First dof address of each joint (njnt,)."""
+    jnt_bodyid: wp.array
+    """Body of each joint (njnt,)."""
+    jnt_pos: wp.array
+    """Joint anchor in the body frame [m] (njnt,) vec3."""
+    jnt_axis: wp.array
+    """Joint axis in the body frame (njnt,) vec3."""
+    dof_bodyid: wp.array
+    """Body of each dof (nv,)."""
+    dof_jntid: wp.array
+    """Joint of each dof (nv,)."""
+    dof_parentid: wp.array
+    """Parent dof of each dof, -1 for none (nv,)."""
+    geom_type: wp.array
+    """Geom type as mjtGeom (ngeom,)."""
+    geom_bodyid: wp.array
+    """Body of each geom (ngeom,)."""
+    geom_pos: wp.array
+    """Geom position in the body frame [m] (ngeom,) vec3."""
+    geom_quat: wp.array
+    """Geom orientation in the body frame (ngeom,) wp.quat."""
+    geom_size: wp.array
+    """Geom size parameters as MuJoCo's [m] (ngeom,) vec3."""
+    body_diffweight: wp.array
+    """Imitation weight of each body's joint (DeepMimic's DiffWeight) (nbody,); see :mod:`wmimic.character`."""
+    body_endeff: wp.array
+    """1 for an end effector, else 0 (nbody,)."""
+    body_kp: wp.array
+    """PD stiffness of the body's joint [N m/rad] (nbody,)."""
+    body_kd: wp.array
+    """PD damping of the body's joint [N m s/rad] (nbody,)."""
+    body_fallcontact: wp.array
+    """1 if ground contact of this body ends an episode (DeepMimic's EnableFallContact), else 0 (nbody,)."""
+    ground_height: float
+    """Height of the ground plane [m] used for heights above ground (0 for a plane through the origin)."""
+
+    host: dict[str, np.ndarray] = dataclasses.field(default_factory=dict, repr=False)
+    """Host (numpy) copies of the integer layout arrays, for orchestration code that must not read the device."""
+
+
+@dataclasses.dataclass
+class Data:
+    """Per-world state and derived quantities, named as mjData's, each with a leading ``nworld`` axis.
+
+    Built by :func:`wmimic.make_data`. Positions are in metres, velocities in m/s and rad/s, in the world frame
+    unless stated. Spatial 6-vectors are (angular, linear) at the tree's centre of mass ``subtree_com[root]``.
+    """
+
+    nworld: int
+    """Number of worlds."""
+    time: wp.array
+    """Simulation time [s] (nworld,)."""
+    qpos: wp.array
+    """Generalized coordinates (nworld, nq); quaternions w, x, y, z."""
+    qvel: wp.array
+    """Generalized velocities (nworld, nv); ball and free angular parts in the body frame, as MuJoCo."""
+    xpos: wp.array
+    """Body frame positions [m] (nworld, nbody) vec3."""
+    xquat: wp.array
+    """Body frame orientations, w, x, y, z (nworld, nbody) vec4."""
+    xmat: wp.array
+    """Body frame orientations as rotation matrices (nworld, nbody) mat33."""
+    xipos: wp.array
+    """Body centre-of-mass positions [m] (nworld, nbody) vec3."""
+    ximat: wp.array
+    """Body inertial-frame orientations (nworld, nbody) mat33."""
+    xanchor: wp.array
+    """Joint anchors [m] (nworld, njnt) vec3."""
+    xaxis: wp.array
+    """Joint axes (nworld, njnt) vec3."""
+    geom_xpos: wp.array
+    """Geom positions [m] (nworld, ngeom) vec3."""
+    geom_xmat: wp.array
+    """Geom orientations (nworld, ngeom) mat33."""
+    subtree_com: wp.array
+    """Centre of mass of each body's subtree [m] (nworld, nbody) vec3."""
+    cinert: wp.array
+    """Body inertias in the com-based frame (nworld, nbody) 10-vector (see kernels/math.py)."""
+    cdof: wp.array
+    """Dof motion subspaces in the com-based frame (nworld, nv) spatial_vector."""
+    cvel: wp.array
+    """Body spatial velocities in the com-based frame (nworld, nbody) spatial_vector."""
+    cdof_dot: wp.array
+    """Time derivative of cdof (nworld, nv) spatial_vector."""
+
+
+def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]]:
+    """Shape and dtype of every array field of :class:`Data`."""
+    return {
+        "time": ((nworld,), float),
+        "qpos": ((nworld, m.nq), float),
+        "qvel": ((nworld, m.nv), float),
+        "xpos": ((nworld, m.nbody), wp.vec3),
+        "xquat": ((nworld, m.nbody), wp.vec4),
+        "xmat": ((nworld, m.nbody), wp.mat33),
+        "xipos": ((nworld, m.nbody), wp.vec3),
+        "ximat": ((nworld, m.nbody), wp.mat33),
+        "xanchor": ((nworld, m.njnt), wp.vec3),
+        "xaxis": ((nworld, m.njnt), wp.vec3),
+        "geom_xpos": ((nworld, m.ngeom), wp.vec3),
+        "geom_xmat": ((nworld, m.ngeom), wp.mat33),
+        "subtree_com": ((nworld, m.nbody), wp.vec3),
+        "cinert": ((nworld, m.nbody), vec10),
+        "cdof": ((nworld, m.nv), wp.spatial_vector),
+        "cvel": ((nworld, m.nbody), wp.spatial_vector),
+        "cdof_dot": ((nworld, m.nv), wp.spatial_vector),
+    }
