@@ -6,6 +6,18 @@ and each pipeline stage is a function of ``(m, d)`` named as MuJoCo's.
 
 from __future__ import annotations
 
+from wmimic.forward import (
+    crb,
+    euler,
+    factor_m,
+    forward,
+    fwd_acceleration,
+    fwd_actuation,
+    passive,
+    rne,
+    solve_m,
+    step,
+)
 from wmimic.io import character_path, load_mjcf, make_data, put_model
 from wmimic.motion import Motion, MotionError, load_motion, save_motion
 from wmimic.reference import reference_state
@@ -19,6 +31,16 @@ __all__ = [
     "Motion",
     "MotionError",
     "character_path",
+    "crb",
+    "euler",
+    "factor_m",
+    "forward",
+    "fwd_acceleration",
+    "fwd_actuation",
+    "passive",
+    "rne",
+    "solve_m",
+    "step",
     "com_pos",
     "com_vel",
     "imitation_reward",

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
+from wmimic.kernels.dynamics import MAX_BODY_DOF
 from wmimic.kernels.kinematics import MAX_BODY_JNT
 from wmimic.types import Data, Model, data_fields
 
@@ -65,6 +66,37 @@ def _character(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
     }
 
 
+def _actuators(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Actuator constants, checking that each is one wmimic supports: a joint transmission, no activation
+    dynamics, a fixed gain and no or affine bias (MuJoCo's motor, position and velocity actuators)."""
+    nu = mjm.nu
+    for a in range(nu):
+        name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
+        if mjm.actuator_trntype[a] != int(mujoco.mjtTrn.mjTRN_JOINT):
+            raise ValueError(f"actuator {name!r}: transmission type {mjm.actuator_trntype[a]} is not supported; "
+                             "expected a joint transmission")
+        if mjm.actuator_dyntype[a] != int(mujoco.mjtDyn.mjDYN_NONE):
+            raise ValueError(f"actuator {name!r}: activation dynamics are not supported (dyntype none expected)")
+        if mjm.actuator_gaintype[a] != int(mujoco.mjtGain.mjGAIN_FIXED):
+            raise ValueError(f"actuator {name!r}: only a fixed gain is supported")
+        if mjm.actuator_biastype[a] not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
+            raise ValueError(f"actuator {name!r}: only no bias or an affine bias is supported")
+        jtype = mjm.jnt_type[mjm.actuator_trnid[a, 0]]
+        if jtype == int(mujoco.mjtJoint.mjJNT_FREE):
+            raise ValueError(f"actuator {name!r}: actuators on free joints are not supported")
+    affine = np.asarray(mjm.actuator_biastype) == int(mujoco.mjtBias.mjBIAS_AFFINE)
+    return {
+        "trnid": np.asarray(mjm.actuator_trnid[:, 0], dtype=np.int32).reshape(nu),
+        "gear": np.asarray(mjm.actuator_gear[:, :3]).reshape(nu, 3),
+        "gain": np.asarray(mjm.actuator_gainprm[:, 0]).reshape(nu),
+        "bias": (np.asarray(mjm.actuator_biasprm[:, :3]) * affine[:, None]).reshape(nu, 3),
+        "ctrlrange": np.asarray(mjm.actuator_ctrlrange).reshape(nu, 2),
+        "forcerange": np.asarray(mjm.actuator_forcerange).reshape(nu, 2),
+        "ctrllimited": np.asarray(mjm.actuator_ctrllimited, dtype=np.int32).reshape(nu),
+        "forcelimited": np.asarray(mjm.actuator_forcelimited, dtype=np.int32).reshape(nu),
+    }
+
+
 def _names(mjm: mujoco.MjModel, objtype: mujoco.mjtObj, n: int) -> list[str]:
     return [mujoco.mj_id2name(mjm, objtype, i) or "" for i in range(n)]
 
@@ -92,16 +124,35 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         b = int(np.argmax(jntnum))
         name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b)
         raise ValueError(f"body {name!r} has {jntnum[b]} joints; wmimic supports at most {MAX_BODY_JNT} per body")
+    if np.asarray(mjm.body_dofnum).max(initial=0) > MAX_BODY_DOF:
+        raise ValueError(f"a body has more than {MAX_BODY_DOF} dofs, more than wmimic supports")
+    act = _actuators(mjm)
     parent = np.asarray(mjm.body_parentid)
     treeend = np.arange(1, mjm.nbody + 1)
     for b in range(mjm.nbody - 1, 0, -1):
         treeend[parent[b]] = max(treeend[parent[b]], treeend[b])
     ground = 0.0
     for g in range(mjm.ngeom):
-        if mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and mjm.geom_bodyid[g] == 0:
+        if mjm.geom_type[g] == int(mujoco.mjtGeom.mjGEOM_PLANE) and mjm.geom_bodyid[g] == 0:
             ground = float(mjm.geom_pos[g, 2])
             break
     char = _character(mjm)
+    pair_body, pair_anc = [], []
+    for b in range(1, mjm.nbody):
+        a = b
+        while a > 0:
+            pair_body.append(b)
+            pair_anc.append(a)
+            a = parent[a]
+    mpair_i, mpair_j = [], []
+    for i in range(mjm.nv):
+        j = i
+        while j >= 0:
+            mpair_i.append(i)
+            mpair_j.append(j)
+            j = mjm.dof_parentid[j]
+    flags = int(mjm.opt.disableflags)
+    dsbl = mujoco.mjtDisableBit
 
     def arr(x, dtype=float):
         return wp.array(np.ascontiguousarray(x), dtype=dtype, device=device)
@@ -166,6 +217,27 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         geom_pos=arr(mjm.geom_pos, wp.vec3),
         geom_quat=arr(_quat_xyzw(mjm.geom_quat), wp.quat),
         geom_size=arr(mjm.geom_size, wp.vec3),
+        jnt_stiffness=arr(mjm.jnt_stiffness),
+        dof_armature=arr(mjm.dof_armature),
+        dof_damping=arr(mjm.dof_damping),
+        tree_pair_body=iarr(pair_body),
+        tree_pair_ancestor=iarr(pair_anc),
+        m_pair_i=iarr(mpair_i),
+        m_pair_j=iarr(mpair_j),
+        actuator_trnid=iarr(act["trnid"]),
+        actuator_gear=arr(act["gear"], wp.vec3),
+        actuator_gain=arr(act["gain"]),
+        actuator_bias=arr(act["bias"], wp.vec3),
+        actuator_ctrlrange=arr(act["ctrlrange"], wp.vec2),
+        actuator_forcerange=arr(act["forcerange"], wp.vec2),
+        actuator_ctrllimited=iarr(act["ctrllimited"]),
+        actuator_forcelimited=iarr(act["forcelimited"]),
+        disable_gravity=bool(flags & dsbl.mjDSBL_GRAVITY),
+        disable_spring=bool(flags & dsbl.mjDSBL_SPRING),
+        disable_damper=bool(flags & dsbl.mjDSBL_DAMPER),
+        disable_clampctrl=bool(flags & dsbl.mjDSBL_CLAMPCTRL),
+        disable_actuation=bool(flags & dsbl.mjDSBL_ACTUATION),
+        implicit_damping=bool(np.any(mjm.dof_damping > 0)) and not (flags & dsbl.mjDSBL_EULERDAMP),
         body_diffweight=arr(char["diffweight"]),
         body_endeff=iarr(char["endeff"]),
         body_kp=arr(char["kp"]),

@@ -103,6 +103,48 @@ class Model:
     """Geom orientation in the body frame (ngeom,) wp.quat."""
     geom_size: wp.array
     """Geom size parameters as MuJoCo's [m] (ngeom,) vec3."""
+    jnt_stiffness: wp.array
+    """Joint spring stiffness (njnt,)."""
+    dof_armature: wp.array
+    """Armature inertia added to the mass-matrix diagonal (nv,)."""
+    dof_damping: wp.array
+    """Joint damping (nv,)."""
+    tree_pair_body: wp.array
+    """(body, ancestor) pairs for subtree sums: the body of each pair (npair,); ancestors include the body."""
+    tree_pair_ancestor: wp.array
+    """The ancestor of each (body, ancestor) pair (npair,)."""
+    m_pair_i: wp.array
+    """(dof, ancestor dof) pairs of the mass matrix's nonzeros: the dof (nmpair,); ancestors include the dof."""
+    m_pair_j: wp.array
+    """The ancestor dof of each mass-matrix pair (nmpair,)."""
+    actuator_trnid: wp.array
+    """Joint driven by each actuator (nu,)."""
+    actuator_gear: wp.array
+    """Gear of each actuator: the joint's gear (hinge, slide) or local axis (ball) (nu,) vec3."""
+    actuator_gain: wp.array
+    """Fixed gain gainprm[0] (nu,)."""
+    actuator_bias: wp.array
+    """Affine bias biasprm[0:3]: constant, length and velocity coefficients (nu,) vec3."""
+    actuator_ctrlrange: wp.array
+    """Control range (nu,) vec2."""
+    actuator_forcerange: wp.array
+    """Force range [N or N m] (nu,) vec2."""
+    actuator_ctrllimited: wp.array
+    """1 if the control is clamped to ctrlrange (nu,)."""
+    actuator_forcelimited: wp.array
+    """1 if the force is clamped to forcerange (nu,)."""
+    disable_gravity: bool
+    """mjDSBL_GRAVITY is set."""
+    disable_spring: bool
+    """mjDSBL_SPRING is set."""
+    disable_damper: bool
+    """mjDSBL_DAMPER is set."""
+    disable_clampctrl: bool
+    """mjDSBL_CLAMPCTRL is set."""
+    disable_actuation: bool
+    """mjDSBL_ACTUATION is set."""
+    implicit_damping: bool
+    """Euler treats joint damping implicitly (some dof has damping and mjDSBL_EULERDAMP is not set)."""
     body_diffweight: wp.array
     """Imitation weight of each body's joint (DeepMimic's DiffWeight) (nbody,); see :mod:`wmimic.character`."""
     body_endeff: wp.array
@@ -164,6 +206,48 @@ class Data:
     """Body spatial velocities in the com-based frame (nworld, nbody) spatial_vector."""
     cdof_dot: wp.array
     """Time derivative of cdof (nworld, nv) spatial_vector."""
+    ctrl: wp.array
+    """Actuator controls (nworld, nu)."""
+    qfrc_applied: wp.array
+    """Applied generalized forces (nworld, nv)."""
+    xfrc_applied: wp.array
+    """Applied body force and torque at the body's centre of mass, world frame, as mjData's 6 numbers
+    (force, torque) (nworld, nbody) spatial_vector [N, N m]."""
+    crb: wp.array
+    """Composite rigid-body inertias (nworld, nbody) 10-vector."""
+    qM: wp.array
+    """Joint-space mass matrix, dense (nworld, nv, nv) [kg, kg m, kg m^2]."""
+    qLD: wp.array
+    """Cholesky factor L (lower) of qM (nworld, nv, nv)."""
+    cacc: wp.array
+    """Body spatial accelerations of rne's bias pass (nworld, nbody) spatial_vector."""
+    cfrc_int: wp.array
+    """Subtree sums of rne's body forces (nworld, nbody) spatial_vector."""
+    cfrc_body: wp.array
+    """rne's force of each body alone (nworld, nbody) spatial_vector (scratch)."""
+    cfrc_ext: wp.array
+    """xfrc_applied as spatial forces at the tree's com (nworld, nbody) spatial_vector (scratch)."""
+    cfrc_xfrc: wp.array
+    """Subtree sums of cfrc_ext (nworld, nbody) spatial_vector (scratch)."""
+    qfrc_bias: wp.array
+    """Bias forces: Coriolis, centrifugal and gravitational (nworld, nv)."""
+    qfrc_passive: wp.array
+    """Spring and damper forces (nworld, nv)."""
+    actuator_force: wp.array
+    """Actuator forces (nworld, nu)."""
+    qfrc_actuator: wp.array
+    """Actuator generalized forces (nworld, nv)."""
+    qfrc_xfrc: wp.array
+    """Generalized force of xfrc_applied (nworld, nv)."""
+    qfrc_smooth: wp.array
+    """passive - bias + applied + actuator + J^T xfrc_applied (nworld, nv)."""
+    qacc: wp.array
+    """Generalized accelerations (nworld, nv)."""
+    qH: wp.array
+    """Cholesky factor L of qM + dt diag(dof_damping), Euler's implicit damping (nworld, nv, nv)."""
+    qacc_euler: wp.array
+    """The acceleration Euler integrates with: qacc, or (qM + dt D)^-1 qfrc_smooth with implicit damping
+    (nworld, nv)."""
 
 
 def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]]:
@@ -186,4 +270,24 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "cdof": ((nworld, m.nv), wp.spatial_vector),
         "cvel": ((nworld, m.nbody), wp.spatial_vector),
         "cdof_dot": ((nworld, m.nv), wp.spatial_vector),
+        "ctrl": ((nworld, m.nu), float),
+        "qfrc_applied": ((nworld, m.nv), float),
+        "xfrc_applied": ((nworld, m.nbody), wp.spatial_vector),
+        "crb": ((nworld, m.nbody), vec10),
+        "qM": ((nworld, m.nv, m.nv), float),
+        "qLD": ((nworld, m.nv, m.nv), float),
+        "cacc": ((nworld, m.nbody), wp.spatial_vector),
+        "cfrc_int": ((nworld, m.nbody), wp.spatial_vector),
+        "cfrc_body": ((nworld, m.nbody), wp.spatial_vector),
+        "cfrc_ext": ((nworld, m.nbody), wp.spatial_vector),
+        "cfrc_xfrc": ((nworld, m.nbody), wp.spatial_vector),
+        "qfrc_bias": ((nworld, m.nv), float),
+        "qfrc_passive": ((nworld, m.nv), float),
+        "actuator_force": ((nworld, m.nu), float),
+        "qfrc_actuator": ((nworld, m.nv), float),
+        "qfrc_xfrc": ((nworld, m.nv), float),
+        "qfrc_smooth": ((nworld, m.nv), float),
+        "qacc": ((nworld, m.nv), float),
+        "qH": ((nworld, m.nv, m.nv), float),
+        "qacc_euler": ((nworld, m.nv), float),
     }

@@ -1,0 +1,88 @@
+"""forward and step without contacts or joint limits against MuJoCo's mj_forward and mj_step with both disabled."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import DEVICE, MODELS, poison, setup
+
+import wmimic
+
+QM_RTOL = 1e-5
+"""qM, relative to its largest entry."""
+FRC_RTOL = 1e-4
+"""qfrc_bias, qfrc_passive, qfrc_actuator and qacc, relative to MuJoCo's vector norm + 1."""
+TRAJ_ATOL = 1e-3
+"""qpos after 50 steps."""
+
+NOCONSTRAINT = mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
+
+
+def _pair(name, nworld=4, seed=0, vel_scale=0.3, ctrl_scale=0.2):
+    mjm, mjds, _, _ = setup(name, nworld, seed=seed, vel_scale=vel_scale)
+    mjm.opt.disableflags |= NOCONSTRAINT
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d = wmimic.make_data(m, nworld)
+    rng = np.random.default_rng(seed + 1)
+    ctrl = rng.uniform(-1, 1, size=(nworld, mjm.nu)) * ctrl_scale * np.abs(mjm.actuator_ctrlrange[:, 1])
+    xfrc = rng.normal(size=(nworld, mjm.nbody, 6)) * 0.2 * mjm.body_mass[None, :, None]
+    xfrc[:, 0] = 0
+    qfrc = rng.normal(size=(nworld, mjm.nv)) * 0.1
+    for i, x in enumerate(mjds):
+        x.ctrl[:] = ctrl[i]
+        x.xfrc_applied[:] = xfrc[i]
+        x.qfrc_applied[:] = qfrc[i]
+    d.qpos.assign(np.stack([x.qpos for x in mjds]))
+    d.qvel.assign(np.stack([x.qvel for x in mjds]))
+    d.ctrl.assign(ctrl)
+    d.xfrc_applied.assign(xfrc)
+    d.qfrc_applied.assign(qfrc)
+    return mjm, mjds, m, d
+
+
+def _rel(ours, ref):
+    return float(np.max(np.linalg.norm(ours - ref, axis=-1) / (np.linalg.norm(ref, axis=-1) + 1.0)))
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_forward_matches_mujoco(name):
+    mjm, mjds, m, d = _pair(name)
+    poison(d.qM, d.qfrc_bias, d.qfrc_passive, d.qfrc_actuator, d.qacc)
+    wmimic.forward(m, d)
+    for x in mjds:
+        mujoco.mj_forward(mjm, x)
+    full = np.zeros((len(mjds), mjm.nv, mjm.nv))
+    for i, x in enumerate(mjds):
+        mujoco.mj_fullM(mjm, x, full[i])
+    assert np.abs(d.qM.numpy() - full).max() <= QM_RTOL * np.abs(full).max(), "qM"
+    for f in ("qfrc_bias", "qfrc_passive", "qfrc_actuator", "qacc"):
+        err = _rel(getattr(d, f).numpy(), np.stack([getattr(x, f) for x in mjds]))
+        assert err < FRC_RTOL, f"{name}.{f}: relative error {err:.2e}"
+    if mjm.nu:
+        np.testing.assert_allclose(d.actuator_force.numpy(), np.stack([x.actuator_force for x in mjds]), atol=1e-4)
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_50_step_trajectory(name):
+    mjm, mjds, m, d = _pair(name, nworld=3, seed=4, ctrl_scale=0.02)
+    for _ in range(50):
+        wmimic.step(m, d)
+        for x in mjds:
+            mujoco.mj_step(mjm, x)
+    ref = np.stack([x.qpos for x in mjds])
+    assert all(x.warning[mujoco.mjtWarning.mjWARN_BADQACC].number == 0 for x in mjds), "MuJoCo itself diverged"
+    err = np.abs(d.qpos.numpy() - ref).max()
+    assert err < TRAJ_ATOL, f"{name}: qpos error {err:.2e} after 50 steps"
+    np.testing.assert_allclose(d.time.numpy(), 50 * mjm.opt.timestep, rtol=1e-5)
+    for j in range(mjm.njnt):
+        if mjm.jnt_type[j] in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL):
+            a = mjm.jnt_qposadr[j] + (3 if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE else 0)
+            np.testing.assert_allclose(np.linalg.norm(d.qpos.numpy()[:, a : a + 4], axis=1), 1.0, atol=1e-5)
+
+
+def test_unsupported_actuator_is_named():
+    xml = """<mujoco><worldbody><body><joint name="j" axis="1 0 0"/><geom size="0.1"/></body></worldbody>
+      <actuator><general name="muscle_like" joint="j" dyntype="filter"/></actuator></mujoco>"""
+    with pytest.raises(ValueError, match="actuator 'muscle_like': activation dynamics"):
+        wmimic.put_model(mujoco.MjModel.from_xml_string(xml), device="cpu")

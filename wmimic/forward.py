@@ -1,0 +1,145 @@
+"""Forward dynamics and time stepping without constraints, stage by stage as MuJoCo's (engine_forward).
+
+Every stage takes ``(m, d)`` and launches kernels over all worlds; none allocates or synchronizes with the host,
+so the step loop can be captured in a CUDA graph.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+import warp._src.context as _wp_context
+
+from wmimic.kernels import dynamics as _dyn
+from wmimic.smooth import com_pos, com_vel, kinematics
+from wmimic.types import Data, Model
+
+
+def crb(m: Model, d: Data):
+    """As mj_crb: composite inertias ``crb`` and the dense mass matrix ``qM``; needs :func:`com_pos`."""
+    d.crb.zero_()
+    d.qM.zero_()
+    npair = m.tree_pair_body.shape[0]
+    wp.launch(_dyn.subtree_inertia, dim=(d.nworld, npair), inputs=[m.tree_pair_body, m.tree_pair_ancestor, d.cinert],
+              outputs=[d.crb], device=m.device)
+    wp.launch(_dyn.mass_matrix, dim=(d.nworld, m.m_pair_i.shape[0]),
+              inputs=[m.m_pair_i, m.m_pair_j, m.dof_bodyid, m.dof_armature, d.cdof, d.crb], outputs=[d.qM],
+              device=m.device)
+
+
+def factor_m(m: Model, d: Data, dt_damping: float = 0.0, out: wp.array | None = None):
+    """As mj_factorM: the Cholesky factor of ``qM + dt_damping diag(dof_damping)`` into ``out`` (``d.qLD``)."""
+    wp.launch(_dyn.factor_m, dim=d.nworld, inputs=[m.nv, dt_damping, m.dof_damping, d.qM],
+              outputs=[d.qLD if out is None else out], device=m.device)
+
+
+def solve_m(m: Model, d: Data, x: wp.array, y: wp.array, factor: wp.array | None = None):
+    """As mj_solveM: ``x = M^-1 y`` with the factor ``factor`` (``d.qLD``) of :func:`factor_m`.
+
+    Under a ``wp.Tape`` its adjoint is recorded: ``adj_y += M^-1 adj_x`` and ``adj_qM -= adj_y x^T``.
+    """
+    factor = d.qLD if factor is None else factor
+    wp.launch(_dyn.solve_m, dim=d.nworld, inputs=[m.nv, factor, y], outputs=[x], device=m.device)
+    tape = _wp_context.runtime.tape
+    if tape is None or not (y.requires_grad and x.requires_grad):
+        return
+
+    def backward():
+        adj_y = wp.zeros_like(y, requires_grad=False)
+        wp.launch(_dyn.solve_m, dim=d.nworld, inputs=[m.nv, factor, x.grad], outputs=[adj_y], device=m.device)
+        y.grad += adj_y
+        if d.qM.requires_grad:
+            wp.launch(_dyn.solve_m_adjoint, dim=(d.nworld, m.nv, m.nv), inputs=[adj_y, x], outputs=[d.qM.grad],
+                      device=m.device)
+
+    tape.record_func(backward=backward, arrays=[x, y, d.qM])
+
+
+def rne(m: Model, d: Data):
+    """As mj_rne with zero acceleration: ``qfrc_bias`` (gravity, Coriolis, centrifugal); also the generalized
+    force ``qfrc_xfrc`` of ``xfrc_applied``. Needs :func:`com_vel`."""
+    gravity = wp.vec3(0.0) if m.disable_gravity else m.opt_gravity
+    wp.launch(_dyn.body_acc, dim=d.nworld,
+              inputs=[m.nbody, m.body_parentid, m.body_dofadr, m.body_dofnum, gravity, d.qvel, d.cdof_dot],
+              outputs=[d.cacc], device=m.device)
+    wp.launch(_dyn.body_force, dim=(d.nworld, m.nbody),
+              inputs=[m.body_rootid, d.cinert, d.cvel, d.cacc, d.xipos, d.subtree_com, d.xfrc_applied],
+              outputs=[d.cfrc_body, d.cfrc_ext], device=m.device)
+    d.cfrc_int.zero_()
+    d.cfrc_xfrc.zero_()
+    wp.launch(_dyn.subtree_force, dim=(d.nworld, m.tree_pair_body.shape[0]),
+              inputs=[m.tree_pair_body, m.tree_pair_ancestor, d.cfrc_body, d.cfrc_ext],
+              outputs=[d.cfrc_int, d.cfrc_xfrc], device=m.device)
+    wp.launch(_dyn.dof_force, dim=(d.nworld, m.nv), inputs=[m.dof_bodyid, d.cdof, d.cfrc_int, d.cfrc_xfrc],
+              outputs=[d.qfrc_bias, d.qfrc_xfrc], device=m.device)
+
+
+def passive(m: Model, d: Data):
+    """As mj_passive for joint springs and dampers: ``qfrc_passive``."""
+    wp.launch(_dyn.passive, dim=(d.nworld, m.njnt),
+              inputs=[int(not m.disable_spring), int(not m.disable_damper), m.jnt_type, m.jnt_qposadr, m.jnt_dofadr,
+                      m.jnt_stiffness, m.qpos_spring, m.dof_damping, d.qpos, d.qvel],
+              outputs=[d.qfrc_passive], device=m.device)
+
+
+def fwd_actuation(m: Model, d: Data):
+    """As mj_fwdActuation: ``actuator_force`` and ``qfrc_actuator`` from ``ctrl``."""
+    d.qfrc_actuator.zero_()
+    if m.nu == 0 or m.disable_actuation:
+        return
+    wp.launch(_dyn.actuation, dim=(d.nworld, m.nu),
+              inputs=[int(not m.disable_clampctrl), m.actuator_trnid, m.actuator_gear, m.actuator_gain,
+                      m.actuator_bias, m.actuator_ctrlrange, m.actuator_forcerange, m.actuator_ctrllimited,
+                      m.actuator_forcelimited, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, d.qpos, d.qvel, d.ctrl],
+              outputs=[d.actuator_force, d.qfrc_actuator], device=m.device)
+
+
+def fwd_acceleration(m: Model, d: Data):
+    """As mj_fwdAcceleration without constraints: ``qfrc_smooth`` and ``qacc = qM^-1 qfrc_smooth``."""
+    wp.launch(_dyn.smooth_force, dim=(d.nworld, m.nv),
+              inputs=[d.qfrc_passive, d.qfrc_bias, d.qfrc_applied, d.qfrc_actuator, d.qfrc_xfrc],
+              outputs=[d.qfrc_smooth], device=m.device)
+    solve_m(m, d, d.qacc, d.qfrc_smooth)
+
+
+def forward(m: Model, d: Data):
+    """As mj_forward with contacts and joint limits absent: kinematics through ``qacc``."""
+    kinematics(m, d)
+    com_pos(m, d)
+    crb(m, d)
+    factor_m(m, d)
+    com_vel(m, d)
+    passive(m, d)
+    rne(m, d)
+    fwd_actuation(m, d)
+    fwd_acceleration(m, d)
+
+
+def euler(m: Model, d: Data, out: Data | None = None):
+    """As mj_Euler: joint damping implicit (unless mjDSBL_EULERDAMP), then ``qvel += dt qacc`` and ``qpos``
+    integrated on the manifold. Writes into ``out`` (default: ``d`` itself, in place); ``time`` advances."""
+    out = d if out is None else out
+    qacc = d.qacc
+    if m.implicit_damping:
+        factor_m(m, d, m.opt_timestep, out=d.qH)
+        solve_m(m, d, d.qacc_euler, d.qfrc_smooth, factor=d.qH)
+        qacc = d.qacc_euler
+    wp.launch(_dyn.integrate_euler, dim=(d.nworld, m.njnt),
+              inputs=[m.opt_timestep, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, d.qpos, d.qvel, qacc],
+              outputs=[out.qpos, out.qvel], device=m.device)
+    wp.launch(_advance_time, dim=d.nworld, inputs=[m.opt_timestep, d.time], outputs=[out.time], device=m.device)
+
+
+def step(m: Model, d: Data, out: Data | None = None):
+    """As mj_step with the Euler integrator and no contacts or joint limits: :func:`forward` then :func:`euler`.
+
+    With ``out`` the next state goes there and ``d`` keeps the current one, which is what ``wp.Tape`` needs to
+    differentiate the step.
+    """
+    forward(m, d)
+    euler(m, d, out)
+
+
+@wp.kernel
+def _advance_time(dt: float, time: wp.array[float], time_out: wp.array[float]):
+    worldid = wp.tid()
+    time_out[worldid] = time[worldid] + dt
