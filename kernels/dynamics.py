@@ -390,3 +390,10 @@ def integrate_euler(
             qvel_out[worldid, rdof + i] = w[i]
         q = quat_normalize(qpos_quat(qpos, worldid, radr))
         store_qpos_quat(qpos_out, worldid, radr, quat_normalize(wp.mul(q, quat_exp(dt * w))))
+
+
+@wp.kernel
+def advance_time(dt: float, time: wp.array[float], time_out: wp.array[float]):
+    """time_out = time + dt. Launch dim: nworld."""
+    worldid = wp.tid()
+    time_out[worldid] = time[worldid] + dt

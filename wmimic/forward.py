@@ -126,7 +126,7 @@ def euler(m: Model, d: Data, out: Data | None = None):
     wp.launch(_dyn.integrate_euler, dim=(d.nworld, m.njnt),
               inputs=[m.opt_timestep, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, d.qpos, d.qvel, qacc],
               outputs=[out.qpos, out.qvel], device=m.device)
-    wp.launch(_advance_time, dim=d.nworld, inputs=[m.opt_timestep, d.time], outputs=[out.time], device=m.device)
+    wp.launch(_dyn.advance_time, dim=d.nworld, inputs=[m.opt_timestep, d.time], outputs=[out.time], device=m.device)
 
 
 def step(m: Model, d: Data, out: Data | None = None):
@@ -138,8 +138,3 @@ def step(m: Model, d: Data, out: Data | None = None):
     forward(m, d)
     euler(m, d, out)
 
-
-@wp.kernel
-def _advance_time(dt: float, time: wp.array[float], time_out: wp.array[float]):
-    worldid = wp.tid()
-    time_out[worldid] = time[worldid] + dt
