@@ -397,3 +397,46 @@ def advance_time(dt: float, time: wp.array[float], time_out: wp.array[float]):
     """time_out = time + dt. Launch dim: nworld."""
     worldid = wp.tid()
     time_out[worldid] = time[worldid] + dt
+
+
+@wp.kernel
+def pd_control(
+    # Model:
+    jnt_type: wp.array[int],
+    jnt_qposadr: wp.array[int],
+    jnt_dofadr: wp.array[int],
+    jnt_bodyid: wp.array[int],
+    jnt_actadr: wp.array[int],
+    dof_motor: wp.array[int],
+    body_kp: wp.array[float],
+    actuator_ctrlrange: wp.array[wp.vec2],
+    # Data in:
+    qpos: wp.array2d[float],
+    action: wp.array2d[float],
+    # Data out:
+    ctrl: wp.array2d[float],
+):
+    """DeepMimic's PD control, stiffness part: the torque kp (target - q) of each actuated joint, clamped to the
+    torque limits (the motors' ctrlrange) and written to the motor of each dof. A ball joint's target is the
+    rotation vector ``action[actadr:actadr+3]`` relative to the parent and its error the rotation vector of
+    ``q^-1 target`` (in the child frame, as the ball's dofs); a hinge or slide target is ``action[actadr]``. The
+    damping part, kd, is the joints' ``damping``, which the Euler integrator treats implicitly.
+    Launch dim: (nworld, njnt)."""
+    worldid, jntid = wp.tid()
+    adr = jnt_actadr[jntid]
+    if adr < 0:
+        return
+    kp = body_kp[jnt_bodyid[jntid]]
+    dadr = jnt_dofadr[jntid]
+    if jnt_type[jntid] == JNT_BALL:
+        q = quat_normalize(qpos_quat(qpos, worldid, jnt_qposadr[jntid]))
+        target = quat_exp(wp.vec3(action[worldid, adr], action[worldid, adr + 1], action[worldid, adr + 2]))
+        err = quat_log(quat_diff(q, target))
+        for i in range(3):
+            motor = dof_motor[dadr + i]
+            r = actuator_ctrlrange[motor]
+            ctrl[worldid, motor] = wp.clamp(kp * err[i], r[0], r[1])
+    else:
+        motor = dof_motor[dadr]
+        r = actuator_ctrlrange[motor]
+        ctrl[worldid, motor] = wp.clamp(kp * (action[worldid, adr] - qpos[worldid, jnt_qposadr[jntid]]), r[0], r[1])

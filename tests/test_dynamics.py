@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+import warp as wp
 from conftest import DEVICE, MODELS, poison, setup
 
 import wmimic
@@ -86,3 +87,66 @@ def test_unsupported_actuator_is_named():
       <actuator><general name="muscle_like" joint="j" dyntype="filter"/></actuator></mujoco>"""
     with pytest.raises(ValueError, match="actuator 'muscle_like': activation dynamics"):
         wmimic.put_model(mujoco.MjModel.from_xml_string(xml), device="cpu")
+
+
+GRAD_RTOL = 2e-3
+"""Tape gradients of one step against finite differences, relative to the gradient's norm. A missing or wrong term
+gives errors of order 1; float32 leaves up to about 6e-4 on the humanoid's qpos gradient, where the mass matrix's
+condition number (about 5e4) meets cancellation between large terms (checked on its pieces: d qM / d qpos and
+d qfrc_bias / d qpos each agree to 4e-7 under random weights)."""
+
+
+def _mujoco_step_vjp(mjm, qpos, qvel, ctrl, wq, wv, eps=1e-6):
+    """Central finite differences of ``wq . qpos' + wv . qvel'`` after one float64 mj_step, in qpos, qvel, ctrl."""
+    x = mujoco.MjData(mjm)
+
+    def f(q, v, u):
+        x.qpos[:], x.qvel[:], x.ctrl[:], x.time = q, v, u, 0.0
+        mujoco.mj_step(mjm, x)
+        return wq @ x.qpos + wv @ x.qvel
+
+    grads = []
+    for k, base in enumerate((qpos, qvel, ctrl)):
+        g = np.zeros(base.size)
+        for i in range(base.size):
+            args = [qpos, qvel, ctrl]
+            plus, minus = base.copy(), base.copy()
+            plus[i] += eps
+            minus[i] -= eps
+            args[k] = plus
+            fp = f(*args)
+            args[k] = minus
+            g[i] = (fp - f(*args)) / (2 * eps)
+        grads.append(g)
+    return grads
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_step_gradient_matches_finite_differences(name):
+    """d(next qpos, qvel)/d(qpos, qvel, ctrl) from a wp.Tape through wmimic.step, against central differences of
+    MuJoCo's float64 mj_step (which wmimic.step equals to 1e-4; float32 differences of wmimic's own step are
+    dominated by rounding)."""
+    mjm, mjds, _, _ = setup(name, 1, seed=3, vel_scale=0.3)
+    mjm.opt.disableflags |= NOCONSTRAINT
+    rng = np.random.default_rng(5)
+    qpos, qvel = mjds[0].qpos.copy(), mjds[0].qvel.copy()
+    ctrl = rng.uniform(-1, 1, size=mjm.nu) * 0.05 * np.abs(mjm.actuator_ctrlrange[:, 1])
+    wq, wv = rng.normal(size=mjm.nq), rng.normal(size=mjm.nv)
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d = wmimic.make_data(m, 1, requires_grad=True)
+    out = wmimic.make_data(m, 1, requires_grad=True)
+    d.qpos.assign(qpos[None])
+    d.qvel.assign(qvel[None])
+    d.ctrl.assign(ctrl[None])
+    tape = wp.Tape()
+    with tape:
+        wmimic.step(m, d, out)
+    tape.backward(grads={out.qpos: wp.array(wq[None], dtype=float, device=m.device),
+                         out.qvel: wp.array(wv[None], dtype=float, device=m.device)})
+    ref = _mujoco_step_vjp(mjm, qpos, qvel, ctrl, wq, wv)
+    for field, g, r in zip(("qpos", "qvel", "ctrl"), (d.qpos.grad, d.qvel.grad, d.ctrl.grad), ref):
+        if r.size == 0:
+            continue
+        g = g.numpy()[0]
+        err = np.linalg.norm(g - r) / np.linalg.norm(r)
+        assert err < GRAD_RTOL, f"{name}: d/d{field} relative error {err:.2e} (worst index {np.argmax(np.abs(g - r))})"

@@ -6,6 +6,7 @@ and each pipeline stage is a function of ``(m, d)`` named as MuJoCo's.
 
 from __future__ import annotations
 
+from wmimic.control import control_step, mujoco_pd_ctrl, pd_control
 from wmimic.forward import (
     crb,
     euler,
@@ -42,6 +43,9 @@ __all__ = [
     "solve_m",
     "step",
     "com_pos",
+    "control_step",
+    "mujoco_pd_ctrl",
+    "pd_control",
     "com_vel",
     "imitation_reward",
     "kinematics",

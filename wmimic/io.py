@@ -97,6 +97,44 @@ def _actuators(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
     }
 
 
+def _pd_layout(mjm: mujoco.MjModel) -> tuple[np.ndarray, int, np.ndarray, str]:
+    """The PD action layout and the motor of each dof.
+
+    Every joint but free ones takes targets, in joint order: three numbers (a rotation vector) for a ball joint,
+    one for a hinge or slide. A dof's motor is a plain motor actuator (fixed gain 1, no bias) on its joint whose
+    gear is the unit vector of that dof. Returns ``(jnt_actadr, nact, dof_motor, missing)``: ``jnt_actadr`` is -1
+    for free joints, ``nact`` the action size, ``dof_motor`` -1 where no motor drives the dof, and ``missing`` names the first such dof ("" when
+    every targeted dof has its motor).
+    """
+    jnt_actadr = np.full(mjm.njnt, -1, dtype=np.int32)
+    adr = 0
+    for j in range(mjm.njnt):
+        t = mjm.jnt_type[j]
+        if t == int(mujoco.mjtJoint.mjJNT_FREE):
+            continue
+        jnt_actadr[j] = adr
+        adr += 3 if t == int(mujoco.mjtJoint.mjJNT_BALL) else 1
+    dof_motor = np.full(mjm.nv, -1, dtype=np.int32)
+    for a in range(mjm.nu):
+        plain = (mjm.actuator_gainprm[a, 0] == 1.0 and mjm.actuator_biastype[a] == int(mujoco.mjtBias.mjBIAS_NONE))
+        if not plain:
+            continue
+        j = mjm.actuator_trnid[a, 0]
+        ndof = 3 if mjm.jnt_type[j] == int(mujoco.mjtJoint.mjJNT_BALL) else 1
+        gear = np.asarray(mjm.actuator_gear[a, :ndof])
+        k = int(np.argmax(np.abs(gear)))
+        if gear[k] == 1.0 and np.count_nonzero(gear) == 1:
+            dof_motor[mjm.jnt_dofadr[j] + k] = a
+    missing = ""
+    for i in range(mjm.nv):
+        j = mjm.dof_jntid[i]
+        if jnt_actadr[j] >= 0 and dof_motor[i] < 0:
+            name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
+            missing = f"joint {name!r} dof {i - mjm.jnt_dofadr[j]} has no motor with unit gear along it"
+            break
+    return jnt_actadr, adr, dof_motor, missing
+
+
 def _names(mjm: mujoco.MjModel, objtype: mujoco.mjtObj, n: int) -> list[str]:
     return [mujoco.mj_id2name(mjm, objtype, i) or "" for i in range(n)]
 
@@ -137,6 +175,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             ground = float(mjm.geom_pos[g, 2])
             break
     char = _character(mjm)
+    jnt_actadr, nact, dof_motor, pd_missing = _pd_layout(mjm)
     pair_body, pair_anc = [], []
     for b in range(1, mjm.nbody):
         a = b
@@ -173,6 +212,10 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         "body_diffweight": char["diffweight"],
         "body_endeff": char["endeff"],
         "body_mass": np.asarray(mjm.body_mass, dtype=np.float64),
+        "body_kp": char["kp"],
+        "jnt_actadr": jnt_actadr,
+        "dof_motor": dof_motor,
+        "actuator_ctrlrange": act["ctrlrange"],
     }
     return Model(
         device=device,
@@ -182,6 +225,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         njnt=mjm.njnt,
         ngeom=mjm.ngeom,
         nu=mjm.nu,
+        nact=nact,
         body_names=_names(mjm, mujoco.mjtObj.mjOBJ_BODY, mjm.nbody),
         jnt_names=_names(mjm, mujoco.mjtObj.mjOBJ_JOINT, mjm.njnt),
         geom_names=_names(mjm, mujoco.mjtObj.mjOBJ_GEOM, mjm.ngeom),
@@ -232,6 +276,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         actuator_forcerange=arr(act["forcerange"], wp.vec2),
         actuator_ctrllimited=iarr(act["ctrllimited"]),
         actuator_forcelimited=iarr(act["forcelimited"]),
+        jnt_actadr=iarr(jnt_actadr),
+        dof_motor=iarr(dof_motor),
+        pd_missing=pd_missing,
         disable_gravity=bool(flags & dsbl.mjDSBL_GRAVITY),
         disable_spring=bool(flags & dsbl.mjDSBL_SPRING),
         disable_damper=bool(flags & dsbl.mjDSBL_DAMPER),

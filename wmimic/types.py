@@ -33,6 +33,8 @@ class Model:
     """Number of geoms."""
     nu: int
     """Number of actuators."""
+    nact: int
+    """Size of a PD action: 3 per ball joint (a rotation vector), 1 per hinge or slide joint."""
     body_names: list[str]
     """Body names, by body id."""
     jnt_names: list[str]
@@ -133,6 +135,12 @@ class Model:
     """1 if the control is clamped to ctrlrange (nu,)."""
     actuator_forcelimited: wp.array
     """1 if the force is clamped to forcerange (nu,)."""
+    jnt_actadr: wp.array
+    """Address of each joint's PD targets in the action vector, -1 for free joints (njnt,)."""
+    dof_motor: wp.array
+    """The motor (unit gear along the dof, gain 1, no bias) that PD control drives for each dof, or -1 (nv,)."""
+    pd_missing: str
+    """Why PD control cannot drive this model ("" when it can): the first targeted dof without a motor."""
     disable_gravity: bool
     """mjDSBL_GRAVITY is set."""
     disable_spring: bool
