@@ -4,9 +4,9 @@
 
 Columns: MuJoCo C on one thread (``mujoco.rollout`` with one MjData) and on every core (``mujoco.rollout`` with one
 MjData per core and a persistent pool), wmimic on Warp's CPU device and on CUDA (the step loop captured once as a
-CUDA graph and replayed). Every world starts from the humanoid's reference pose, 1 m up, with small random
-velocities, and holds a fixed random control (1% of the torque limits); open-loop controls, because MuJoCo's
-rollout is open-loop. ``freefall`` disables contacts and joint limits. The run is appended to bench/RESULTS.md
+CUDA graph and replayed). Every world starts from the humanoid's reference pose as the scenario says, with small
+random velocities, and holds a fixed random control (1% of the torque limits); open-loop controls, because MuJoCo's
+rollout is open-loop (wmimic's PD control adds one small kernel per step). The run is appended to bench/RESULTS.md
 with the machine, card and versions.
 """
 
@@ -29,7 +29,14 @@ import warp as wp
 import wmimic
 
 RESULTS = pathlib.Path(__file__).parent / "RESULTS.md"
-SCENARIOS = {"freefall": mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT}
+SCENARIOS = {
+    "freefall": mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT,
+    "stand": 0,
+    "fall": 0,
+}
+"""freefall: 1 m up, no contacts or joint limits. stand: on its feet in the reference pose, contacts and limits on
+(the torques are open-loop, so it slowly folds up on the floor). fall: tipped over 0.3 rad from 10 cm up with
+random velocities, landing during the timed steps."""
 SERIAL_WORLDS = 64
 """MuJoCo on one thread steps worlds one after another, so its rate does not depend on the batch; it is timed on at
 most this many worlds."""
@@ -40,8 +47,15 @@ def _problem(scenario: str, nworld: int, seed: int = 0):
     mjm.opt.disableflags |= SCENARIOS[scenario]
     rng = np.random.default_rng(seed)
     qpos = np.tile(mjm.qpos0, (nworld, 1))
-    qpos[:, 2] += 1.0
     qvel = rng.normal(size=(nworld, mjm.nv)) * 0.1
+    if scenario == "freefall":
+        qpos[:, 2] += 1.0
+    elif scenario == "stand":
+        qvel *= 0.2
+    else:
+        qpos[:, 2] += 0.1
+        qpos[:, 3:7] = [np.cos(0.15), np.sin(0.15), 0.0, 0.0]
+        qvel *= 5
     ctrl = rng.uniform(-0.01, 0.01, size=(nworld, mjm.nu)) * mjm.actuator_ctrlrange[:, 1]
     return mjm, qpos, qvel, ctrl
 
@@ -108,7 +122,7 @@ def _fmt(x: float | None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="freefall")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="stand")
     p.add_argument("--worlds", default="1,16,256,4096,16384", help="comma-separated world counts")
     p.add_argument("--steps", type=int, default=100, help="steps timed per configuration")
     p.add_argument("--cpu-max-worlds", type=int, default=1024, help="largest batch timed on Warp's CPU device")

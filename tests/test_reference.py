@@ -10,9 +10,9 @@ import wmimic
 from wmimic import quat
 from wmimic.motion import Motion, _finish
 
-# A floating body with a ball-jointed arm and a hinge: nq = 7 + 4 + 1.
+# A floating body with a ball-jointed arm and a hinge: nq = 7 + 4 + 1. No collisions (kinematics only).
 XML = """
-<mujoco><worldbody><body name="root"><freejoint name="root"/><geom size="0.1"/>
+<mujoco><default><geom contype="0" conaffinity="0"/></default><worldbody><body name="root"><freejoint name="root"/><geom size="0.1"/>
   <body name="arm" pos="0.2 0 0"><joint name="ball" type="ball"/><geom size="0.05"/>
     <body name="hand" pos="0.2 0 0"><joint name="hinge" axis="0 1 0"/><geom size="0.03"/></body></body>
 </body></worldbody></mujoco>"""

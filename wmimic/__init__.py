@@ -6,6 +6,7 @@ and each pipeline stage is a function of ``(m, d)`` named as MuJoCo's.
 
 from __future__ import annotations
 
+from wmimic.constraint import collision, fwd_constraint, make_constraint
 from wmimic.control import control_step, mujoco_pd_ctrl, pd_control
 from wmimic.forward import (
     crb,
@@ -42,7 +43,10 @@ __all__ = [
     "rne",
     "solve_m",
     "step",
+    "collision",
     "com_pos",
+    "fwd_constraint",
+    "make_constraint",
     "control_step",
     "mujoco_pd_ctrl",
     "pd_control",

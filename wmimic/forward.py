@@ -9,6 +9,8 @@ from __future__ import annotations
 import warp as wp
 import warp._src.context as _wp_context
 
+from wmimic.constraint import collision, fwd_constraint, make_constraint
+from wmimic.kernels import constraint as _con
 from wmimic.kernels import dynamics as _dyn
 from wmimic.smooth import com_pos, com_vel, kinematics
 from wmimic.types import Data, Model
@@ -94,24 +96,28 @@ def fwd_actuation(m: Model, d: Data):
 
 
 def fwd_acceleration(m: Model, d: Data):
-    """As mj_fwdAcceleration without constraints: ``qfrc_smooth`` and ``qacc = qM^-1 qfrc_smooth``."""
+    """As mj_fwdAcceleration: ``qfrc_smooth`` and ``qacc_smooth = qM^-1 qfrc_smooth`` (into ``qacc`` directly when
+    the model has no constraint rows)."""
     wp.launch(_dyn.smooth_force, dim=(d.nworld, m.nv),
               inputs=[d.qfrc_passive, d.qfrc_bias, d.qfrc_applied, d.qfrc_actuator, d.qfrc_xfrc],
               outputs=[d.qfrc_smooth], device=m.device)
-    solve_m(m, d, d.qacc, d.qfrc_smooth)
+    solve_m(m, d, d.qacc if m.njmax == 0 else d.qacc_smooth, d.qfrc_smooth)
 
 
 def forward(m: Model, d: Data):
-    """As mj_forward with contacts and joint limits absent: kinematics through ``qacc``."""
+    """As mj_forward: kinematics, collision and constraints through ``qacc``."""
     kinematics(m, d)
     com_pos(m, d)
     crb(m, d)
     factor_m(m, d)
+    collision(m, d)
+    make_constraint(m, d)
     com_vel(m, d)
     passive(m, d)
     rne(m, d)
     fwd_actuation(m, d)
     fwd_acceleration(m, d)
+    fwd_constraint(m, d)
 
 
 def euler(m: Model, d: Data, out: Data | None = None):
@@ -121,7 +127,12 @@ def euler(m: Model, d: Data, out: Data | None = None):
     qacc = d.qacc
     if m.implicit_damping:
         factor_m(m, d, m.opt_timestep, out=d.qH)
-        solve_m(m, d, d.qacc_euler, d.qfrc_smooth, factor=d.qH)
+        rhs = d.qfrc_smooth
+        if m.njmax:
+            wp.launch(_con.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
+                      outputs=[d.qfrc_total], device=m.device)
+            rhs = d.qfrc_total
+        solve_m(m, d, d.qacc_euler, rhs, factor=d.qH)
         qacc = d.qacc_euler
     wp.launch(_dyn.integrate_euler, dim=(d.nworld, m.njnt),
               inputs=[m.opt_timestep, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, d.qpos, d.qvel, qacc],
@@ -130,7 +141,7 @@ def euler(m: Model, d: Data, out: Data | None = None):
 
 
 def step(m: Model, d: Data, out: Data | None = None):
-    """As mj_step with the Euler integrator and no contacts or joint limits: :func:`forward` then :func:`euler`.
+    """As mj_step with the Euler integrator: :func:`forward` then :func:`euler`.
 
     With ``out`` the next state goes there and ``d`` keeps the current one, which is what ``wp.Tape`` needs to
     differentiate the step.

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
+from wmimic.kernels.constraint import vec5
 from wmimic.kernels.dynamics import MAX_BODY_DOF
 from wmimic.kernels.kinematics import MAX_BODY_JNT
 from wmimic.types import Data, Model, data_fields
@@ -135,6 +136,182 @@ def _pd_layout(mjm: mujoco.MjModel) -> tuple[np.ndarray, int, np.ndarray, str]:
     return jnt_actadr, adr, dof_motor, missing
 
 
+MJMINVAL = 1e-15
+MJMINMU = 1e-5
+MJMINIMP = 1e-4
+MJMAXIMP = 0.9999
+PLANE_SLOTS = {int(mujoco.mjtGeom.mjGEOM_SPHERE): 1, int(mujoco.mjtGeom.mjGEOM_CAPSULE): 2,
+               int(mujoco.mjtGeom.mjGEOM_BOX): 4}
+"""Contacts a plane can make with each supported geom type (mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneBox)."""
+
+
+def _geom_name(mjm: mujoco.MjModel, g: int) -> str:
+    return mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
+
+
+def _collides(mjm: mujoco.MjModel, g1: int, g2: int, excluded: set[tuple[int, int]]) -> bool:
+    """MuJoCo's filter for a geom pair: contype/conaffinity, not the same welded body, not parent and child
+    (unless mjDSBL_FILTERPARENT or the parent is the world), not an <exclude>d body pair."""
+    if not ((mjm.geom_contype[g1] & mjm.geom_conaffinity[g2]) or (mjm.geom_contype[g2] & mjm.geom_conaffinity[g1])):
+        return False
+    b1, b2 = mjm.geom_bodyid[g1], mjm.geom_bodyid[g2]
+    w1, w2 = mjm.body_weldid[b1], mjm.body_weldid[b2]
+    if w1 == w2:
+        return False
+    if not mjm.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT and w1 and w2:
+        if mjm.body_weldid[mjm.body_parentid[w1]] == w2 or mjm.body_weldid[mjm.body_parentid[w2]] == w1:
+            return False
+    return (min(b1, b2), max(b1, b2)) not in excluded
+
+
+def _solparams(solref: np.ndarray, solimp: np.ndarray, timestep: float, refsafe: bool):
+    """MuJoCo's clamped solimp and the reference stiffness K and damping B (mj_makeImpedance)."""
+    solref = np.array(solref, dtype=np.float64)
+    solimp = np.array(solimp, dtype=np.float64)
+    if (solref[0] > 0) != (solref[1] > 0):
+        solref = np.array([0.02, 1.0])
+    if refsafe and solref[0] > 0:
+        solref[0] = max(solref[0], 2 * timestep)
+    solimp[0] = min(MJMAXIMP, max(MJMINIMP, solimp[0]))
+    solimp[1] = min(MJMAXIMP, max(MJMINIMP, solimp[1]))
+    solimp[2] = max(0.0, solimp[2])
+    solimp[3] = min(MJMAXIMP, max(MJMINIMP, solimp[3]))
+    solimp[4] = max(1.0, solimp[4])
+    dmax = solimp[1]
+    if solref[0] > 0:
+        k = 1 / max(MJMINVAL, dmax * dmax * solref[0] ** 2 * solref[1] ** 2)
+    else:
+        k = -solref[0] / max(MJMINVAL, dmax * dmax)
+    if solref[1] > 0:
+        b = 2 / max(MJMINVAL, dmax * solref[0])
+    else:
+        b = -solref[1] / max(MJMINVAL, dmax)
+    return solimp, k, b
+
+
+def _contact_params(mjm: mujoco.MjModel, g1: int, g2: int):
+    """Contact parameters of a geom pair as MuJoCo mixes them: the higher priority geom's, or else the larger
+    condim and friction and solmix-weighted solref and solimp; margin and gap are the larger ones."""
+    p1, p2 = mjm.geom_priority[g1], mjm.geom_priority[g2]
+    if p1 != p2:
+        src = g1 if p1 > p2 else g2
+        condim = int(mjm.geom_condim[src])
+        friction = np.array(mjm.geom_friction[src])
+        solref = np.array(mjm.geom_solref[src])
+        solimp = np.array(mjm.geom_solimp[src])
+    else:
+        condim = int(max(mjm.geom_condim[g1], mjm.geom_condim[g2]))
+        friction = np.maximum(mjm.geom_friction[g1], mjm.geom_friction[g2])
+        s1, s2 = mjm.geom_solmix[g1], mjm.geom_solmix[g2]
+        if s1 < MJMINVAL and s2 < MJMINVAL:
+            mix = 0.5
+        elif s1 < MJMINVAL:
+            mix = 0.0
+        elif s2 < MJMINVAL:
+            mix = 1.0
+        else:
+            mix = s1 / (s1 + s2)
+        r1, r2 = mjm.geom_solref[g1], mjm.geom_solref[g2]
+        solref = mix * r1 + (1 - mix) * r2 if (r1[0] > 0 and r2[0] > 0) else np.minimum(r1, r2)
+        solimp = mix * mjm.geom_solimp[g1] + (1 - mix) * mjm.geom_solimp[g2]
+    margin = max(mjm.geom_margin[g1], mjm.geom_margin[g2])
+    gap = max(mjm.geom_gap[g1], mjm.geom_gap[g2])
+    return condim, np.maximum(MJMINMU, friction), solref, solimp, margin, gap
+
+
+def _constraint_layout(mjm: mujoco.MjModel) -> dict:
+    """The fixed constraint rows of every world: joint-limit slots first, then the contact slots of each
+    plane-geom pair (see kernels/constraint.py), with each row's constant parameters.
+
+    Raises:
+      ValueError: for contacts wmimic does not support (a pair other than plane against sphere, capsule or box;
+        condim other than 1 or 3; elliptic cones; explicit <pair> elements), naming the geoms.
+    """
+    flags = int(mjm.opt.disableflags)
+    dsbl = mujoco.mjtDisableBit
+    refsafe = not flags & dsbl.mjDSBL_REFSAFE
+    dt = float(mjm.opt.timestep)
+    rows = {"type": [], "solimp": [], "k": [], "b": [], "diagapprox": [], "rscale": []}
+
+    def add_row(kind, solimp, k, b, dA, rscale):
+        rows["type"].append(kind)
+        rows["solimp"].append(solimp)
+        rows["k"].append(k)
+        rows["b"].append(b)
+        rows["diagapprox"].append(dA)
+        rows["rscale"].append(rscale)
+
+    constrained = not flags & dsbl.mjDSBL_CONSTRAINT
+    lim_jnt, lim_side = [], []
+    if constrained and not flags & dsbl.mjDSBL_LIMIT:
+        for j in range(mjm.njnt):
+            if not mjm.jnt_limited[j]:
+                continue
+            t = mjm.jnt_type[j]
+            sides = [0] if t == int(mujoco.mjtJoint.mjJNT_BALL) else [-1, 1]
+            solimp, k, b = _solparams(mjm.jnt_solref[j], mjm.jnt_solimp[j], dt, refsafe)
+            for side in sides:
+                lim_jnt.append(j)
+                lim_side.append(side)
+                add_row(0, solimp, k, b, float(mjm.dof_invweight0[mjm.jnt_dofadr[j]]), 1.0)
+    pairs = {"geom1": [], "geom2": [], "slot": [], "nslot": [], "margin": []}
+    con = {"geom1": [], "geom2": [], "efcadr": [], "dim": [], "friction": [], "includemargin": []}
+    if constrained and not flags & dsbl.mjDSBL_CONTACT and mjm.ngeom:
+        if mjm.npair:
+            raise ValueError("explicit <contact><pair> elements are not supported")
+        if mjm.opt.cone != int(mujoco.mjtCone.mjCONE_PYRAMIDAL):
+            raise ValueError("only pyramidal friction cones (option cone=\"pyramidal\") are supported")
+        excluded = set()
+        for sig in np.asarray(mjm.exclude_signature).reshape(-1):
+            b1, b2 = int(sig) >> 16, int(sig) & 0xFFFF
+            excluded.add((min(b1, b2), max(b1, b2)))
+        plane = int(mujoco.mjtGeom.mjGEOM_PLANE)
+        for g1 in range(mjm.ngeom):
+            for g2 in range(g1 + 1, mjm.ngeom):
+                if not _collides(mjm, g1, g2, excluded):
+                    continue
+                a, b = (g1, g2) if mjm.geom_type[g1] == plane else (g2, g1)
+                if mjm.geom_type[a] != plane or mjm.geom_type[b] not in PLANE_SLOTS:
+                    raise ValueError(
+                        f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} may collide, but wmimic supports "
+                        "contacts between a plane and a sphere, capsule or box only (exclude the pair with "
+                        "contype/conaffinity or <exclude>)")
+                condim, friction, solref, solimp, margin, gap = _contact_params(mjm, a, b)
+                if condim not in (1, 3):
+                    raise ValueError(f"geoms {_geom_name(mjm, a)!r} and {_geom_name(mjm, b)!r}: condim {condim} is "
+                                     "not supported; expected 1 or 3")
+                solimp, k, bb = _solparams(solref, solimp, dt, refsafe)
+                ba, bb_ = mjm.geom_bodyid[a], mjm.geom_bodyid[b]
+                tran = float(mjm.body_invweight0[ba, 0] + mjm.body_invweight0[bb_, 0])
+                pairs["geom1"].append(a)
+                pairs["geom2"].append(b)
+                pairs["slot"].append(len(con["geom1"]))
+                pairs["nslot"].append(PLANE_SLOTS[int(mjm.geom_type[b])])
+                pairs["margin"].append(margin)
+                for _ in range(PLANE_SLOTS[int(mjm.geom_type[b])]):
+                    con["geom1"].append(a)
+                    con["geom2"].append(b)
+                    con["efcadr"].append(len(rows["type"]))
+                    con["dim"].append(condim)
+                    con["friction"].append(friction[[0, 0]])
+                    con["includemargin"].append(margin - gap)
+                    if condim == 1:
+                        add_row(2, solimp, k, bb, tran, 1.0)
+                    else:
+                        f0 = friction[0]
+                        rscale = 2 * f0 * f0 / max(MJMINVAL, mjm.opt.impratio)
+                        for _ in range(4):
+                            add_row(1, solimp, k, bb, tran + f0 * f0 * tran, rscale)
+    mask = np.zeros((mjm.nbody, mjm.nv), dtype=np.int32)
+    for body in range(mjm.nbody):
+        a = body
+        while a > 0:
+            n = mjm.body_dofnum[a]
+            mask[body, mjm.body_dofadr[a]:mjm.body_dofadr[a] + n] = 1
+            a = mjm.body_parentid[a]
+    return {"lim_jnt": lim_jnt, "lim_side": lim_side, "pairs": pairs, "con": con, "rows": rows, "dofmask": mask}
+
+
 def _names(mjm: mujoco.MjModel, objtype: mujoco.mjtObj, n: int) -> list[str]:
     return [mujoco.mj_id2name(mjm, objtype, i) or "" for i in range(n)]
 
@@ -176,6 +353,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             break
     char = _character(mjm)
     jnt_actadr, nact, dof_motor, pd_missing = _pd_layout(mjm)
+    cl = _constraint_layout(mjm)
+    rows, pairs, con = cl["rows"], cl["pairs"], cl["con"]
     pair_body, pair_anc = [], []
     for b in range(1, mjm.nbody):
         a = b
@@ -216,6 +395,13 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         "jnt_actadr": jnt_actadr,
         "dof_motor": dof_motor,
         "actuator_ctrlrange": act["ctrlrange"],
+        "lim_jnt": np.asarray(cl["lim_jnt"], dtype=np.int32),
+        "lim_side": np.asarray(cl["lim_side"], dtype=np.int32),
+        "con_geom1": np.asarray(con["geom1"], dtype=np.int32),
+        "con_geom2": np.asarray(con["geom2"], dtype=np.int32),
+        "con_efcadr": np.asarray(con["efcadr"], dtype=np.int32),
+        "con_dim": np.asarray(con["dim"], dtype=np.int32),
+        "efc_type": np.asarray(rows["type"], dtype=np.int32),
     }
     return Model(
         device=device,
@@ -279,6 +465,35 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         jnt_actadr=iarr(jnt_actadr),
         dof_motor=iarr(dof_motor),
         pd_missing=pd_missing,
+        nlimit=len(cl["lim_jnt"]),
+        nconmax=len(con["geom1"]),
+        njmax=len(rows["type"]),
+        npair=len(pairs["geom1"]),
+        opt_iterations=int(mjm.opt.iterations),
+        opt_tolerance=float(mjm.opt.tolerance),
+        opt_meaninertia=float(mjm.stat.meaninertia),
+        disable_warmstart=bool(flags & dsbl.mjDSBL_WARMSTART),
+        jnt_range=arr(mjm.jnt_range, wp.vec2),
+        jnt_margin=arr(mjm.jnt_margin),
+        body_dofmask=wp.array(cl["dofmask"], dtype=int, device=device),
+        lim_jnt=iarr(cl["lim_jnt"]),
+        lim_side=iarr(cl["lim_side"]),
+        pair_geom1=iarr(pairs["geom1"]),
+        pair_geom2=iarr(pairs["geom2"]),
+        pair_slot=iarr(pairs["slot"]),
+        pair_nslot=iarr(pairs["nslot"]),
+        pair_margin=arr(np.asarray(pairs["margin"], dtype=np.float64)),
+        con_geom1=iarr(con["geom1"]),
+        con_geom2=iarr(con["geom2"]),
+        con_efcadr=iarr(con["efcadr"]),
+        con_dim=iarr(con["dim"]),
+        con_friction=arr(np.asarray(con["friction"], dtype=np.float64).reshape(-1, 2), wp.vec2),
+        con_includemargin=arr(np.asarray(con["includemargin"], dtype=np.float64)),
+        efc_solimp=arr(np.asarray(rows["solimp"], dtype=np.float64).reshape(-1, 5), vec5),
+        efc_k=arr(np.asarray(rows["k"], dtype=np.float64)),
+        efc_b=arr(np.asarray(rows["b"], dtype=np.float64)),
+        efc_diagapprox=arr(np.asarray(rows["diagapprox"], dtype=np.float64)),
+        efc_rscale=arr(np.asarray(rows["rscale"], dtype=np.float64)),
         disable_gravity=bool(flags & dsbl.mjDSBL_GRAVITY),
         disable_spring=bool(flags & dsbl.mjDSBL_SPRING),
         disable_damper=bool(flags & dsbl.mjDSBL_DAMPER),

@@ -141,6 +141,66 @@ class Model:
     """The motor (unit gear along the dof, gain 1, no bias) that PD control drives for each dof, or -1 (nv,)."""
     pd_missing: str
     """Why PD control cannot drive this model ("" when it can): the first targeted dof without a motor."""
+    nlimit: int
+    """Joint-limit slots (two per limited hinge or slide, one per limited ball joint): efc rows 0..nlimit-1."""
+    nconmax: int
+    """Contact slots per world: every contact the model's plane-geom pairs can produce (see
+    kernels/constraint.py), so contacts cannot overflow."""
+    njmax: int
+    """Constraint rows per world (limit rows, then 4 rows per pyramidal contact slot, 1 per frictionless)."""
+    npair: int
+    """Plane-geom pairs that can collide."""
+    opt_iterations: int
+    """Newton solver iterations at most (opt.iterations)."""
+    opt_tolerance: float
+    """Newton solver tolerance on the scaled improvement and gradient (opt.tolerance)."""
+    opt_meaninertia: float
+    """stat.meaninertia: scales the solver's convergence test, as MuJoCo's."""
+    disable_warmstart: bool
+    """mjDSBL_WARMSTART is set."""
+    jnt_range: wp.array
+    """Joint ranges (njnt,) vec2."""
+    jnt_margin: wp.array
+    """Joint-limit margins (njnt,)."""
+    body_dofmask: wp.array
+    """1 where dof j moves body i (an ancestor's or its own dof) (nbody, nv)."""
+    lim_jnt: wp.array
+    """Joint of each limit slot (nlimit,)."""
+    lim_side: wp.array
+    """Side of each limit slot: -1 lower, +1 upper, 0 a ball joint's cone (nlimit,)."""
+    pair_geom1: wp.array
+    """Plane geom of each collision pair (npair,)."""
+    pair_geom2: wp.array
+    """Sphere, capsule or box geom of each collision pair (npair,)."""
+    pair_slot: wp.array
+    """First contact slot of each pair (npair,)."""
+    pair_nslot: wp.array
+    """Contact slots of each pair: 1 sphere, 2 capsule, 4 box (npair,)."""
+    pair_margin: wp.array
+    """Collision margin of each pair, the larger geom margin (npair,)."""
+    con_geom1: wp.array
+    """Plane geom of each contact slot (nconmax,)."""
+    con_geom2: wp.array
+    """Other geom of each contact slot (nconmax,)."""
+    con_efcadr: wp.array
+    """First efc row of each contact slot (nconmax,)."""
+    con_dim: wp.array
+    """condim of each contact slot, 1 or 3 (nconmax,)."""
+    con_friction: wp.array
+    """Tangential friction coefficients of each contact slot (nconmax,) vec2."""
+    con_includemargin: wp.array
+    """margin - gap of each contact slot (nconmax,)."""
+    efc_solimp: wp.array
+    """solimp of each efc row, clamped as MuJoCo does (njmax,) 5-vector."""
+    efc_k: wp.array
+    """Reference stiffness K of each row, from solref and solimp (njmax,)."""
+    efc_b: wp.array
+    """Reference damping B of each row (njmax,)."""
+    efc_diagapprox: wp.array
+    """MuJoCo's diagApprox of each row from body_invweight0 / dof_invweight0 (a pyramid's first edge for all
+    its edges) (njmax,)."""
+    efc_rscale: wp.array
+    """R multiplier: 2 mu^2 for pyramidal edges (mu = friction / sqrt(impratio)), else 1 (njmax,)."""
     disable_gravity: bool
     """mjDSBL_GRAVITY is set."""
     disable_spring: bool
@@ -254,8 +314,72 @@ class Data:
     qH: wp.array
     """Cholesky factor L of qM + dt diag(dof_damping), Euler's implicit damping (nworld, nv, nv)."""
     qacc_euler: wp.array
-    """The acceleration Euler integrates with: qacc, or (qM + dt D)^-1 qfrc_smooth with implicit damping
-    (nworld, nv)."""
+    """The acceleration Euler integrates with: qacc, or (qM + dt D)^-1 (qfrc_smooth + qfrc_constraint) with
+    implicit damping (nworld, nv)."""
+    qacc_smooth: wp.array
+    """Unconstrained acceleration qM^-1 qfrc_smooth (nworld, nv)."""
+    qacc_warmstart: wp.array
+    """The previous step's qacc, the solver's warm start (nworld, nv)."""
+    qfrc_constraint: wp.array
+    """Constraint forces J' efc_force (nworld, nv)."""
+    qfrc_total: wp.array
+    """qfrc_smooth + qfrc_constraint (nworld, nv)."""
+    ncon: wp.array
+    """Number of contacts (nworld,)."""
+    contact_dist: wp.array
+    """Signed distance of each contact slot [m], as mjContact.dist (nworld, nconmax)."""
+    contact_pos: wp.array
+    """Contact positions, midway between the surfaces [m] (nworld, nconmax) vec3."""
+    contact_frame: wp.array
+    """Contact frames, rows normal (from the plane to the other geom) and two tangents (nworld, nconmax) mat33."""
+    contact_active: wp.array
+    """1 where a contact slot holds a contact this step (nworld, nconmax)."""
+    body_contact: wp.array
+    """1 where a body touches a plane (has a contact) (nworld, nbody)."""
+    nefc: wp.array
+    """Number of instantiated constraint rows (nworld,)."""
+    efc_J: wp.array
+    """Constraint Jacobian, rows in the fixed layout of kernels/constraint.py (nworld, njmax, nv)."""
+    efc_pos: wp.array
+    """Constraint distances (nworld, njmax)."""
+    efc_margin: wp.array
+    """Constraint margins (nworld, njmax)."""
+    efc_active: wp.array
+    """1 where a row is instantiated this step (nworld, njmax)."""
+    efc_R: wp.array
+    """Regularizer R (nworld, njmax); 0 on rows not instantiated."""
+    efc_D: wp.array
+    """1 / R (nworld, njmax); 0 on rows not instantiated."""
+    efc_aref: wp.array
+    """Reference acceleration (nworld, njmax)."""
+    efc_Jaref: wp.array
+    """J qacc - aref, float64 (nworld, njmax)."""
+    efc_Jp: wp.array
+    """J times the solver's search direction (nworld, njmax) (scratch)."""
+    efc_state: wp.array
+    """1 where a row is active (Jaref < 0) at the solution (nworld, njmax)."""
+    efc_force: wp.array
+    """Constraint forces (nworld, njmax)."""
+    solver_Ma: wp.array
+    """qM qacc (nworld, nv) (solver scratch)."""
+    solver_Mp: wp.array
+    """qM times the search direction (nworld, nv) (solver scratch)."""
+    solver_grad: wp.array
+    """Cost gradient (nworld, nv) (solver scratch)."""
+    solver_search: wp.array
+    """H^-1 grad, the negative Newton direction (nworld, nv) (solver scratch)."""
+    solver_H: wp.array
+    """Newton Hessian M + J' D J over active rows, then its Cholesky factor, float64 (nworld, nv, nv)."""
+    solver_qacc: wp.array
+    """The solver's iterate, float64 (nworld, nv)."""
+    solver_cost: wp.array
+    """Primal cost at qacc (nworld,)."""
+    solver_niter: wp.array
+    """Newton iterations taken this step (nworld,)."""
+    solver_done: wp.array
+    """1 where the solver has converged (nworld,)."""
+    solver_continue: wp.array
+    """1 while some world's solver runs: the condition of the solver loop (1,)."""
 
 
 def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]]:
@@ -298,4 +422,36 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "qacc": ((nworld, m.nv), float),
         "qH": ((nworld, m.nv, m.nv), float),
         "qacc_euler": ((nworld, m.nv), float),
+        "qacc_smooth": ((nworld, m.nv), float),
+        "qacc_warmstart": ((nworld, m.nv), float),
+        "qfrc_constraint": ((nworld, m.nv), float),
+        "qfrc_total": ((nworld, m.nv), float),
+        "ncon": ((nworld,), int),
+        "contact_dist": ((nworld, m.nconmax), float),
+        "contact_pos": ((nworld, m.nconmax), wp.vec3),
+        "contact_frame": ((nworld, m.nconmax), wp.mat33),
+        "contact_active": ((nworld, m.nconmax), int),
+        "body_contact": ((nworld, m.nbody), int),
+        "nefc": ((nworld,), int),
+        "efc_J": ((nworld, m.njmax, m.nv), float),
+        "efc_pos": ((nworld, m.njmax), float),
+        "efc_margin": ((nworld, m.njmax), float),
+        "efc_active": ((nworld, m.njmax), int),
+        "efc_R": ((nworld, m.njmax), float),
+        "efc_D": ((nworld, m.njmax), float),
+        "efc_aref": ((nworld, m.njmax), float),
+        "efc_Jaref": ((nworld, m.njmax), wp.float64),
+        "efc_Jp": ((nworld, m.njmax), wp.float64),
+        "efc_state": ((nworld, m.njmax), int),
+        "efc_force": ((nworld, m.njmax), float),
+        "solver_Ma": ((nworld, m.nv), wp.float64),
+        "solver_Mp": ((nworld, m.nv), wp.float64),
+        "solver_grad": ((nworld, m.nv), wp.float64),
+        "solver_search": ((nworld, m.nv), wp.float64),
+        "solver_qacc": ((nworld, m.nv), wp.float64),
+        "solver_H": ((nworld, m.nv, m.nv), wp.float64),
+        "solver_cost": ((nworld,), wp.float64),
+        "solver_niter": ((nworld,), int),
+        "solver_done": ((nworld,), int),
+        "solver_continue": ((1,), int),
     }

@@ -1,0 +1,702 @@
+"""Contacts against planes, joint limits and MuJoCo's soft-constraint problem solved by Newton's method
+(MuJoCo's engine_collision_primitive, engine_core_constraint and engine_solver, reimplemented).
+
+Layout. Every world has the same fixed rows: first one per joint-limit slot (two per limited hinge or slide, one
+per limited ball joint), then the rows of each contact slot (four for a pyramidal condim-3 contact, one for a
+frictionless condim-1 contact). A contact slot is one of the contacts a plane-geom pair can produce (a sphere 1,
+a capsule 2, a box 4), so the buffers hold every contact the model can make and cannot overflow. A row that is not
+instantiated this step (limit not reached, contact slot empty) has a zero Jacobian and ``efc_D = 0``: it adds
+nothing to the problem.
+
+Problem (MuJoCo's primal, pyramidal cones): minimize over qacc
+    1/2 (qacc - qacc_smooth)' M (qacc - qacc_smooth) + sum_r 1/2 D_r min(0, J_r qacc - aref_r)^2,
+strictly convex, so Newton's method with an exact line search reaches MuJoCo's solution.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .math import JNT_BALL, qpos_quat, quat_log, quat_normalize
+
+vec5 = wp.types.vector(length=5, dtype=wp.float32)
+
+GEOM_SPHERE = wp.constant(2)
+GEOM_CAPSULE = wp.constant(3)
+GEOM_BOX = wp.constant(6)
+
+EFC_LIMIT = wp.constant(0)
+EFC_PYRAMIDAL = wp.constant(1)
+EFC_FRICTIONLESS = wp.constant(2)
+
+MINVAL = wp.constant(1.0e-15)
+LS_ITERATIONS = wp.constant(40)
+
+
+@wp.func
+def make_frame(normal: wp.vec3, tangent: wp.vec3) -> wp.mat33:
+    """Contact frame as mju_makeFrame: rows normal, first tangent (the hint ``tangent`` made orthogonal, or
+    (0, 1, 0), or (0, 0, 1) when the hint is empty), and their cross product."""
+    t = tangent
+    if wp.dot(t, t) < 0.25:
+        if normal[1] < 0.5 and normal[1] > -0.5:
+            t = wp.vec3(0.0, 1.0, 0.0)
+        else:
+            t = wp.vec3(0.0, 0.0, 1.0)
+    t = wp.normalize(t - normal * wp.dot(normal, t))
+    b = wp.cross(normal, t)
+    return wp.mat33(normal[0], normal[1], normal[2], t[0], t[1], t[2], b[0], b[1], b[2])
+
+
+@wp.func
+def _store_contact(
+    slot: int, worldid: int, dist: float, pos: wp.vec3, frame: wp.mat33,
+    contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3], contact_frame: wp.array2d[wp.mat33],
+    contact_active: wp.array2d[int],
+):
+    contact_dist[worldid, slot] = dist
+    contact_pos[worldid, slot] = pos
+    contact_frame[worldid, slot] = frame
+    contact_active[worldid, slot] = 1
+
+
+@wp.kernel
+def collide_plane(
+    # Model:
+    pair_geom1: wp.array[int],
+    pair_geom2: wp.array[int],
+    pair_slot: wp.array[int],
+    pair_nslot: wp.array[int],
+    pair_margin: wp.array[float],
+    geom_type: wp.array[int],
+    geom_size: wp.array[wp.vec3],
+    # Data in:
+    geom_xpos: wp.array2d[wp.vec3],
+    geom_xmat: wp.array2d[wp.mat33],
+    # Data out:
+    contact_dist: wp.array2d[float],
+    contact_pos: wp.array2d[wp.vec3],
+    contact_frame: wp.array2d[wp.mat33],
+    contact_active: wp.array2d[int],
+):
+    """Plane (geom1) against sphere, capsule or box (geom2), as mjc_PlaneSphere, mjc_PlaneCapsule and
+    mjc_PlaneBox: the normal is the plane's z axis, ``dist`` the signed distance, the position midway between the
+    two surfaces. A capsule's two cap centres fill its two slots in order (+axis, -axis) and its frame's first
+    tangent is the capsule axis; a box's corners below the plane fill its four slots in corner order.
+    Launch dim: (nworld, npair)."""
+    worldid, pairid = wp.tid()
+    g1 = pair_geom1[pairid]
+    g2 = pair_geom2[pairid]
+    slot = pair_slot[pairid]
+    margin = pair_margin[pairid]
+    for k in range(pair_nslot[pairid]):
+        contact_active[worldid, slot + k] = 0
+    mat1 = geom_xmat[worldid, g1]
+    normal = wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2])
+    p1 = geom_xpos[worldid, g1]
+    p2 = geom_xpos[worldid, g2]
+    mat2 = geom_xmat[worldid, g2]
+    size = geom_size[g2]
+    gtype = geom_type[g2]
+    if gtype == GEOM_SPHERE:
+        cdist = wp.dot(p2 - p1, normal)
+        if cdist <= margin + size[0]:
+            dist = cdist - size[0]
+            _store_contact(slot, worldid, dist, p2 - normal * (0.5 * dist + size[0]),
+                           make_frame(normal, wp.vec3(0.0)), contact_dist, contact_pos, contact_frame,
+                           contact_active)
+    elif gtype == GEOM_CAPSULE:
+        axis = wp.vec3(mat2[0, 2], mat2[1, 2], mat2[2, 2])
+        frame = make_frame(normal, axis)
+        for k in range(2):
+            sgn = 1.0 - 2.0 * float(k)
+            c = p2 + axis * (sgn * size[1])
+            cdist = wp.dot(c - p1, normal)
+            if cdist <= margin + size[0]:
+                dist = cdist - size[0]
+                _store_contact(slot + k, worldid, dist, c - normal * (0.5 * dist + size[0]), frame, contact_dist,
+                               contact_pos, contact_frame, contact_active)
+    elif gtype == GEOM_BOX:
+        center = wp.dot(p2 - p1, normal)
+        frame = make_frame(normal, wp.vec3(0.0))
+        cnt = int(0)
+        for i in range(8):
+            if cnt < 4:
+                local = wp.vec3(size[0], size[1], size[2])
+                if (i & 1) == 0:
+                    local[0] = -size[0]
+                if (i & 2) == 0:
+                    local[1] = -size[1]
+                if (i & 4) == 0:
+                    local[2] = -size[2]
+                corner = mat2 * local
+                ldist = wp.dot(normal, corner)
+                if center + ldist <= margin and ldist <= 0.0:
+                    dist = center + ldist
+                    _store_contact(slot + cnt, worldid, dist, p2 + corner - normal * (0.5 * dist), frame,
+                                   contact_dist, contact_pos, contact_frame, contact_active)
+                    cnt += 1
+
+
+@wp.kernel
+def contact_count(
+    # Model:
+    con_geom2: wp.array[int],
+    geom_bodyid: wp.array[int],
+    # Data in:
+    contact_active: wp.array2d[int],
+    # Data out:
+    ncon: wp.array[int],
+    body_contact: wp.array2d[int],
+):
+    """``ncon`` per world and the per-body ground-contact flag. Launch dim: (nworld, nconmax); both zeroed."""
+    worldid, slot = wp.tid()
+    if contact_active[worldid, slot] == 0:
+        return
+    wp.atomic_add(ncon, worldid, 1)
+    body_contact[worldid, geom_bodyid[con_geom2[slot]]] = 1
+
+
+@wp.kernel
+def limit_rows(
+    # Model:
+    lim_jnt: wp.array[int],
+    lim_side: wp.array[int],
+    jnt_type: wp.array[int],
+    jnt_qposadr: wp.array[int],
+    jnt_dofadr: wp.array[int],
+    jnt_range: wp.array[wp.vec2],
+    jnt_margin: wp.array[float],
+    # Data in:
+    qpos: wp.array2d[float],
+    # Data out:
+    efc_J: wp.array3d[float],
+    efc_pos: wp.array2d[float],
+    efc_margin: wp.array2d[float],
+    efc_active: wp.array2d[int],
+):
+    """Joint-limit rows as mj_instantiateLimit: a hinge or slide side has dist = side (range[side] - q) and
+    J = -side on its dof; a ball joint has dist = max(range) - angle and J = -axis on its three dofs. A row is
+    instantiated when dist < margin. Launch dim: (nworld, nlimit, nv); row = limit slot."""
+    worldid, row, dofid = wp.tid()
+    jid = lim_jnt[row]
+    dadr = jnt_dofadr[jid]
+    margin = jnt_margin[jid]
+    r = jnt_range[jid]
+    dist = float(0.0)
+    jval = float(0.0)
+    if jnt_type[jid] == JNT_BALL:
+        rotvec = quat_log(quat_normalize(qpos_quat(qpos, worldid, jnt_qposadr[jid])))
+        angle = wp.length(rotvec)
+        axis = wp.vec3(1.0, 0.0, 0.0)
+        if angle > MINVAL:
+            axis = rotvec / angle
+        dist = wp.max(r[0], r[1]) - angle
+        if dofid >= dadr and dofid < dadr + 3:
+            jval = -axis[dofid - dadr]
+    else:
+        side = lim_side[row]
+        value = qpos[worldid, jnt_qposadr[jid]]
+        if side < 0:
+            dist = value - r[0]
+        else:
+            dist = r[1] - value
+        if dofid == dadr:
+            jval = -float(side)
+    active = dist < margin
+    efc_J[worldid, row, dofid] = wp.where(active, jval, 0.0)
+    if dofid == 0:
+        efc_pos[worldid, row] = dist
+        efc_margin[worldid, row] = margin
+        efc_active[worldid, row] = wp.where(active, 1, 0)
+
+
+@wp.kernel
+def contact_rows(
+    # Model:
+    con_geom1: wp.array[int],
+    con_geom2: wp.array[int],
+    con_efcadr: wp.array[int],
+    con_dim: wp.array[int],
+    con_friction: wp.array[wp.vec2],
+    con_includemargin: wp.array[float],
+    geom_bodyid: wp.array[int],
+    body_rootid: wp.array[int],
+    body_dofmask: wp.array2d[int],
+    # Data in:
+    subtree_com: wp.array2d[wp.vec3],
+    cdof: wp.array2d[wp.spatial_vector],
+    contact_dist: wp.array2d[float],
+    contact_pos: wp.array2d[wp.vec3],
+    contact_frame: wp.array2d[wp.mat33],
+    contact_active: wp.array2d[int],
+    # Data out:
+    efc_J: wp.array3d[float],
+    efc_pos: wp.array2d[float],
+    efc_margin: wp.array2d[float],
+    efc_active: wp.array2d[int],
+):
+    """Contact rows as mj_instantiateContact: the difference of the two bodies' point Jacobians at the contact,
+    in the contact frame; pyramidal edges J_n +- mu_k J_tk, one pair per tangent. Launch dim:
+    (nworld, nconmax, nv)."""
+    worldid, slot, dofid = wp.tid()
+    row = con_efcadr[slot]
+    dim = con_dim[slot]
+    nrow = wp.where(dim == 1, 1, 4)
+    active = contact_active[worldid, slot]
+    if dofid == 0:
+        for k in range(nrow):
+            efc_pos[worldid, row + k] = contact_dist[worldid, slot]
+            efc_margin[worldid, row + k] = con_includemargin[slot]
+            efc_active[worldid, row + k] = active
+    if active == 0:
+        for k in range(nrow):
+            efc_J[worldid, row + k, dofid] = 0.0
+        return
+    p = contact_pos[worldid, slot]
+    jac = wp.vec3(0.0)
+    cd = cdof[worldid, dofid]
+    ang = wp.vec3(cd[0], cd[1], cd[2])
+    lin = wp.vec3(cd[3], cd[4], cd[5])
+    b2 = geom_bodyid[con_geom2[slot]]
+    b1 = geom_bodyid[con_geom1[slot]]
+    if body_dofmask[b2, dofid] != 0:
+        jac += lin + wp.cross(ang, p - subtree_com[worldid, body_rootid[b2]])
+    if body_dofmask[b1, dofid] != 0:
+        jac -= lin + wp.cross(ang, p - subtree_com[worldid, body_rootid[b1]])
+    frame = contact_frame[worldid, slot]
+    jn = frame[0, 0] * jac[0] + frame[0, 1] * jac[1] + frame[0, 2] * jac[2]
+    if dim == 1:
+        efc_J[worldid, row, dofid] = jn
+        return
+    jt1 = frame[1, 0] * jac[0] + frame[1, 1] * jac[1] + frame[1, 2] * jac[2]
+    jt2 = frame[2, 0] * jac[0] + frame[2, 1] * jac[1] + frame[2, 2] * jac[2]
+    mu = con_friction[slot]
+    efc_J[worldid, row, dofid] = jn + mu[0] * jt1
+    efc_J[worldid, row + 1, dofid] = jn - mu[0] * jt1
+    efc_J[worldid, row + 2, dofid] = jn + mu[1] * jt2
+    efc_J[worldid, row + 3, dofid] = jn - mu[1] * jt2
+
+
+@wp.kernel
+def count_rows(efc_active: wp.array2d[int], nefc: wp.array[int]):
+    """nefc: instantiated rows per world. Launch dim: (nworld, njmax); nefc zeroed."""
+    worldid, row = wp.tid()
+    if efc_active[worldid, row] != 0:
+        wp.atomic_add(nefc, worldid, 1)
+
+
+@wp.func
+def impedance(solimp: vec5, pos: float, margin: float) -> float:
+    """MuJoCo's impedance d(r) in [dmin, dmax] of the violation r = |pos - margin| over the width solimp[2]."""
+    if solimp[0] == solimp[1] or solimp[2] <= MINVAL:
+        return 0.5 * (solimp[0] + solimp[1])
+    x = wp.abs((pos - margin) / solimp[2])
+    if x >= 1.0:
+        return solimp[1]
+    if x <= 0.0:
+        return solimp[0]
+    mid = solimp[3]
+    power = solimp[4]
+    y = x
+    if power != 1.0:
+        if x <= mid:
+            y = wp.pow(x, power) / wp.pow(mid, power - 1.0)
+        else:
+            y = 1.0 - wp.pow(1.0 - x, power) / wp.pow(1.0 - mid, power - 1.0)
+    return solimp[0] + y * (solimp[1] - solimp[0])
+
+
+@wp.kernel
+def efc_params(
+    # Model:
+    nv: int,
+    efc_solimp: wp.array[vec5],
+    efc_k: wp.array[float],
+    efc_b: wp.array[float],
+    efc_diagapprox: wp.array[float],
+    efc_rscale: wp.array[float],
+    # Data in:
+    qvel: wp.array2d[float],
+    efc_J: wp.array3d[float],
+    efc_pos: wp.array2d[float],
+    efc_margin: wp.array2d[float],
+    efc_active: wp.array2d[int],
+    # Data out:
+    efc_R: wp.array2d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
+):
+    """As mj_makeImpedance and mj_referenceConstraint: R = (1 - imp) / imp diagApprox (pyramidal contacts:
+    2 mu^2 R with mu = friction[0] / sqrt(impratio), on every edge), D = 1 / R, and
+    aref = -B (J qvel) - K imp (pos - margin). Launch dim: (nworld, njmax)."""
+    worldid, row = wp.tid()
+    if efc_active[worldid, row] == 0:
+        efc_R[worldid, row] = 0.0
+        efc_D[worldid, row] = 0.0
+        efc_aref[worldid, row] = 0.0
+        return
+    pos = efc_pos[worldid, row]
+    margin = efc_margin[worldid, row]
+    imp = impedance(efc_solimp[row], pos, margin)
+    r = wp.max(MINVAL, (1.0 - imp) * efc_diagapprox[row] / imp) * efc_rscale[row]
+    vel = float(0.0)
+    for i in range(nv):
+        vel += efc_J[worldid, row, i] * qvel[worldid, i]
+    efc_R[worldid, row] = r
+    efc_D[worldid, row] = 1.0 / r
+    efc_aref[worldid, row] = -efc_b[row] * vel - efc_k[row] * imp * (pos - margin)
+
+
+f64 = wp.float64
+
+
+@wp.func
+def _cost(
+    worldid: int, nv: int, njmax: int, qM: wp.array3d[float], qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float], efc_J: wp.array3d[float], efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float], qacc: wp.array2d[f64],
+) -> f64:
+    """The primal cost at ``qacc``: 1/2 (M qacc - qfrc_smooth) . (qacc - qacc_smooth) + constraint terms."""
+    gauss = f64(0.0)
+    for i in range(nv):
+        mi = f64(0.0)
+        for j in range(nv):
+            mi += f64(qM[worldid, i, j]) * qacc[worldid, j]
+        gauss += (mi - f64(qfrc_smooth[worldid, i])) * (qacc[worldid, i] - f64(qacc_smooth[worldid, i]))
+    cost = f64(0.5) * gauss
+    for r in range(njmax):
+        dr = f64(efc_D[worldid, r])
+        if dr > f64(0.0):
+            jaref = -f64(efc_aref[worldid, r])
+            for i in range(nv):
+                jaref += f64(efc_J[worldid, r, i]) * qacc[worldid, i]
+            if jaref < f64(0.0):
+                cost += f64(0.5) * dr * jaref * jaref
+    return cost
+
+
+@wp.kernel
+def solver_init(
+    # Model:
+    nv: int,
+    njmax: int,
+    warmstart: int,
+    # Data in:
+    qM: wp.array3d[float],
+    qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
+    # Data out:
+    solver_qacc: wp.array2d[f64],
+    solver_cost: wp.array[f64],
+    solver_niter: wp.array[int],
+    solver_done: wp.array[int],
+):
+    """Starts from the warm start (the previous step's qacc) when its cost is lower than qacc_smooth's, as
+    MuJoCo does. Launch dim: nworld."""
+    worldid = wp.tid()
+    for i in range(nv):
+        solver_qacc[worldid, i] = f64(qacc_warmstart[worldid, i])
+    warm = _cost(worldid, nv, njmax, qM, qfrc_smooth, qacc_smooth, efc_J, efc_D, efc_aref, solver_qacc)
+    for i in range(nv):
+        solver_qacc[worldid, i] = f64(qacc_smooth[worldid, i])
+    cost = _cost(worldid, nv, njmax, qM, qfrc_smooth, qacc_smooth, efc_J, efc_D, efc_aref, solver_qacc)
+    if warmstart != 0 and warm < cost:
+        cost = warm
+        for i in range(nv):
+            solver_qacc[worldid, i] = f64(qacc_warmstart[worldid, i])
+    solver_cost[worldid] = cost
+    solver_niter[worldid] = 0
+    solver_done[worldid] = 0
+
+
+@wp.kernel
+def solver_constraints(
+    # Model:
+    nv: int,
+    # Data in:
+    solver_qacc: wp.array2d[f64],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
+    solver_done: wp.array[int],
+    final: int,
+    # Data out:
+    efc_Jaref: wp.array2d[f64],
+    efc_state: wp.array2d[int],
+    efc_force: wp.array2d[float],
+):
+    """Jaref = J qacc - aref; a row is active (quadratic) where Jaref < 0, with force -D Jaref. Skips converged
+    worlds unless ``final`` (the pass after the loop). Launch dim: (nworld, njmax)."""
+    worldid, row = wp.tid()
+    if solver_done[worldid] != 0 and final == 0:
+        return
+    jaref = -f64(efc_aref[worldid, row])
+    for i in range(nv):
+        jaref += f64(efc_J[worldid, row, i]) * solver_qacc[worldid, i]
+    efc_Jaref[worldid, row] = jaref
+    active = jaref < f64(0.0) and efc_D[worldid, row] > 0.0
+    efc_state[worldid, row] = wp.where(active, 1, 0)
+    efc_force[worldid, row] = wp.where(active, float(-f64(efc_D[worldid, row]) * jaref), 0.0)
+
+
+@wp.kernel
+def solver_gradient(
+    # Model:
+    nv: int,
+    njmax: int,
+    # Data in:
+    qM: wp.array3d[float],
+    qfrc_smooth: wp.array2d[float],
+    solver_qacc: wp.array2d[f64],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_Jaref: wp.array2d[f64],
+    efc_state: wp.array2d[int],
+    solver_done: wp.array[int],
+    # Data out:
+    solver_Ma: wp.array2d[f64],
+    solver_grad: wp.array2d[f64],
+):
+    """Ma = M qacc and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows).
+    Launch dim: (nworld, nv)."""
+    worldid, i = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    ma = f64(0.0)
+    for j in range(nv):
+        ma += f64(qM[worldid, i, j]) * solver_qacc[worldid, j]
+    g = ma - f64(qfrc_smooth[worldid, i])
+    for r in range(njmax):
+        if efc_state[worldid, r] != 0:
+            g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+    solver_Ma[worldid, i] = ma
+    solver_grad[worldid, i] = g
+
+
+@wp.kernel
+def solver_hessian(
+    # Model:
+    njmax: int,
+    # Data in:
+    qM: wp.array3d[float],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_state: wp.array2d[int],
+    solver_done: wp.array[int],
+    # Data out:
+    solver_H: wp.array3d[f64],
+):
+    """H = M + J' diag(D over active rows) J (lower triangle). Launch dim: (nworld, nv, nv)."""
+    worldid, i, j = wp.tid()
+    if solver_done[worldid] != 0 or j > i:
+        return
+    h = f64(qM[worldid, i, j])
+    for r in range(njmax):
+        if efc_state[worldid, r] != 0:
+            h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
+    solver_H[worldid, i, j] = h
+
+
+@wp.kernel
+def solver_newton(
+    # Model:
+    nv: int,
+    # Data in:
+    solver_grad: wp.array2d[f64],
+    solver_done: wp.array[int],
+    # Data in/out:
+    solver_H: wp.array3d[f64],
+    # Data out:
+    solver_search: wp.array2d[f64],
+):
+    """Cholesky factorization of H in place (lower triangle) and search = H^-1 grad. Launch dim: nworld."""
+    worldid = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    for j in range(nv):
+        s = solver_H[worldid, j, j]
+        for k in range(j):
+            s -= solver_H[worldid, j, k] * solver_H[worldid, j, k]
+        ljj = wp.sqrt(wp.max(s, f64(1.0e-300)))
+        solver_H[worldid, j, j] = ljj
+        for i in range(j + 1, nv):
+            t = solver_H[worldid, i, j]
+            for k in range(j):
+                t -= solver_H[worldid, i, k] * solver_H[worldid, j, k]
+            solver_H[worldid, i, j] = t / ljj
+    for i in range(nv):
+        t = solver_grad[worldid, i]
+        for k in range(i):
+            t -= solver_H[worldid, i, k] * solver_search[worldid, k]
+        solver_search[worldid, i] = t / solver_H[worldid, i, i]
+    for ii in range(nv):
+        i = nv - 1 - ii
+        t = solver_search[worldid, i]
+        for k in range(i + 1, nv):
+            t -= solver_H[worldid, k, i] * solver_search[worldid, k]
+        solver_search[worldid, i] = t / solver_H[worldid, i, i]
+
+
+@wp.kernel
+def solver_direction(
+    # Model:
+    nv: int,
+    njmax: int,
+    # Data in:
+    qM: wp.array3d[float],
+    efc_J: wp.array3d[float],
+    solver_search: wp.array2d[f64],
+    solver_done: wp.array[int],
+    # Data out:
+    solver_Mp: wp.array2d[f64],
+    efc_Jp: wp.array2d[f64],
+):
+    """With the Newton direction p = -search (search = H^-1 grad): M p and J p.
+    Launch dim: (nworld, max(nv, njmax))."""
+    worldid, k = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    if k < nv:
+        mp = f64(0.0)
+        for j in range(nv):
+            mp -= f64(qM[worldid, k, j]) * solver_search[worldid, j]
+        solver_Mp[worldid, k] = mp
+    if k < njmax:
+        jp = f64(0.0)
+        for j in range(nv):
+            jp -= f64(efc_J[worldid, k, j]) * solver_search[worldid, j]
+        efc_Jp[worldid, k] = jp
+
+
+@wp.kernel
+def solver_linesearch(
+    # Model:
+    nv: int,
+    njmax: int,
+    iterations: int,
+    tolerance: float,
+    scale: float,
+    # Data in:
+    qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float],
+    efc_D: wp.array2d[float],
+    efc_Jaref: wp.array2d[f64],
+    efc_Jp: wp.array2d[f64],
+    solver_Ma: wp.array2d[f64],
+    solver_Mp: wp.array2d[f64],
+    solver_grad: wp.array2d[f64],
+    solver_search: wp.array2d[f64],
+    # Data in/out:
+    solver_qacc: wp.array2d[f64],
+    solver_cost: wp.array[f64],
+    solver_niter: wp.array[int],
+    solver_done: wp.array[int],
+    # Data out:
+    solver_continue: wp.array[int],
+):
+    """Exact line search along p = -search: the cost is a convex piecewise quadratic in the step alpha, whose
+    derivative is found to vanish by safeguarded Newton iterations in a bracket; then the convergence test of
+    MuJoCo's Newton solver (scaled improvement or scaled gradient below tolerance). Launch dim: nworld."""
+    worldid = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    zero = f64(0.0)
+    c1 = zero
+    c2 = zero
+    gnorm = zero
+    for i in range(nv):
+        p = -solver_search[worldid, i]
+        c1 += p * (solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i]))
+        c2 += p * solver_Mp[worldid, i]
+        gnorm += solver_grad[worldid, i] * solver_grad[worldid, i]
+    gnorm = wp.sqrt(gnorm)
+    lo = zero
+    hi = f64(-1.0)
+    alpha = f64(1.0)
+    for _ in range(LS_ITERATIONS):
+        g = c1 + alpha * c2
+        h = c2
+        for r in range(njmax):
+            dr = f64(efc_D[worldid, r])
+            jp = efc_Jp[worldid, r]
+            x = efc_Jaref[worldid, r] + alpha * jp
+            if dr > zero and x < zero:
+                g += dr * jp * x
+                h += dr * jp * jp
+        if g < zero:
+            lo = alpha
+        else:
+            hi = alpha
+        if wp.abs(g) <= f64(1.0e-12) * wp.abs(c1) or h <= zero:
+            break
+        step = alpha - g / h
+        if hi >= zero and (step <= lo or step >= hi):
+            step = f64(0.5) * (lo + hi)
+        if wp.abs(step - alpha) <= f64(1.0e-12) * wp.abs(alpha):
+            alpha = step
+            break
+        alpha = step
+    gauss = zero
+    for i in range(nv):
+        a = solver_qacc[worldid, i] - alpha * solver_search[worldid, i]
+        solver_qacc[worldid, i] = a
+        gauss += (solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i] - f64(qfrc_smooth[worldid, i])) * (
+            a - f64(qacc_smooth[worldid, i]))
+    cost = f64(0.5) * gauss
+    for r in range(njmax):
+        dr = f64(efc_D[worldid, r])
+        x = efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r]
+        if dr > zero and x < zero:
+            cost += f64(0.5) * dr * x * x
+    improvement = f64(scale) * (solver_cost[worldid] - cost)
+    solver_cost[worldid] = cost
+    niter = solver_niter[worldid] + 1
+    solver_niter[worldid] = niter
+    if improvement < f64(tolerance) or f64(scale) * gnorm < f64(tolerance) or niter >= iterations:
+        solver_done[worldid] = 1
+    else:
+        solver_continue[0] = 1
+
+
+@wp.kernel
+def constraint_force(
+    # Model:
+    njmax: int,
+    # Data in:
+    efc_J: wp.array3d[float],
+    efc_force: wp.array2d[float],
+    solver_qacc: wp.array2d[f64],
+    # Data out:
+    qacc: wp.array2d[float],
+    qfrc_constraint: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+):
+    """qacc from the solver, qfrc_constraint = J' efc_force; qacc is kept as the next step's warm start.
+    Launch dim: (nworld, nv)."""
+    worldid, i = wp.tid()
+    f = float(0.0)
+    for r in range(njmax):
+        f += efc_J[worldid, r, i] * efc_force[worldid, r]
+    qfrc_constraint[worldid, i] = f
+    a = float(solver_qacc[worldid, i])
+    qacc[worldid, i] = a
+    qacc_warmstart[worldid, i] = a
+
+
+@wp.kernel
+def total_force(
+    # Data in:
+    qfrc_smooth: wp.array2d[float],
+    qfrc_constraint: wp.array2d[float],
+    # Data out:
+    qfrc_total: wp.array2d[float],
+):
+    """qfrc_smooth + qfrc_constraint, the right-hand side of Euler's implicit-damping solve.
+    Launch dim: (nworld, nv)."""
+    worldid, i = wp.tid()
+    qfrc_total[worldid, i] = qfrc_smooth[worldid, i] + qfrc_constraint[worldid, i]

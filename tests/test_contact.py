@@ -1,0 +1,307 @@
+"""Contacts and joint limits against MuJoCo: the contact set, one forward (qacc, per-contact forces), 50-step
+trajectories, and physical checks (a dropped humanoid comes to rest where MuJoCo's does; a box sticks or slides on a
+tilted-gravity slope as MuJoCo's does). States come from MuJoCo rollouts of the humanoid under PD control."""
+
+from __future__ import annotations
+
+import functools
+
+import mujoco
+import numpy as np
+import pytest
+import warp as wp
+from conftest import DEVICE, MODELS, TESTS, random_qpos
+
+import wmimic
+
+DROP = str(TESTS / "models" / "drop.xml")
+CONTACT_ATOL = 1e-5
+"""Contact positions, normals and dist."""
+QACC_RTOL = 1e-3
+"""qacc and per-contact force sums, relative to MuJoCo's norm + 1; or, where larger, SENSITIVITY times MuJoCo's own
+change when qpos moves by one float32 rounding (1e-7 relative). Stiff contact problems (impedance width 1 mm,
+Hessian condition near 1e6) turn a 1e-7 change of the state into up to 2e-3 of qacc in MuJoCo itself, and wmimic's
+state is float32."""
+SENSITIVITY = 3.0
+
+
+def _rel(ours, ref):
+    return float(np.linalg.norm(np.asarray(ours) - ref) / (np.linalg.norm(ref) + 1.0))
+
+
+@functools.cache
+def _humanoid_states():
+    """States of MuJoCo rollouts of the humanoid under PD control: standing, one foot lifted, pushed over and
+    falling, and lying on the ground. Returns {scenario: [(qpos, qvel, ctrl, qacc_warmstart), ...]}."""
+    mjm = mujoco.MjModel.from_xml_path(MODELS["humanoid"])
+    m = wmimic.put_model(mjm, device="cpu")
+    lift = np.zeros(m.nact)
+    hip = m.host["jnt_actadr"][mjm.joint("right_hip").id]
+    knee = m.host["jnt_actadr"][mjm.joint("right_knee").id]
+    lift[hip + 1] = -0.9  # right thigh forward (about -y... the hinge axes are -y, the ball's y is +y)
+    lift[knee] = -1.2
+    scenarios = {
+        "standing": (np.zeros(m.nact), None, [0.2, 0.4]),
+        "one_foot": (lift, None, [0.25, 0.35]),
+        "falling": (np.zeros(m.nact), (3, np.array([0, 0, 0, 150.0, 40.0, 0])), [0.45, 0.7]),
+        "lying": (np.zeros(m.nact), (3, np.array([0, 0, 0, 150.0, 40.0, 0])), [2.5, 3.0]),
+    }
+    out = {}
+    for name, (action, push, times) in scenarios.items():
+        mjd = mujoco.MjData(mjm)
+        mjd.qpos[2] += 0.005
+        states = []
+        for t in times:
+            while mjd.time < t - 1e-9:
+                mjd.ctrl[:] = wmimic.mujoco_pd_ctrl(m, mjd.qpos, action)
+                if push is not None:
+                    mjd.xfrc_applied[:] = 0
+                    if mjd.time < 0.2:
+                        mjd.xfrc_applied[push[0]] = push[1]
+                mujoco.mj_step(mjm, mjd)
+            states.append((mjd.qpos.copy(), mjd.qvel.copy(), mjd.ctrl.copy(), mjd.qacc_warmstart.copy()))
+        out[name] = states
+    return out
+
+
+def _random_states(name, n, seed):
+    mjm = mujoco.MjModel.from_xml_path(MODELS.get(name, DROP) if name != "drop" else DROP)
+    rng = np.random.default_rng(seed)
+    states = []
+    for _ in range(n):
+        qpos = random_qpos(mjm, rng, 1.5)
+        if name == "drop":
+            for j in range(mjm.njnt):
+                adr = mjm.jnt_qposadr[j]
+                qpos[adr:adr + 3] = mjm.qpos0[adr:adr + 3] + rng.normal(size=3) * 0.05
+                qpos[adr + 2] -= 0.12
+        states.append((qpos, rng.normal(size=mjm.nv) * 0.3, np.zeros(mjm.nu), np.zeros(mjm.nv)))
+    return mjm, states
+
+
+def _states(case):
+    if case.startswith("humanoid/"):
+        return mujoco.MjModel.from_xml_path(MODELS["humanoid"]), _humanoid_states()[case.split("/")[1]]
+    if case == "hinge_humanoid":
+        return _random_states("hinge_humanoid", 4, 7)
+    return _random_states("drop", 4, 8)
+
+
+def _load(mjm, states):
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d = wmimic.make_data(m, len(states))
+    for field, k in (("qpos", 0), ("qvel", 1), ("ctrl", 2), ("qacc_warmstart", 3)):
+        getattr(d, field).assign(np.stack([s[k] for s in states]))
+    mjds = []
+    for s in states:
+        x = mujoco.MjData(mjm)
+        x.qpos[:], x.qvel[:], x.ctrl[:], x.qacc_warmstart[:] = s
+        mjds.append(x)
+    return m, d, mjds
+
+
+def _sensitivity(mjm, x, rel=1e-7, n=3, seed=0):
+    """MuJoCo's largest relative qacc change (norm + 1) over n random +-rel relative changes of qpos."""
+    rng = np.random.default_rng(seed)
+    y = mujoco.MjData(mjm)
+    worst = 0.0
+    for _ in range(n):
+        y.qpos[:] = x.qpos + rng.choice([-1.0, 1.0], size=mjm.nq) * rel * np.maximum(np.abs(x.qpos), 1e-3)
+        y.qvel[:], y.ctrl[:], y.qacc_warmstart[:] = x.qvel, x.ctrl, x.qacc_warmstart
+        mujoco.mj_forward(mjm, y)
+        worst = max(worst, _rel(y.qacc, x.qacc))
+    return worst
+
+
+def _our_contacts(m, d, w):
+    act = d.contact_active.numpy()[w].astype(bool)
+    g1, g2 = m.host["con_geom1"][act], m.host["con_geom2"][act]
+    return (g1, g2, d.contact_pos.numpy()[w][act], d.contact_frame.numpy()[w][act], d.contact_dist.numpy()[w][act],
+            np.flatnonzero(act))
+
+
+def _match(m, d, w, x):
+    """Pairs each MuJoCo contact with ours (same geoms, nearest position); asserts the sets are equal."""
+    g1, g2, pos, frame, dist, slots = _our_contacts(m, d, w)
+    assert len(g1) == x.ncon, f"world {w}: {len(g1)} contacts, MuJoCo has {x.ncon}"
+    pairs = []
+    used = set()
+    for i in range(x.ncon):
+        c = x.contact[i]
+        cand = [k for k in range(len(g1)) if {g1[k], g2[k]} == {c.geom1, c.geom2} and k not in used]
+        assert cand, f"world {w}: MuJoCo contact {i} between geoms {c.geom1}, {c.geom2} has no counterpart"
+        k = min(cand, key=lambda k: np.linalg.norm(pos[k] - c.pos))
+        used.add(k)
+        pairs.append((i, k))
+    return pairs, (pos, frame, dist, slots)
+
+
+CASES = ["humanoid/standing", "humanoid/one_foot", "humanoid/falling", "humanoid/lying", "hinge_humanoid", "drop"]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_contacts_match_mujoco(case):
+    mjm, states = _states(case)
+    m, d, mjds = _load(mjm, states)
+    wmimic.forward(m, d)
+    total = 0
+    for w, x in enumerate(mjds):
+        mujoco.mj_forward(mjm, x)
+        pairs, (pos, frame, dist, _) = _match(m, d, w, x)
+        for i, k in pairs:
+            c = x.contact[i]
+            np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL, err_msg=f"{case} world {w} contact pos")
+            np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL, err_msg=f"{case} frame")
+            np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL, err_msg=f"{case} world {w} dist")
+        total += x.ncon
+        touch = np.zeros(mjm.nbody, dtype=int)
+        touch[mjm.geom_bodyid[x.contact.geom2]] = 1
+        np.testing.assert_array_equal(d.body_contact.numpy()[w], touch)
+    np.testing.assert_array_equal(d.ncon.numpy(), [x.ncon for x in mjds])
+    assert total > 0, f"{case}: the states should touch the ground"
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_forward_with_constraints_matches_mujoco(case):
+    mjm, states = _states(case)
+    m, d, mjds = _load(mjm, states)
+    wmimic.forward(m, d)
+    for w, x in enumerate(mjds):
+        mujoco.mj_forward(mjm, x)
+        err = _rel(d.qacc.numpy()[w], x.qacc)
+        bound = QACC_RTOL if err < QACC_RTOL else max(QACC_RTOL, SENSITIVITY * _sensitivity(mjm, x))
+        assert err < bound, f"{case} world {w}: qacc relative error {err:.2e} ({x.ncon} contacts, nefc {x.nefc})"
+        pairs, (_, _, _, slots) = _match(m, d, w, x)
+        force = d.efc_force.numpy()[w]
+        adr = m.host["con_efcadr"]
+        dim = m.host["con_dim"]
+        ours = [force[adr[slots[k]]:adr[slots[k]] + (4 if dim[slots[k]] == 3 else 1)].sum() for _, k in pairs]
+        ref = [x.efc_force[x.contact[i].efc_address:x.contact[i].efc_address + 2 * (x.contact[i].dim - 1)
+                           if x.contact[i].dim > 1 else x.contact[i].efc_address + 1].sum() for i, _ in pairs]
+        err = _rel(ours, ref)
+        assert err < bound, f"{case} world {w}: per-contact efc_force relative error {err:.2e}"
+        assert d.nefc.numpy()[w] == x.nefc, f"{case} world {w}: nefc {d.nefc.numpy()[w]} != {x.nefc}"
+    assert np.all(d.solver_niter.numpy() < m.opt_iterations), "the solver should converge"
+
+
+def test_constraint_rows_match_mujoco():
+    """efc_J, efc_D and efc_aref row by row for the standing humanoid (limits first, then contacts)."""
+    mjm, states = _states("humanoid/standing")
+    m, d, mjds = _load(mjm, states[:1])
+    wmimic.forward(m, d)
+    x = mjds[0]
+    mujoco.mj_forward(mjm, x)
+    rows = np.flatnonzero(d.efc_active.numpy()[0])
+    pairs, (_, _, _, slots) = _match(m, d, 0, x)
+    order = [r for r in rows if r < m.nlimit]
+    for i, k in sorted(pairs):
+        order += list(range(m.host["con_efcadr"][slots[k]], m.host["con_efcadr"][slots[k]] + 4))
+    assert len(order) == x.nefc
+    np.testing.assert_allclose(d.efc_J.numpy()[0][order], x.efc_J.reshape(x.nefc, mjm.nv), atol=1e-5)
+    np.testing.assert_allclose(d.efc_D.numpy()[0][order], x.efc_D, rtol=1e-3)
+    np.testing.assert_allclose(d.efc_aref.numpy()[0][order], x.efc_aref, rtol=1e-3, atol=1e-3)
+
+
+def _divergence(mjm, states, nstep, eps=1e-6, seed=0):
+    """MuJoCo's own largest qpos change after nstep steps when the initial qpos moves by eps."""
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for s in states:
+        a, b = mujoco.MjData(mjm), mujoco.MjData(mjm)
+        for x in (a, b):
+            x.qpos[:], x.qvel[:], x.ctrl[:], x.qacc_warmstart[:] = s
+        b.qpos[:] += rng.normal(size=mjm.nq) * eps
+        for _ in range(nstep):
+            mujoco.mj_step(mjm, a)
+            mujoco.mj_step(mjm, b)
+        worst = max(worst, float(np.abs(a.qpos - b.qpos).max()))
+    return worst
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_50_step_trajectory_with_contacts(case):
+    """50 steps: within 1e-3 of MuJoCo in qpos, or within 100 times MuJoCo's own divergence after a 1e-6 change of
+    the initial qpos where contact makes the motion chaotic. Controls held at the state's."""
+    mjm, states = _states(case)
+    m, d, mjds = _load(mjm, states)
+    for _ in range(50):
+        wmimic.step(m, d)
+        for x in mjds:
+            mujoco.mj_step(mjm, x)
+    err = np.abs(d.qpos.numpy() - np.stack([x.qpos for x in mjds])).max()
+    if err >= 1e-3:
+        bound = 100 * _divergence(mjm, states, 50)
+        assert err < bound, f"{case}: qpos error {err:.2e} after 50 steps, 100 x MuJoCo's divergence {bound:.2e}"
+
+
+def _settle(mjm, m, steps, pd=True):
+    d = wmimic.make_data(m, 1)
+    x = mujoco.MjData(mjm)
+    qpos = mjm.qpos0.copy()
+    qpos[2] += 1.0
+    x.qpos[:] = qpos
+    d.qpos.assign(qpos[None])
+    action = wp.zeros((1, m.nact), dtype=float, device=m.device)
+    for _ in range(steps):
+        if pd:
+            wmimic.pd_control(m, d, action)
+            x.ctrl[:] = wmimic.mujoco_pd_ctrl(m, x.qpos, np.zeros(m.nact))
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)
+    return d, x
+
+
+def test_dropped_humanoid_rests_at_mujoco_height():
+    """Dropped from 1 m above its standing pose, without PD control (limp, limits on), for 3 s: the root comes to
+    rest at MuJoCo's resting height within 1 cm."""
+    mjm = mujoco.MjModel.from_xml_path(MODELS["humanoid"])
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d, x = _settle(mjm, m, round(3.0 / mjm.opt.timestep), pd=False)
+    ours, ref = float(d.qpos.numpy()[0, 2]), float(x.qpos[2])
+    assert np.abs(d.qvel.numpy()[0]).max() < 0.5 and np.abs(x.qvel).max() < 0.5, "both should be at rest"
+    assert abs(ours - ref) < 0.01, f"resting root height {ours:.4f} m, MuJoCo {ref:.4f} m"
+
+
+@pytest.mark.parametrize("friction,sticks", [(1.0, True), (0.3, False)])
+def test_box_on_tilted_gravity(friction, sticks):
+    """Gravity tilted 30 degrees (a slope of tan 30 = 0.58): a resting box sticks with friction 1 and slides with
+    0.3, as MuJoCo's does; after 1 s its position matches MuJoCo's to 1 mm."""
+    xml = f"""<mujoco><option timestep="0.002" gravity="{9.81 * np.sin(np.pi / 6)} 0 {-9.81 * np.cos(np.pi / 6)}"/>
+      <worldbody><geom type="plane" size="0 0 1" friction="{friction}"/>
+      <body pos="0 0 0.0495"><freejoint/><geom type="box" size="0.1 0.1 0.05" friction="{friction}"/></body>
+      </worldbody></mujoco>"""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d = wmimic.make_data(m, 1)
+    x = mujoco.MjData(mjm)
+    for _ in range(500):
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)
+    ours, ref = d.qpos.numpy()[0, :3], x.qpos[:3]
+    assert (ref[0] < 0.01) == sticks, f"MuJoCo's box should {'stick' if sticks else 'slide'}: x = {ref[0]:.4f}"
+    assert (ours[0] < 0.01) == sticks, f"wmimic's box should {'stick' if sticks else 'slide'}: x = {ours[0]:.4f}"
+    np.testing.assert_allclose(ours, ref, atol=1e-3)
+
+
+def test_contact_buffers_hold_every_possible_contact():
+    mjm = mujoco.MjModel.from_xml_path(MODELS["humanoid"])
+    m = wmimic.put_model(mjm, device=DEVICE)
+    # 15 body geoms against the floor: 2 boxes (4 each), 8 capsules (2 each), 5 spheres
+    assert m.nconmax == 2 * 4 + 8 * 2 + 5 == 29
+    assert m.njmax == m.nlimit + 4 * m.nconmax
+    assert m.nlimit == 2 * 4 + 8  # hinges (elbows, knees) have two sides, the 8 ball joints one cone
+
+
+@pytest.mark.parametrize("xml,match", [
+    ("""<worldbody><geom type="plane" size="1 1 1"/><body><freejoint/><geom name="c" type="cylinder"
+        size="0.1 0.1"/></body></worldbody>""", "geoms '#0' and 'c' may collide"),
+    ("""<worldbody><geom name="floor" type="plane" size="1 1 1"/><body><freejoint/><geom name="b" size="0.1"
+        condim="4"/></body></worldbody>""", "condim 4 is not supported"),
+    ("""<worldbody><body><freejoint/><geom name="a" size="0.1"/></body><body pos="1 0 0"><freejoint/>
+        <geom name="b" size="0.1"/></body></worldbody>""", "geoms 'a' and 'b' may collide"),
+    ("""<option cone="elliptic"/><worldbody><geom type="plane" size="1 1 1"/><body><freejoint/>
+        <geom size="0.1"/></body></worldbody>""", "pyramidal"),
+])
+def test_unsupported_contacts_are_named(xml, match):
+    with pytest.raises(ValueError, match=match):
+        wmimic.put_model(mujoco.MjModel.from_xml_string(f"<mujoco>{xml}</mujoco>"), device=DEVICE)

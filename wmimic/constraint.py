@@ -1,0 +1,96 @@
+"""Collision, constraint construction and the constraint solver, stage by stage as MuJoCo's (mj_collision,
+mj_makeConstraint with mj_referenceConstraint, mj_fwdConstraint). Kernels and layout: kernels/constraint.py.
+
+The solver loop is ``wp.capture_while`` on a device flag: on CUDA it is a conditional node of the captured graph
+(no host synchronization), on the CPU a loop that reads the flag.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from wmimic.kernels import constraint as _c
+from wmimic.types import Data, Model
+
+
+def collision(m: Model, d: Data):
+    """As mj_collision for plane pairs: ``contact_*``, ``ncon`` and ``body_contact``; needs kinematics."""
+    d.ncon.zero_()
+    d.body_contact.zero_()
+    if m.npair == 0:
+        return
+    wp.launch(_c.collide_plane, dim=(d.nworld, m.npair),
+              inputs=[m.pair_geom1, m.pair_geom2, m.pair_slot, m.pair_nslot, m.pair_margin, m.geom_type,
+                      m.geom_size, d.geom_xpos, d.geom_xmat],
+              outputs=[d.contact_dist, d.contact_pos, d.contact_frame, d.contact_active], device=m.device)
+    wp.launch(_c.contact_count, dim=(d.nworld, m.nconmax), inputs=[m.con_geom2, m.geom_bodyid, d.contact_active],
+              outputs=[d.ncon, d.body_contact], device=m.device)
+
+
+def make_constraint(m: Model, d: Data):
+    """As mj_makeConstraint and mj_referenceConstraint: ``efc_J``, ``efc_pos``, ``efc_margin``, ``efc_R``,
+    ``efc_D``, ``efc_aref`` and ``nefc``; needs :func:`collision`, com_pos and qvel."""
+    if m.njmax == 0:
+        return
+    if m.nlimit:
+        wp.launch(_c.limit_rows, dim=(d.nworld, m.nlimit, m.nv),
+                  inputs=[m.lim_jnt, m.lim_side, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, m.jnt_range, m.jnt_margin,
+                          d.qpos],
+                  outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
+    if m.nconmax:
+        wp.launch(_c.contact_rows, dim=(d.nworld, m.nconmax, m.nv),
+                  inputs=[m.con_geom1, m.con_geom2, m.con_efcadr, m.con_dim, m.con_friction, m.con_includemargin,
+                          m.geom_bodyid, m.body_rootid, m.body_dofmask, d.subtree_com, d.cdof, d.contact_dist,
+                          d.contact_pos, d.contact_frame, d.contact_active],
+                  outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
+    wp.launch(_c.efc_params, dim=(d.nworld, m.njmax),
+              inputs=[m.nv, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox, m.efc_rscale, d.qvel, d.efc_J,
+                      d.efc_pos, d.efc_margin, d.efc_active],
+              outputs=[d.efc_R, d.efc_D, d.efc_aref], device=m.device)
+    d.nefc.zero_()
+    wp.launch(_c.count_rows, dim=(d.nworld, m.njmax), inputs=[d.efc_active], outputs=[d.nefc], device=m.device)
+
+
+def _newton_iteration(m: Model, d: Data):
+    d.solver_continue.zero_()
+    wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
+              inputs=[m.nv, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref, d.solver_done, 0],
+              outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
+    wp.launch(_c.solver_gradient, dim=(d.nworld, m.nv),
+              inputs=[m.nv, m.njmax, d.qM, d.qfrc_smooth, d.solver_qacc, d.efc_J, d.efc_D, d.efc_Jaref,
+                      d.efc_state, d.solver_done],
+              outputs=[d.solver_Ma, d.solver_grad], device=m.device)
+    wp.launch(_c.solver_hessian, dim=(d.nworld, m.nv, m.nv),
+              inputs=[m.njmax, d.qM, d.efc_J, d.efc_D, d.efc_state, d.solver_done], outputs=[d.solver_H],
+              device=m.device)
+    wp.launch(_c.solver_newton, dim=d.nworld, inputs=[m.nv, d.solver_grad, d.solver_done, d.solver_H],
+              outputs=[d.solver_search], device=m.device)
+    wp.launch(_c.solver_direction, dim=(d.nworld, max(m.nv, m.njmax)),
+              inputs=[m.nv, m.njmax, d.qM, d.efc_J, d.solver_search, d.solver_done],
+              outputs=[d.solver_Mp, d.efc_Jp], device=m.device)
+    scale = 1.0 / (m.opt_meaninertia * max(1, m.nv))
+    wp.launch(_c.solver_linesearch, dim=d.nworld,
+              inputs=[m.nv, m.njmax, m.opt_iterations, m.opt_tolerance, scale, d.qfrc_smooth, d.qacc_smooth,
+                      d.efc_D, d.efc_Jaref, d.efc_Jp, d.solver_Ma, d.solver_Mp, d.solver_grad, d.solver_search,
+                      d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done],
+              outputs=[d.solver_continue], device=m.device)
+
+
+def fwd_constraint(m: Model, d: Data):
+    """As mj_fwdConstraint: ``qacc`` from ``qacc_smooth`` by Newton's method on the primal problem, then
+    ``efc_force``, ``efc_state`` and ``qfrc_constraint``; needs :func:`make_constraint` and fwd_acceleration.
+    The solver iterates in float64 on the float32 problem data (the Hessian of a stiff contact problem is too
+    ill-conditioned for a float32 solve to reach the problem's own precision)."""
+    if m.njmax == 0:
+        return
+    wp.launch(_c.solver_init, dim=d.nworld,
+              inputs=[m.nv, m.njmax, int(not m.disable_warmstart), d.qM, d.qfrc_smooth, d.qacc_smooth,
+                      d.qacc_warmstart, d.efc_J, d.efc_D, d.efc_aref],
+              outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done], device=m.device)
+    d.solver_continue.fill_(1)
+    wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
+    wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
+              inputs=[m.nv, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref, d.solver_done, 1],
+              outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
+    wp.launch(_c.constraint_force, dim=(d.nworld, m.nv), inputs=[m.njmax, d.efc_J, d.efc_force, d.solver_qacc],
+              outputs=[d.qacc, d.qfrc_constraint, d.qacc_warmstart], device=m.device)
