@@ -435,13 +435,42 @@ def solver_constraints(
     worldid, row = wp.tid()
     if solver_done[worldid] != 0 and final == 0:
         return
+    if efc_D[worldid, row] == 0.0:
+        efc_Jaref[worldid, row] = f64(0.0)
+        efc_state[worldid, row] = 0
+        efc_force[worldid, row] = 0.0
+        return
     jaref = -f64(efc_aref[worldid, row])
     for i in range(nv):
         jaref += f64(efc_J[worldid, row, i]) * solver_qacc[worldid, i]
     efc_Jaref[worldid, row] = jaref
-    active = jaref < f64(0.0) and efc_D[worldid, row] > 0.0
+    active = jaref < f64(0.0)
     efc_state[worldid, row] = wp.where(active, 1, 0)
     efc_force[worldid, row] = wp.where(active, float(-f64(efc_D[worldid, row]) * jaref), 0.0)
+
+
+@wp.kernel
+def solver_active_list(
+    # Model:
+    njmax: int,
+    # Data in:
+    efc_state: wp.array2d[int],
+    solver_done: wp.array[int],
+    # Data out:
+    efc_active_rows: wp.array2d[int],
+    efc_nactive: wp.array[int],
+):
+    """The active rows of each world in row order, so that the gradient and Hessian loop over them only.
+    Launch dim: nworld."""
+    worldid = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    n = int(0)
+    for r in range(njmax):
+        if efc_state[worldid, r] != 0:
+            efc_active_rows[worldid, n] = r
+            n += 1
+    efc_nactive[worldid] = n
 
 
 @wp.kernel
@@ -456,7 +485,8 @@ def solver_gradient(
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
     efc_Jaref: wp.array2d[f64],
-    efc_state: wp.array2d[int],
+    efc_active_rows: wp.array2d[int],
+    efc_nactive: wp.array[int],
     solver_done: wp.array[int],
     # Data out:
     solver_Ma: wp.array2d[f64],
@@ -471,22 +501,21 @@ def solver_gradient(
     for j in range(nv):
         ma += f64(qM[worldid, i, j]) * solver_qacc[worldid, j]
     g = ma - f64(qfrc_smooth[worldid, i])
-    for r in range(njmax):
-        if efc_state[worldid, r] != 0:
-            g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+    for k in range(efc_nactive[worldid]):
+        r = efc_active_rows[worldid, k]
+        g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
     solver_Ma[worldid, i] = ma
     solver_grad[worldid, i] = g
 
 
 @wp.kernel
 def solver_hessian(
-    # Model:
-    njmax: int,
     # Data in:
     qM: wp.array3d[float],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
-    efc_state: wp.array2d[int],
+    efc_active_rows: wp.array2d[int],
+    efc_nactive: wp.array[int],
     solver_done: wp.array[int],
     # Data out:
     solver_H: wp.array3d[f64],
@@ -496,9 +525,9 @@ def solver_hessian(
     if solver_done[worldid] != 0 or j > i:
         return
     h = f64(qM[worldid, i, j])
-    for r in range(njmax):
-        if efc_state[worldid, r] != 0:
-            h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
+    for k in range(efc_nactive[worldid]):
+        r = efc_active_rows[worldid, k]
+        h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
 
 
@@ -550,6 +579,7 @@ def solver_direction(
     # Data in:
     qM: wp.array3d[float],
     efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
     solver_search: wp.array2d[f64],
     solver_done: wp.array[int],
     # Data out:
@@ -566,7 +596,7 @@ def solver_direction(
         for j in range(nv):
             mp -= f64(qM[worldid, k, j]) * solver_search[worldid, j]
         solver_Mp[worldid, k] = mp
-    if k < njmax:
+    if k < njmax and efc_D[worldid, k] > 0.0:
         jp = f64(0.0)
         for j in range(nv):
             jp -= f64(efc_J[worldid, k, j]) * solver_search[worldid, j]

@@ -56,17 +56,19 @@ def _newton_iteration(m: Model, d: Data):
     wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
               inputs=[m.nv, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref, d.solver_done, 0],
               outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
+    wp.launch(_c.solver_active_list, dim=d.nworld, inputs=[m.njmax, d.efc_state, d.solver_done],
+              outputs=[d.efc_active_rows, d.efc_nactive], device=m.device)
     wp.launch(_c.solver_gradient, dim=(d.nworld, m.nv),
               inputs=[m.nv, m.njmax, d.qM, d.qfrc_smooth, d.solver_qacc, d.efc_J, d.efc_D, d.efc_Jaref,
-                      d.efc_state, d.solver_done],
+                      d.efc_active_rows, d.efc_nactive, d.solver_done],
               outputs=[d.solver_Ma, d.solver_grad], device=m.device)
     wp.launch(_c.solver_hessian, dim=(d.nworld, m.nv, m.nv),
-              inputs=[m.njmax, d.qM, d.efc_J, d.efc_D, d.efc_state, d.solver_done], outputs=[d.solver_H],
-              device=m.device)
+              inputs=[d.qM, d.efc_J, d.efc_D, d.efc_active_rows, d.efc_nactive, d.solver_done],
+              outputs=[d.solver_H], device=m.device)
     wp.launch(_c.solver_newton, dim=d.nworld, inputs=[m.nv, d.solver_grad, d.solver_done, d.solver_H],
               outputs=[d.solver_search], device=m.device)
     wp.launch(_c.solver_direction, dim=(d.nworld, max(m.nv, m.njmax)),
-              inputs=[m.nv, m.njmax, d.qM, d.efc_J, d.solver_search, d.solver_done],
+              inputs=[m.nv, m.njmax, d.qM, d.efc_J, d.efc_D, d.solver_search, d.solver_done],
               outputs=[d.solver_Mp, d.efc_Jp], device=m.device)
     scale = 1.0 / (m.opt_meaninertia * max(1, m.nv))
     wp.launch(_c.solver_linesearch, dim=d.nworld,
