@@ -106,6 +106,13 @@ def _wmimic_rate(mjm, qpos, qvel, ctrl, nstep: int, device: str) -> float:
     return len(qpos) * nstep / elapsed
 
 
+def _version() -> str:
+    try:
+        return importlib.metadata.version("wmimic")
+    except importlib.metadata.PackageNotFoundError:
+        return "source tree"
+
+
 def _cpu_name() -> str:
     try:
         for line in open("/proc/cpuinfo"):
@@ -155,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         entry = (
             f"\n## step, scenario `{args.scenario}`, {when}\n\n"
             f"- machine: {_cpu_name()}, {os.cpu_count()} cores; card: {card or 'none'}\n"
-            f"- versions: wmimic {importlib.metadata.version('wmimic')}, warp {wp.config.version}, mujoco {mujoco.__version__}, "
+            f"- versions: wmimic {_version()}, warp {wp.config.version}, mujoco {mujoco.__version__}, "
             f"python {platform.python_version()}\n"
             f"- command: `python bench/step.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
             f"model `characters/humanoid.xml`, timestep {mjm.opt.timestep:.6g} s, {args.steps} steps timed per "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 
 
@@ -45,6 +46,7 @@ def play_motion(args: argparse.Namespace) -> int:
     gsize = np.asarray(mjm.geom_size)[bodies]
     low = np.inf
     root0 = None
+    frames_pos, frames_quat = [], []
     for i in range(nframe):
         d.time.assign(offsets + i / args.fps)
         wmimic.reference_state(m, d, motion)
@@ -53,6 +55,9 @@ def play_motion(args: argparse.Namespace) -> int:
         low = min(low, float(z.min()))
         if root0 is None:
             root0 = d.xpos.numpy()[:, 1].copy()
+        if args.usd:
+            frames_pos.append(d.xpos.numpy())
+            frames_quat.append(d.xquat.numpy())
     travelled = np.linalg.norm((d.xpos.numpy()[:, 1] - root0)[:, :2], axis=1)
     print(f"motion {motion.name}: {motion.nframe} frames, {motion.duration:.3f} s per cycle, loop {motion.loop}")
     print(f"  source: {motion.source}")
@@ -60,6 +65,89 @@ def play_motion(args: argparse.Namespace) -> int:
           f"{m.device} through wmimic.kinematics ({m.nbody - 1} bodies, nq {m.nq}, nv {m.nv})")
     print(f"  root travelled {travelled.mean():.3f} m (horizontal, mean over worlds)")
     print(f"  lowest geom point {low:+.4f} m above the floor")
+    if args.usd:
+        from wmimic.usd import write_usd
+
+        res = write_usd(args.usd, mjm, args.fps, np.stack(frames_pos), np.stack(frames_quat), ground=m.ground_height)
+        print(f"wrote {res['path']}: {res['frames']} frames, {res['worlds']} worlds of {res['bodies']} bodies")
+    return 0
+
+
+def play_cmd(args: argparse.Namespace) -> int:
+    import numpy as np
+    import warp as wp
+
+    wp.config.quiet = True
+    from wmimic.train import rollout
+    from wmimic.usd import write_usd
+
+    res = rollout(args.checkpoint, num_envs=args.num_envs, seconds=args.seconds, device=args.device)
+    out = write_usd(args.usd, res["mjm"], res["fps"], res["xpos"], res["xquat"], res["ref_xpos"], res["ref_xquat"],
+                    ground=res["ground"])
+    print(f"played {args.checkpoint} for {args.seconds:g} s in {args.num_envs} worlds ({res['falls']} fell)")
+    print(f"wrote {out['path']}: {out['frames']} frames at {res['fps']:g} fps, {out['worlds']} worlds of "
+          f"{out['bodies']} bodies, with the reference as a translucent ghost")
+    return 0
+
+
+def _default_device() -> str:
+    import warp as wp
+
+    return "cuda" if wp.is_cuda_available() else "cpu"
+
+
+def train_cmd(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    import warp as wp
+
+    wp.config.quiet = True
+    from wmimic.env import EnvConfig
+    from wmimic.ppo import PPOConfig
+    from wmimic.train import TrainConfig, _device_check, load_checkpoint, train
+
+    device = args.device or _default_device()
+    _device_check(device)
+    cuda = device.startswith("cuda")
+    out = args.out or f"runs/{pathlib.Path(str(args.motion)).stem}"
+    if args.resume:
+        ckpt = load_checkpoint(pathlib.Path(out) / "last.pt")
+        cfg = TrainConfig.from_dict(ckpt["config"])
+        cfg = dataclasses.replace(cfg, iterations=args.iterations if args.iterations is not None else cfg.iterations,
+                                  minutes=args.minutes if args.minutes is not None else 0.0)
+    else:
+        num_envs = args.num_envs or (4096 if cuda else 16)
+        env = EnvConfig(motion=args.motion, num_envs=num_envs, time_limit=args.time_limit)
+        ppo = PPOConfig() if cuda else PPOConfig(num_steps=16, hidden=(256, 128))
+        iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 10)
+        cfg = TrainConfig(env=env, ppo=ppo, iterations=iterations, minutes=args.minutes or 0.0, seed=args.seed,
+                          device=device, out=out)
+    print(f"wmimic train: motion {cfg.env.motion}, {cfg.env.num_envs} worlds on {cfg.device}, "
+          f"{'until iteration ' + str(cfg.iterations) if cfg.iterations else f'{cfg.minutes:g} min'}, run {cfg.out}")
+    metrics = train(cfg, resume=args.resume, progress=not args.no_progress)
+    print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in metrics.items()}))
+    print(f"checkpoints: {cfg.out}/last.pt, {cfg.out}/best.pt")
+    return 0
+
+
+def eval_cmd(args: argparse.Namespace) -> int:
+    import json
+
+    import warp as wp
+
+    wp.config.quiet = True
+    from wmimic.train import _device_check, evaluate
+
+    if args.device:
+        _device_check(args.device)
+    res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds)
+    out = args.json or str(pathlib.Path(args.checkpoint).with_suffix(".eval.json"))
+    with open(out, "w") as f:
+        json.dump(res, f, indent=2)
+    for k, v in res.items():
+        print(f"{k:>22}: {v:.4f}" if isinstance(v, float) else f"{k:>22}: {v}")
+    print(f"written to {out}")
     return 0
 
 
@@ -74,12 +162,45 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fps", type=float, default=30.0, help="frames per second")
     p.add_argument("--num-envs", type=int, default=4, help="worlds, each starting at a different clip phase")
     p.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); Warp's default if omitted")
+    p.add_argument("--usd", default=None, help="also write the playback to this .usda / .usdc file")
     p.set_defaults(func=play_motion)
 
+    p = sub.add_parser("play", help="roll out a trained policy and write it to USD, with the reference as a ghost")
+    p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")
+    p.add_argument("--usd", required=True, help="output .usda or .usdc file")
+    p.add_argument("--num-envs", type=int, default=1, help="worlds, laid out on a grid")
+    p.add_argument("--seconds", type=float, default=5.0, help="how long to play [s]")
+    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: the run's)")
+    p.set_defaults(func=play_cmd)
+
+    p = sub.add_parser("train", help="train a policy to imitate a clip with PPO")
+    p.add_argument("--motion", default="walk", help="shipped clip name or a clip file (default: the shipped walk)")
+    p.add_argument("--num-envs", type=int, default=None, help="worlds (default: 16 on CPU, 4096 on CUDA)")
+    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda when present)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--iterations", type=int, default=None, help="PPO iterations to reach (default 10)")
+    g.add_argument("--minutes", type=float, default=None, help="wall-clock budget instead of iterations")
+    p.add_argument("--time-limit", type=float, default=20.0, help="longest episode [s]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="run directory (default runs/MOTION)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=train_cmd)
+
+    p = sub.add_parser("eval", help="evaluate a checkpoint deterministically and write the metrics as JSON")
+    p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")
+    p.add_argument("--episodes", type=int, default=16, help="episodes (one per world)")
+    p.add_argument("--seconds", type=float, default=None, help="episode length [s] (default: the run's limit)")
+    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: the run's)")
+    p.add_argument("--json", default=None, help="output file (default: CHECKPOINT.eval.json)")
+    p.set_defaults(func=eval_cmd)
+
     args = parser.parse_args(argv)
+    from wmimic.train import TrainingError
+
     try:
         return args.func(args)
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, ValueError, TrainingError) as e:
         print(f"wmimic {args.command}: error: {e}", file=sys.stderr)
         return 2
 

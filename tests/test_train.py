@@ -1,0 +1,131 @@
+"""Training: exact resumption, atomic checkpoints, the NaN guard, checkpoint errors, eval, and the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+from conftest import DEVICE
+
+from wmimic.env import EnvConfig
+from wmimic.ppo import Normalizer, PPOConfig
+from wmimic.train import TrainConfig, TrainingError, evaluate, load_checkpoint, train
+
+
+def _cfg(out, iterations=2, **env):
+    return TrainConfig(env=EnvConfig(**{"num_envs": 4, "time_limit": 1.0, **env}),
+                       ppo=PPOConfig(num_steps=4, num_minibatches=2, num_epochs=2, hidden=(32, 32)),
+                       iterations=iterations, device=DEVICE, out=str(out), seed=5)
+
+
+def _params(path):
+    return load_checkpoint(path)["model"]
+
+
+def test_resume_continues_exactly(tmp_path):
+    train(_cfg(tmp_path / "a", 3), progress=False)
+    train(_cfg(tmp_path / "b", 2), progress=False)
+    train(_cfg(tmp_path / "b", 3), resume=True, progress=False)
+    a, b = _params(tmp_path / "a" / "last.pt"), _params(tmp_path / "b" / "last.pt")
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=f"parameter {k} differs after resume")
+    rows_a = (tmp_path / "a" / "metrics.csv").read_text().splitlines()
+    rows_b = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
+    assert len(rows_a) == len(rows_b) == 4
+    strip = lambda r: [x for i, x in enumerate(r.split(",")) if i != 2]  # noqa: E731 - steps_per_s is timing
+    assert [strip(r) for r in rows_a] == [strip(r) for r in rows_b]
+    assert load_checkpoint(tmp_path / "b" / "last.pt")["iteration"] == 3
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["iterations"] == 3
+    assert list((tmp_path / "b").glob(".*tmp*")) == [], "no temporary checkpoint files left behind"
+    assert (tmp_path / "b" / "best.pt").is_file() and list((tmp_path / "b" / "tb").iterdir())
+
+
+def test_nan_stops_training_and_keeps_last_good_checkpoint(tmp_path, monkeypatch):
+    from wmimic import env as env_mod
+
+    step = env_mod.ImitationEnv.step
+    calls = {"n": 0}
+
+    def poisoned(self, actions):
+        obs, reward, done, info = step(self, actions)
+        calls["n"] += 1
+        if calls["n"] == 6:  # second iteration (4 steps each)
+            reward = reward.clone()
+            reward[2] = float("nan")
+        return obs, reward, done, info
+
+    monkeypatch.setattr(env_mod.ImitationEnv, "step", poisoned)
+    with pytest.raises(TrainingError, match=r"iteration 1: non-finite rewards, world 2"):
+        train(_cfg(tmp_path, 3), progress=False)
+    assert load_checkpoint(tmp_path / "last.pt")["iteration"] == 1
+
+
+def test_checkpoint_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        load_checkpoint(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(TrainingError, match="cannot be read"):
+        load_checkpoint(tmp_path / "junk.pt")
+    torch.save({"format": "other"}, tmp_path / "other.pt")
+    with pytest.raises(TrainingError, match="not a wmimic checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+    train(_cfg(tmp_path / "run", 1), progress=False)
+    ckpt = load_checkpoint(tmp_path / "run" / "last.pt")
+    ckpt["obs_dim"] = 10
+    torch.save(ckpt, tmp_path / "run" / "bad.pt")
+    with pytest.raises(TrainingError, match="obs_dim 10 does not match"):
+        evaluate(tmp_path / "run" / "bad.pt", episodes=2)
+
+
+def test_eval_metrics(tmp_path):
+    train(_cfg(tmp_path, 1), progress=False)
+    res = evaluate(tmp_path / "best.pt", episodes=2, seconds=0.3)
+    for k in ("body_pos_err", "joint_rot_err", "end_eff_err", "fall_rate", "episode_length_steps",
+              "normalized_return"):
+        assert np.isfinite(res[k]), k
+    assert 0 <= res["normalized_return"] <= 1 and 0 <= res["fall_rate"] <= 1
+    assert res["episode_length_steps"] <= 9
+
+
+def test_normalizer_merge_equals_all_data():
+    rng = np.random.default_rng(0)
+    x = torch.tensor(rng.normal(size=(100, 3)) * [1, 2, 3] + [4, 5, 6])
+    a, b = Normalizer(3), Normalizer(3)
+    a.update(x)
+    for part in (x[:30], x[30:70], x[70:]):
+        b.update(part)
+    torch.testing.assert_close(a.mean, x.mean(0).double())
+    torch.testing.assert_close(a.var, x.var(0, unbiased=False).double())
+    torch.testing.assert_close(b.mean, a.mean)
+    torch.testing.assert_close(b.var, a.var)
+
+
+def test_cli_train_and_eval(tmp_path, capsys):
+    from wmimic.cli import main
+
+    out = tmp_path / "cli"
+    assert main(["train", "--iterations", "1", "--num-envs", "2", "--device", DEVICE, "--out", str(out),
+                 "--no-progress"]) == 0
+    assert (out / "last.pt").is_file() and (out / "best.pt").is_file()
+    assert main(["train", "--iterations", "2", "--out", str(out), "--resume", "--no-progress"]) == 0
+    assert load_checkpoint(out / "last.pt")["iteration"] == 2
+    assert main(["eval", "--checkpoint", str(out / "best.pt"), "--episodes", "2", "--seconds", "0.2"]) == 0
+    printed = capsys.readouterr().out
+    assert "normalized_return" in printed and (out / "best.eval.json").is_file()
+    assert main(["eval", "--checkpoint", str(tmp_path / "nope.pt")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["train", "--motion", "nosuch", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown motion 'nosuch'" in capsys.readouterr().err
+    assert main(["train", "--device", "tpu", "--out", str(tmp_path / "y")]) == 2
+    assert main(["play", "--checkpoint", str(out / "best.pt"), "--usd", str(tmp_path / "p.usda"), "--seconds",
+                 "0.2"]) == 0
+    assert "with the reference as a translucent ghost" in capsys.readouterr().out
+
+
+def test_dataclass_roundtrip():
+    cfg = _cfg("x")
+    assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    assert dataclasses.replace(cfg, iterations=7).iterations == 7

@@ -1,0 +1,202 @@
+"""The batched imitation environment: DeepMimic's motion imitation task for all worlds at once, on the device.
+
+Interface (``VecEnv`` style, torch tensors on the env's device, ``N = num_envs``):
+
+- ``reset() -> obs``: every world restarts (Reference State Initialization); ``obs`` is (N, obs_dim).
+- ``step(actions) -> obs, reward, done, info``: ``actions`` (N, action_dim) in normalized units (see below);
+  ``reward`` (N,) the imitation reward, 0 for a world that fell this step; ``done`` (N,) bool. Finished worlds
+  restart at once, so ``obs`` is their new first observation; ``info["final_obs"]`` (N, obs_dim) holds the last
+  observation before any restart (to bootstrap timeouts), ``info["fall"]`` and ``info["timeout"]`` (N,) bool tell
+  why a world finished, ``info["episode_length"]`` (N,) its length in steps, ``info["terms"]`` the reward terms
+  (N,) each (pose, vel, end_eff, root, com).
+
+Observation (obs_dim = 2 + 15 (nbody - 1), 227 for the humanoid): the clip phase in [0, 1), the root height, then
+per body (in body order, world body excluded) its position relative to the root, its rotation as two axes (x and z
+of its frame) and its linear and angular velocities, all in the root's heading frame (kernels/env.py).
+
+Action (action_dim = m.nact, 28 for the humanoid): PD targets (a rotation vector per ball joint, an angle per hinge,
+in joint order) in normalized units: target = ``action_scale`` * action, ``action_scale`` = 1 rad by default. PD
+control (wmimic.control) runs every physics substep of the control step.
+
+Episodes start at a clip time drawn uniformly (RSI) and end on a fall (a body other than the allowed ones, the feet
+by default, touches the ground; or a non-finite state), at the time limit, or at the end of a clip that does not
+loop; falls and timeouts are told apart so that the learner bootstraps timeouts. On CUDA the substep loop is one
+captured graph and a step never synchronizes with the host.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+import warp as wp
+
+from wmimic.control import control_step
+from wmimic.io import character_path, load_mjcf, make_data, put_model
+from wmimic.kernels import env as _env
+from wmimic.motion import load_motion
+from wmimic.reference import reference_state
+from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
+from wmimic.smooth import com_pos, com_vel, kinematics
+
+
+@dataclasses.dataclass
+class EnvConfig:
+    """Settings of :class:`ImitationEnv`."""
+
+    motion: str = "walk"
+    """Clip: a shipped name or a path (.npz, or a DeepMimic .txt/.json)."""
+    character: str = ""
+    """MJCF file of the character; the shipped humanoid when empty."""
+    num_envs: int = 16
+    """Number of worlds."""
+    control_hz: float = 30.0
+    """Policy rate [Hz] (DeepMimic's 30 Hz); the substeps per control step follow from the MJCF timestep."""
+    time_limit: float = 20.0
+    """Longest episode [s] (DeepMimic anneals from 0.5 s to 20 s; the learner may change it between iterations)."""
+    reward_preset: str = "deepmimic"
+    """Imitation reward preset: deepmimic or paper (wmimic.reward)."""
+    allowed_contacts: tuple[str, ...] = ("right_ankle", "left_ankle")
+    """Bodies that may touch the ground without ending the episode (override per clip, e.g. hands for a roll)."""
+    action_scale: float = 1.0
+    """PD target [rad] per unit of normalized action."""
+
+
+class ImitationEnv:
+    """DeepMimic's imitation task over ``cfg.num_envs`` worlds on ``device`` (a Warp device name)."""
+
+    def __init__(self, cfg: EnvConfig, device: str | None = None, seed: int = 0):
+        self.cfg = cfg
+        mjm = load_mjcf(cfg.character or character_path("humanoid"))
+        self.mjm = mjm
+        self.m = m = put_model(mjm, device=device)
+        self.device = m.device
+        self.torch_device = wp.device_to_torch(m.device)
+        self.motion = load_motion(cfg.motion, m)
+        if m.nact == 0 or m.pd_missing:
+            raise ValueError(f"{mjm.names[:40]!r}...: the character needs PD-driven joints ({m.pd_missing})")
+        n = self.num_envs = cfg.num_envs
+        self.nsubstep = max(1, round(1.0 / (cfg.control_hz * m.opt_timestep)))
+        self.dt = self.nsubstep * m.opt_timestep
+        self.d = make_data(m, n)
+        self.d_ref = make_data(m, n)
+        self.obs_dim = 2 + 15 * (m.nbody - 1)
+        self.action_dim = m.nact
+        names = m.body_names
+        unknown = [b for b in cfg.allowed_contacts if b not in names]
+        if unknown:
+            raise ValueError(f"allowed_contacts: no bodies {unknown} in the character; it has {names[1:]}")
+        self._fall = wp.array([int(b > 0 and names[b] not in cfg.allowed_contacts) for b in range(m.nbody)],
+                              dtype=int, device=m.device)
+        self._root = root_body(m)
+        self._clip_end = 0.0 if self.motion.loop == "wrap" else float(self.motion.duration)
+        self._gen = torch.Generator(device=self.torch_device).manual_seed(seed)
+        td = self.torch_device
+        self._t0 = torch.zeros(n, device=td)
+        self._episode_time = torch.zeros(n, device=td)
+        self._clip_time = torch.zeros(n, device=td)
+        self._phase = torch.zeros(n, device=td)
+        self._steps = torch.zeros(n, dtype=torch.int64, device=td)
+        self._action = torch.zeros(n, m.nact, device=td)
+        self._obs = torch.zeros(n, self.obs_dim, device=td)
+        self._final_obs = torch.zeros(n, self.obs_dim, device=td)
+        self._done = torch.zeros(n, dtype=torch.int32, device=td)
+        self._fall_flag = torch.zeros(n, dtype=torch.int32, device=td)
+        self._timeout = torch.zeros(n, dtype=torch.int32, device=td)
+        self._wp = {k: wp.from_torch(v) for k, v in (
+            ("episode_time", self._episode_time), ("clip_time", self._clip_time), ("phase", self._phase),
+            ("action", self._action), ("obs", self._obs), ("final_obs", self._final_obs), ("done", self._done),
+            ("fall", self._fall_flag), ("timeout", self._timeout))}
+        self._reward = reward_buffers(m, n)
+        self._reward_t = {k: wp.to_torch(v) for k, v in self._reward.items() if k != "com_delta"}
+        self._graph = None
+
+    # -- helpers -------------------------------------------------------------------------------------------
+
+    def _set_clip_time(self):
+        self._clip_time.copy_(self._t0 + self._episode_time)
+        dur = float(self.motion.duration)
+        if self.motion.loop == "wrap":
+            self._phase.copy_(torch.remainder(self._clip_time, dur) / dur)
+        else:
+            self._phase.copy_(torch.clamp(self._clip_time / dur, 0.0, 1.0))
+        reference_state(self.m, self.d_ref, self.motion, self._wp["clip_time"])
+        kinematics(self.m, self.d_ref)
+
+    def _observe(self, out: str):
+        m, d = self.m, self.d
+        kinematics(m, d)
+        com_pos(m, d)
+        com_vel(m, d)
+        wp.launch(_env.observation, dim=self.num_envs,
+                  inputs=[m.nbody, self._root, m.ground_height, m.body_rootid, d.xpos, d.xquat, d.subtree_com,
+                          d.cvel, self._wp["phase"]],
+                  outputs=[self._wp[out]], device=m.device)
+
+    def _restart(self, mask: torch.Tensor):
+        """RSI for the worlds in ``mask`` (N,) bool."""
+        draw = torch.rand(self.num_envs, generator=self._gen, device=self.torch_device) * float(self.motion.duration)
+        if self._clip_end > 0.0:  # a clip that does not loop: leave at least one control step
+            draw = draw.clamp(max=max(0.0, self._clip_end - self.dt))
+        self._t0.copy_(torch.where(mask, draw, self._t0))
+        self._episode_time.masked_fill_(mask, 0.0)
+        self._steps.masked_fill_(mask, 0)
+        self._set_clip_time()
+        self._done.copy_(mask.to(torch.int32))
+        m, d = self.m, self.d
+        wp.launch(_env.reset_worlds, dim=self.num_envs,
+                  inputs=[m.nq, m.nv, self._wp["done"], self.d_ref.qpos, self.d_ref.qvel],
+                  outputs=[d.qpos, d.qvel, d.qacc_warmstart], device=m.device)
+
+    def _substeps(self):
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+            return
+        if wp.get_device(self.device).is_cuda:
+            control_step(self.m, self.d, self._wp["action"], self.nsubstep)  # loads the modules
+            with wp.ScopedCapture(device=self.device) as capture:
+                control_step(self.m, self.d, self._wp["action"], self.nsubstep)
+            self._graph = capture.graph
+            return  # the eager call above did this step's substeps
+        control_step(self.m, self.d, self._wp["action"], self.nsubstep)
+
+    # -- interface -----------------------------------------------------------------------------------------
+
+    def reset(self) -> torch.Tensor:
+        """Restarts every world; returns the observations (N, obs_dim)."""
+        self._restart(torch.ones(self.num_envs, dtype=torch.bool, device=self.torch_device))
+        self._observe("obs")
+        return self._obs.clone()
+
+    def step(self, actions: torch.Tensor):
+        """One control step for all worlds; see the module docstring."""
+        if tuple(actions.shape) != (self.num_envs, self.action_dim):
+            raise ValueError(f"actions: shape {tuple(actions.shape)}, expected ({self.num_envs}, {self.action_dim})")
+        self._action.copy_(actions.to(self._action.device) * self.cfg.action_scale)
+        self._substeps()
+        self._episode_time += self.dt
+        self._steps += 1
+        self._set_clip_time()
+        m, d = self.m, self.d
+        kinematics(m, d)
+        imitation_reward(m, d, self.d_ref, self.cfg.reward_preset, self._reward)
+        wp.launch(_env.termination, dim=self.num_envs,
+                  inputs=[m.nbody, m.nq, float(self.cfg.time_limit), self._clip_end, self._fall, d.body_contact,
+                          d.qpos, self._wp["episode_time"], self._wp["clip_time"]],
+                  outputs=[self._wp["fall"], self._wp["timeout"]], device=m.device)
+        fall = self._fall_flag.bool()
+        timeout = self._timeout.bool()
+        done = fall | timeout
+        reward = torch.where(fall, torch.zeros_like(self._reward_t["total"]), self._reward_t["total"])
+        reward = torch.nan_to_num(reward, nan=0.0)
+        self._observe("final_obs")
+        info = {
+            "final_obs": self._final_obs.clone(),
+            "fall": fall,
+            "timeout": timeout,
+            "episode_length": self._steps.clone(),
+            "terms": {k: self._reward_t[k].clone() for k in REWARD_TERMS},
+        }
+        self._restart(done)
+        self._observe("obs")
+        return self._obs.clone(), reward.clone(), done, info

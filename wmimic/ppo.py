@@ -1,0 +1,182 @@
+"""PPO (clipped surrogate, GAE) in PyTorch for the imitation environment, with DeepMimic's network sizes."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+from torch import nn
+
+
+@dataclasses.dataclass
+class PPOConfig:
+    """PPO hyperparameters. Defaults favour thousands of worlds on a GPU; DeepMimic's values are noted."""
+
+    num_steps: int = 32
+    """Control steps per world per iteration (rollout horizon)."""
+    num_epochs: int = 5
+    """Passes over each rollout."""
+    num_minibatches: int = 4
+    """Minibatches per pass."""
+    gamma: float = 0.95
+    """Discount (DeepMimic 0.95)."""
+    lam: float = 0.95
+    """GAE lambda (DeepMimic 0.95)."""
+    clip: float = 0.2
+    """Ratio clip of the surrogate (DeepMimic 0.2)."""
+    lr: float = 3e-4
+    """Adam learning rate of both networks (DeepMimic: SGD with momentum, 5e-5 policy, 1e-2 value)."""
+    desired_kl: float = 0.01
+    """Adaptive learning rate (as rsl_rl): after each minibatch the rate is divided by 1.5 when the KL divergence
+    from the rollout policy exceeds twice this, multiplied by 1.5 below half of it (within [1e-5, 1e-2]); 0 keeps
+    ``lr`` fixed."""
+    value_coef: float = 1.0
+    """Weight of the value loss."""
+    max_grad_norm: float = 1.0
+    """Gradient-norm clip."""
+    init_std: float = 0.05
+    """Action standard deviation in normalized units (DeepMimic: fixed 0.05)."""
+    learn_std: bool = False
+    """Learn the log-std (per action dimension) instead of keeping it fixed."""
+    hidden: tuple[int, ...] = (1024, 512)
+    """Hidden ReLU layers of the policy and of the value network (DeepMimic 1024, 512)."""
+    obs_clip: float = 5.0
+    """Normalized observations are clipped to +-obs_clip."""
+
+
+class Normalizer(nn.Module):
+    """Running mean and variance of observations (parallel-merged batch statistics), saved with the policy."""
+
+    def __init__(self, dim: int, eps: float = 1e-2):
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(dim, dtype=torch.float64))
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+        self.eps = eps
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor):
+        """Merges the batch ``x`` (..., dim) into the statistics."""
+        x = x.reshape(-1, x.shape[-1]).to(torch.float64)
+        self.merge(x.mean(0), x.var(0, unbiased=False), float(x.shape[0]))
+
+    @torch.no_grad()
+    def merge(self, mean: torch.Tensor, var: torch.Tensor, count: float):
+        """Merges statistics of ``count`` samples with mean ``mean`` and (population) variance ``var``."""
+        total = self.count + count
+        delta = mean - self.mean
+        self.mean += delta * count / total
+        self.var.copy_((self.var * self.count + var * count + delta ** 2 * self.count * count / total) / total)
+        self.count.copy_(total)
+
+    def forward(self, x: torch.Tensor, clip: float) -> torch.Tensor:
+        std = torch.sqrt(self.var + self.eps ** 2).to(x.dtype)
+        return torch.clamp((x - self.mean.to(x.dtype)) / std, -clip, clip)
+
+
+def _mlp(sizes: list[int]) -> nn.Sequential:
+    layers = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class ActorCritic(nn.Module):
+    """Gaussian policy and value function on normalized observations."""
+
+    def __init__(self, obs_dim: int, action_dim: int, cfg: PPOConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.normalizer = Normalizer(obs_dim)
+        self.actor = _mlp([obs_dim, *cfg.hidden, action_dim])
+        self.critic = _mlp([obs_dim, *cfg.hidden, 1])
+        nn.init.uniform_(self.actor[-1].weight, -0.01, 0.01)
+        nn.init.zeros_(self.actor[-1].bias)
+        log_std = torch.full((action_dim,), math.log(cfg.init_std))
+        if cfg.learn_std:
+            self.log_std = nn.Parameter(log_std)
+        else:
+            self.register_buffer("log_std", log_std)
+
+    def _norm(self, obs):
+        return self.normalizer(obs, self.cfg.obs_clip)
+
+    def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
+        mean = self.actor(self._norm(obs))
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.critic(self._norm(obs)).squeeze(-1)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = False):
+        """Actions, their log-probabilities and the values of ``obs``."""
+        dist = self.distribution(obs)
+        action = dist.mean if deterministic else dist.sample()
+        return action, dist.log_prob(action).sum(-1), self.value(obs)
+
+
+def gae(rewards, values, dones, timeouts, final_values, last_value, gamma: float, lam: float):
+    """Generalized advantage estimation over a rollout (T, N); timeouts bootstrap from the value of the final
+    observation, falls do not. Returns (advantages, returns)."""
+    T = rewards.shape[0]
+    rewards = rewards + gamma * final_values * timeouts
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(last_value)
+    for t in reversed(range(T)):
+        next_value = last_value if t == T - 1 else values[t + 1]
+        notdone = 1.0 - dones[t]
+        delta = rewards[t] + gamma * next_value * notdone - values[t]
+        last = delta + gamma * lam * notdone * last
+        adv[t] = last
+    return adv, adv + values
+
+
+def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor], cfg: PPOConfig,
+               generator: torch.Generator, check=None, after_backward=None) -> dict[str, float]:
+    """Clipped-surrogate PPO epochs over a flattened rollout ``batch`` (obs, actions, log_probs, advantages,
+    returns). ``check(name, tensor)`` is called on each loss (the NaN guard), ``after_backward(model)`` after each
+    backward pass (distributed gradient averaging). Returns mean losses."""
+    n = batch["obs"].shape[0]
+    adv = batch["advantages"]
+    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    size = max(1, n // cfg.num_minibatches)
+    stats = {"policy_loss": 0.0, "value_loss": 0.0, "approx_kl": 0.0}
+    count = 0
+    for _ in range(cfg.num_epochs):
+        perm = torch.randperm(n, generator=generator, device="cpu").to(adv.device)
+        for start in range(0, n - size + 1, size):
+            idx = perm[start:start + size]
+            dist = model.distribution(batch["obs"][idx])
+            logp = dist.log_prob(batch["actions"][idx]).sum(-1)
+            ratio = torch.exp(logp - batch["log_probs"][idx])
+            a = adv[idx]
+            policy_loss = -torch.min(ratio * a, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * a).mean()
+            value_loss = (model.value(batch["obs"][idx]) - batch["returns"][idx]).pow(2).mean()
+            loss = policy_loss + cfg.value_coef * value_loss
+            if check is not None:
+                check("loss", loss)
+            optimizer.zero_grad()
+            loss.backward()
+            if after_backward is not None:
+                after_backward(model)
+            nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+            with torch.no_grad():
+                kl = float((batch["log_probs"][idx] - logp).mean())
+                stats["policy_loss"] += float(policy_loss)
+                stats["value_loss"] += float(value_loss)
+                stats["approx_kl"] += kl
+            if cfg.desired_kl > 0:
+                for group in optimizer.param_groups:
+                    if kl > 2 * cfg.desired_kl:
+                        group["lr"] = max(1e-5, group["lr"] / 1.5)
+                    elif kl < cfg.desired_kl / 2:
+                        group["lr"] = min(1e-2, group["lr"] * 1.5)
+            count += 1
+    stats = {k: v / max(count, 1) for k, v in stats.items()}
+    stats["lr"] = optimizer.param_groups[0]["lr"]
+    return stats

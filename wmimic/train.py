@@ -1,0 +1,393 @@
+"""Training (``wmimic train``) and evaluation (``wmimic eval``): PPO on the imitation environment, logs,
+checkpoints and exact resumption.
+
+Run directory: ``config.json`` (the resolved configuration), ``metrics.csv`` and TensorBoard event files (one row /
+scalar set per iteration), ``last.pt`` (every iteration) and ``best.pt`` (the best mean episode return so far),
+both written atomically (a temporary file in the same folder, then ``os.replace``). A checkpoint holds the policy
+with its observation normalizer, the optimizer, every random generator, the iteration count and the environment's
+state, so ``--resume`` continues exactly where the run stopped.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import pathlib
+import time
+
+import numpy as np
+import torch
+import warp as wp
+
+from wmimic.env import EnvConfig, ImitationEnv
+from wmimic.ppo import ActorCritic, PPOConfig, gae, ppo_update
+from wmimic.reward import REWARD_TERMS
+from wmimic.reward import pose_metrics
+
+CHECKPOINT_FORMAT = "wmimic.checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+class TrainingError(RuntimeError):
+    """Training stopped: a NaN, or a checkpoint that cannot be used."""
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """Everything a run needs; saved as config.json beside the checkpoints."""
+
+    env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
+    ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
+    iterations: int = 0
+    """Iterations to run (0: until ``minutes``)."""
+    minutes: float = 0.0
+    """Wall-clock budget [min] (0: until ``iterations``)."""
+    seed: int = 0
+    device: str = "cpu"
+    out: str = "runs/walk"
+    """Run directory."""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_dict(doc: dict) -> TrainConfig:
+        env = EnvConfig(**{**doc["env"], "allowed_contacts": tuple(doc["env"]["allowed_contacts"])})
+        ppo = PPOConfig(**{**doc["ppo"], "hidden": tuple(doc["ppo"]["hidden"])})
+        rest = {k: v for k, v in doc.items() if k not in ("env", "ppo")}
+        return TrainConfig(env=env, ppo=ppo, **rest)
+
+
+def atomic_save(obj, path: pathlib.Path):
+    """torch.save to a temporary file beside ``path``, then rename over it: a reader never sees half a file."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _env_state(env: ImitationEnv) -> dict:
+    d = env.d
+    return {"qpos": d.qpos.numpy(), "qvel": d.qvel.numpy(), "qacc_warmstart": d.qacc_warmstart.numpy(),
+            "time": d.time.numpy(), "t0": env._t0.cpu(), "episode_time": env._episode_time.cpu(),
+            "steps": env._steps.cpu(), "generator": env._gen.get_state()}
+
+
+def _set_env_state(env: ImitationEnv, s: dict):
+    d = env.d
+    d.qpos.assign(s["qpos"])
+    d.qvel.assign(s["qvel"])
+    d.qacc_warmstart.assign(s["qacc_warmstart"])
+    d.time.assign(s["time"])
+    env._t0.copy_(s["t0"])
+    env._episode_time.copy_(s["episode_time"])
+    env._steps.copy_(s["steps"])
+    env._gen.set_state(s["generator"])
+    env._set_clip_time()
+    env._observe("obs")
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+    """Reads a checkpoint, with errors that name the file and what was expected."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path}: no such file")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # noqa: BLE001 - any unreadable file
+        raise TrainingError(f"checkpoint {path}: cannot be read as a torch checkpoint ({e})") from e
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise TrainingError(f"checkpoint {path}: not a wmimic checkpoint (field 'format' != {CHECKPOINT_FORMAT!r})")
+    if ckpt.get("version") != CHECKPOINT_VERSION:
+        raise TrainingError(f"checkpoint {path}: version {ckpt.get('version')}, expected {CHECKPOINT_VERSION}")
+    return ckpt
+
+
+def _check_compatible(ckpt: dict, env: ImitationEnv, path):
+    for key, ours in (("obs_dim", env.obs_dim), ("action_dim", env.action_dim), ("character", env.m.body_names)):
+        if ckpt[key] != ours:
+            raise TrainingError(f"checkpoint {path}: {key} {ckpt[key]!r} does not match this environment's {ours!r}")
+
+
+class _Logger:
+    """CSV and TensorBoard, written by the training loop (rank 0 in distributed runs)."""
+
+    def __init__(self, out: pathlib.Path, resume: bool):
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.csv_path = out / "metrics.csv"
+        self.writer = SummaryWriter(str(out / "tb"))
+        self.header = None
+        if resume and self.csv_path.is_file():
+            with open(self.csv_path) as f:
+                self.header = next(csv.reader(f), None)
+
+    def log(self, row: dict):
+        if self.header is None:
+            self.header = list(row)
+            with open(self.csv_path, "w", newline="") as f:
+                csv.writer(f).writerow(self.header)
+        with open(self.csv_path, "a", newline="") as f:
+            csv.writer(f).writerow([row.get(k, "") for k in self.header])
+        for k, v in row.items():
+            if k != "iteration" and isinstance(v, (int, float)):
+                self.writer.add_scalar(k, v, row["iteration"])
+        self.writer.flush()
+
+    def close(self):
+        self.writer.close()
+
+
+def _nan_check(iteration: int, name: str, x: torch.Tensor):
+    """Raises TrainingError naming the iteration (and the world, for per-world data) of the first non-finite value."""
+    bad = ~torch.isfinite(x)
+    if bool(bad.any()):
+        where = torch.nonzero(bad)[0].tolist()
+        world = f", world {where[-1]}" if x.dim() >= 1 and len(where) else ""
+        raise TrainingError(f"iteration {iteration}: non-finite {name}{world} (index {where})")
+
+
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_iterations: int | None = None,
+          distributed=None) -> dict:
+    """Runs PPO as ``cfg`` says; returns the last iteration's metrics. ``distributed`` (wmimic.distributed) merges
+    gradients and normalizer statistics across ranks; only rank 0 writes files."""
+    rank0 = distributed is None or distributed.rank == 0
+    out = pathlib.Path(cfg.out)
+    if rank0:
+        out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    env = ImitationEnv(cfg.env, device=cfg.device, seed=cfg.seed)
+    td = env.torch_device
+    model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(td)
+    if distributed is not None:
+        distributed.broadcast_parameters(model)
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.ppo.lr)
+    gen = torch.Generator().manual_seed(cfg.seed + 1)
+    iteration, best, env_steps = 0, -float("inf"), 0
+    obs = env.reset()
+    last_path, best_path = out / "last.pt", out / "best.pt"
+    if resume:
+        ckpt = load_checkpoint(last_path)
+        _check_compatible(ckpt, env, last_path)
+        model.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        gen.set_state(ckpt["rng"]["ppo"])
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        iteration, best, env_steps = ckpt["iteration"], ckpt["best"], ckpt["env_steps"]
+        _set_env_state(env, ckpt["env_state"])
+        obs = env._obs.clone()
+    if rank0:
+        with open(out / "config.json", "w") as f:
+            json.dump(cfg.to_dict(), f, indent=2)
+    logger = _Logger(out, resume) if rank0 else None
+    T, N = cfg.ppo.num_steps, env.num_envs
+    stop_at = cfg.iterations
+    deadline = time.time() + cfg.minutes * 60 if cfg.minutes > 0 else None
+    bar = None
+    if progress and rank0:
+        from tqdm import tqdm
+
+        bar = tqdm(total=stop_at or None, initial=iteration, unit="it", dynamic_ncols=True)
+    ep_return = torch.zeros(N, device=td)
+    metrics = {}
+    ran = 0
+
+    def checkpoint(path, it):
+        atomic_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": model.state_dict(),
+                     "optimizer": optimizer.state_dict(), "rng": {"ppo": gen.get_state(), "torch": torch.get_rng_state()},
+                     "iteration": it, "best": best, "env_steps": env_steps, "config": cfg.to_dict(),
+                     "obs_dim": env.obs_dim, "action_dim": env.action_dim, "character": env.m.body_names,
+                     "env_state": _env_state(env)}, path)
+
+    if rank0 and not resume:
+        checkpoint(last_path, iteration)  # the untrained policy: a checkpoint exists from the start
+    try:
+        while True:
+            if stop_at and iteration >= stop_at:
+                break
+            if deadline is not None and time.time() >= deadline:
+                break
+            if max_iterations is not None and ran >= max_iterations:
+                break
+            t_start = time.time()
+            buf = {k: torch.zeros(T, N, device=td) for k in
+                   ("rewards", "values", "dones", "timeouts", "final_values", "log_probs")}
+            buf["obs"] = torch.zeros(T, N, env.obs_dim, device=td)
+            buf["actions"] = torch.zeros(T, N, env.action_dim, device=td)
+            terms = {k: torch.zeros((), device=td) for k in REWARD_TERMS}
+            finished = torch.zeros((), device=td)
+            falls = torch.zeros((), device=td)
+            length_sum = torch.zeros((), device=td)
+            return_sum = torch.zeros((), device=td)
+            for t in range(T):
+                action, logp, value = model.act(obs)
+                nobs, reward, done, info = env.step(action)
+                buf["obs"][t], buf["actions"][t], buf["log_probs"][t], buf["values"][t] = obs, action, logp, value
+                buf["rewards"][t] = reward
+                buf["dones"][t] = done.float()
+                buf["timeouts"][t] = info["timeout"].float()
+                with torch.no_grad():
+                    buf["final_values"][t] = model.value(info["final_obs"]) * info["timeout"].float()
+                for k in REWARD_TERMS:
+                    terms[k] += info["terms"][k].mean()
+                ep_return += reward
+                finished += done.sum()
+                falls += info["fall"].sum()
+                length_sum += (info["episode_length"] * done).sum()
+                return_sum += (ep_return * done).sum()
+                ep_return = torch.where(done, torch.zeros_like(ep_return), ep_return)
+                obs = nobs
+            for k in ("obs", "rewards"):
+                _nan_check(iteration, k, buf[k].transpose(0, 1) if k == "obs" else buf[k])
+            with torch.no_grad():
+                last_value = model.value(obs)
+            adv, ret = gae(buf["rewards"], buf["values"], buf["dones"], buf["timeouts"], buf["final_values"],
+                           last_value, cfg.ppo.gamma, cfg.ppo.lam)
+            flat = {"obs": buf["obs"].reshape(T * N, -1), "actions": buf["actions"].reshape(T * N, -1),
+                    "log_probs": buf["log_probs"].reshape(-1), "advantages": adv.reshape(-1),
+                    "returns": ret.reshape(-1)}
+            losses = ppo_update(model, optimizer, flat, cfg.ppo, gen,
+                                check=lambda name, x: _nan_check(iteration, name, x),
+                                after_backward=None if distributed is None else distributed.average_gradients)
+            # The normalizer moves after the update, so that the update sees the rollout's action distribution.
+            if distributed is not None:
+                distributed.merge_normalizer(model.normalizer, buf["obs"])
+            else:
+                model.normalizer.update(buf["obs"])
+            iteration += 1
+            ran += 1
+            env_steps += T * N * (1 if distributed is None else distributed.world_size)
+            n_fin = float(finished)
+            metrics = {
+                "iteration": iteration,
+                "env_steps": env_steps,
+                "steps_per_s": T * N * (1 if distributed is None else distributed.world_size) / (time.time() - t_start),
+                "reward": float(buf["rewards"].mean()),
+                **{f"reward_{k}": float(v) / T for k, v in terms.items()},
+                "episode_length": float(length_sum) / n_fin if n_fin else float("nan"),
+                "episode_return": float(return_sum) / n_fin if n_fin else float("nan"),
+                "fall_rate": float(falls) / n_fin if n_fin else 0.0,
+                **losses,
+            }
+            if rank0:
+                checkpoint(last_path, iteration)
+                score = metrics["episode_return"] if n_fin else metrics["reward"] * T
+                if score > best:
+                    best = score
+                    checkpoint(best_path, iteration)
+                    checkpoint(last_path, iteration)  # records the new best
+                logger.log(metrics)
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix_str(
+                        f"{metrics['steps_per_s']:,.0f} steps/s reward {metrics['reward']:.3f} "
+                        + " ".join(f"{k} {metrics['reward_' + k]:.2f}" for k in REWARD_TERMS)
+                        + f" ep_len {metrics['episode_length']:.1f} falls {metrics['fall_rate']:.2f}")
+    except TrainingError:
+        if rank0 and logger is not None:
+            logger.close()
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    if rank0 and logger is not None:
+        logger.close()
+    metrics["run_dir"] = str(out)
+    return metrics
+
+
+def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | None = None,
+             seconds: float | None = None) -> dict:
+    """Runs the checkpoint's policy deterministically, one episode per world, and returns the imitation metrics:
+    mean root-relative body position error [m], mean joint rotation error [rad], end-effector error [m], fall rate,
+    mean episode length [steps and s], normalized return (return over the largest possible, one per step)."""
+    ckpt = load_checkpoint(checkpoint)
+    cfg = TrainConfig.from_dict(ckpt["config"])
+    env_cfg = dataclasses.replace(cfg.env, num_envs=episodes)
+    if seconds is not None:
+        env_cfg = dataclasses.replace(env_cfg, time_limit=seconds)
+    env = ImitationEnv(env_cfg, device=device or cfg.device, seed=cfg.seed + 12345)
+    _check_compatible(ckpt, env, checkpoint)
+    model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
+    model.load_state_dict(ckpt["model"])
+    obs = env.reset()
+    max_steps = int(round(env_cfg.time_limit / env.dt))
+    alive = torch.ones(episodes, dtype=torch.bool, device=env.torch_device)
+    ret = torch.zeros(episodes, device=env.torch_device)
+    length = torch.zeros(episodes, device=env.torch_device)
+    fell = torch.zeros(episodes, dtype=torch.bool, device=env.torch_device)
+    sums = {"body_pos_err": 0.0, "joint_rot_err": 0.0, "end_eff_err": 0.0}
+    samples = 0
+    for _ in range(max_steps):
+        action, _, _ = model.act(obs, deterministic=True)
+        obs, reward, done, info = env.step(action)
+        a = alive.cpu().numpy()
+        pm = pose_metrics(env.m, env.d, env.d_ref)  # the restarted worlds are excluded through ``alive``
+        keep = a & ~done.cpu().numpy()
+        if keep.any():
+            sums["body_pos_err"] += float(pm["body_pos_err_local"][keep].sum())
+            jre = pm["joint_rot_err"][:, [j for j in range(env.m.njnt) if env.m.host["jnt_type"][j] != 0]]
+            sums["joint_rot_err"] += float(jre.mean(1)[keep].sum())
+            sums["end_eff_err"] += float(pm["end_eff_err"][keep].sum())
+            samples += int(keep.sum())
+        ret += reward * alive
+        length += alive.float()
+        fell |= info["fall"] & alive
+        alive &= ~done
+        if not bool(alive.any()):
+            break
+    res = {
+        "checkpoint": str(checkpoint),
+        "motion": cfg.env.motion,
+        "episodes": episodes,
+        "seconds": env_cfg.time_limit,
+        "body_pos_err": sums["body_pos_err"] / max(samples, 1),
+        "joint_rot_err": sums["joint_rot_err"] / max(samples, 1),
+        "end_eff_err": sums["end_eff_err"] / max(samples, 1),
+        "fall_rate": float(fell.float().mean()),
+        "episode_length_steps": float(length.mean()),
+        "episode_length_s": float(length.mean()) * env.dt,
+        "normalized_return": float((ret / max_steps).mean()),
+    }
+    return res
+
+
+def _device_check(device: str):
+    try:
+        wp.get_device(device)
+    except Exception as e:  # noqa: BLE001
+        raise ValueError(f"--device {device!r}: not a device Warp knows ({e}); expected cpu or cuda[:N]") from e
+
+
+def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5.0, device: str | None = None,
+            seed: int = 0) -> dict:
+    """Plays the checkpoint's policy deterministically (no resets: a world that falls stays down) and records the
+    simulated and reference body poses at the control rate, for USD export."""
+    ckpt = load_checkpoint(checkpoint)
+    cfg = TrainConfig.from_dict(ckpt["config"])
+    if device:
+        _device_check(device)
+    env_cfg = dataclasses.replace(cfg.env, num_envs=num_envs, time_limit=1e9)
+    env = ImitationEnv(env_cfg, device=device or cfg.device, seed=seed)
+    _check_compatible(ckpt, env, checkpoint)
+    model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
+    model.load_state_dict(ckpt["model"])
+    obs = env.reset()
+    frames = {"xpos": [env.d.xpos.numpy()], "xquat": [env.d.xquat.numpy()], "ref_xpos": [env.d_ref.xpos.numpy()],
+              "ref_xquat": [env.d_ref.xquat.numpy()]}
+    fell = np.zeros(num_envs, dtype=bool)
+    fall_bodies = env._fall.numpy().astype(bool)
+    env._fall.zero_()  # keep playing after a fall: nothing ends an episode
+    for _ in range(int(round(seconds / env.dt))):
+        action, _, _ = model.act(obs, deterministic=True)
+        obs, _, _, _ = env.step(action)
+        fell |= (env.d.body_contact.numpy().astype(bool) & fall_bodies).any(1)
+        frames["xpos"].append(env.d.xpos.numpy())
+        frames["xquat"].append(env.d.xquat.numpy())
+        frames["ref_xpos"].append(env.d_ref.xpos.numpy())
+        frames["ref_xquat"].append(env.d_ref.xquat.numpy())
+    out = {k: np.stack(v) for k, v in frames.items()}
+    out.update(mjm=env.mjm, fps=1.0 / env.dt, ground=env.m.ground_height, falls=int(fell.sum()))
+    return out

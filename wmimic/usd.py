@@ -1,0 +1,142 @@
+"""USD export of rollouts and reference motions (usd-core's ``pxr``), openable in usdview, Blender or Omniverse.
+
+Layout of a written stage (``.usda`` text or ``.usdc`` binary, by the file's extension):
+
+    /World                      default prim, Xform
+      Ground                    Mesh, a square in the z = ground plane
+      env_0                     Xform translated by the world's display offset (a grid; poses are not changed)
+        sim/<body>              Xform per body: time-sampled translate and orient (the simulated xpos, xquat)
+          <geom>                Capsule (axis Z, height without the caps) / Sphere / Cube (size 2, scaled to the
+                                box's half sizes), placed by the geom's pose in the body
+        ref/<body>              the reference motion, translucent (displayOpacity), when a ghost is written
+      env_1 ...
+
+Stage metadata: upAxis Z, metersPerUnit 1, timeCodesPerSecond = framesPerSecond = the export rate, start and end time
+codes 0 and nframe - 1. Every gprim has its extent authored.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import mujoco
+import numpy as np
+
+SIM_COLOR = (0.85, 0.55, 0.35)
+REF_COLOR = (0.35, 0.55, 0.95)
+REF_OPACITY = 0.35
+
+
+def grid_offsets(nworld: int, spacing: float = 2.0) -> np.ndarray:
+    """Display offsets (nworld, 3) laying worlds out on a square grid in x and y."""
+    cols = max(1, math.ceil(math.sqrt(nworld)))
+    return np.array([[(i % cols) * spacing, (i // cols) * spacing, 0.0] for i in range(nworld)])
+
+
+def _prim_name(name: str, fallback: str) -> str:
+    name = "".join(c if c.isalnum() or c == "_" else "_" for c in (name or fallback))
+    return name if not name[0].isdigit() else f"_{name}"
+
+
+def _add_geoms(stage, parent, mjm: mujoco.MjModel, body: int, color, opacity):
+    from pxr import Gf, UsdGeom, Vt
+
+    for g in range(mjm.ngeom):
+        if mjm.geom_bodyid[g] != body:
+            continue
+        t = mjm.geom_type[g]
+        size = mjm.geom_size[g]
+        name = _prim_name(mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g), f"geom{g}")
+        path = parent.GetPath().AppendChild(name)
+        if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+            prim = UsdGeom.Sphere.Define(stage, path)
+            prim.CreateRadiusAttr(float(size[0]))
+            r = float(size[0])
+            extent = [(-r, -r, -r), (r, r, r)]
+        elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            prim = UsdGeom.Capsule.Define(stage, path)
+            r, h = float(size[0]), 2.0 * float(size[1])
+            prim.CreateRadiusAttr(r)
+            prim.CreateHeightAttr(h)
+            prim.CreateAxisAttr(UsdGeom.Tokens.z)
+            extent = [(-r, -r, -(0.5 * h + r)), (r, r, 0.5 * h + r)]
+        elif t == mujoco.mjtGeom.mjGEOM_BOX:
+            prim = UsdGeom.Cube.Define(stage, path)
+            prim.CreateSizeAttr(2.0)
+            extent = [(-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)]
+        else:
+            continue
+        prim.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*extent[0]), Gf.Vec3f(*extent[1])]))
+        xf = UsdGeom.Xformable(prim)
+        xf.AddTranslateOp().Set(Gf.Vec3d(*map(float, mjm.geom_pos[g])))
+        q = mjm.geom_quat[g]
+        xf.AddOrientOp().Set(Gf.Quatf(float(q[0]), float(q[1]), float(q[2]), float(q[3])))
+        if t == mujoco.mjtGeom.mjGEOM_BOX:
+            xf.AddScaleOp().Set(Gf.Vec3f(*map(float, size)))
+        prim.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*color)]))
+        if opacity < 1.0:
+            prim.CreateDisplayOpacityAttr(Vt.FloatArray([opacity]))
+
+
+def _add_character(stage, root_path, mjm, xpos, xquat, color, opacity):
+    """Body Xforms under ``root_path`` with time samples from xpos (T, nbody, 3) and xquat (T, nbody, 4)."""
+    from pxr import Gf, UsdGeom
+
+    UsdGeom.Xform.Define(stage, root_path)
+    for b in range(1, mjm.nbody):
+        name = _prim_name(mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b), f"body{b}")
+        body = UsdGeom.Xform.Define(stage, root_path.AppendChild(name))
+        translate = body.AddTranslateOp()
+        orient = body.AddOrientOp()
+        for k in range(xpos.shape[0]):
+            translate.Set(Gf.Vec3d(*map(float, xpos[k, b])), float(k))
+            q = xquat[k, b] / np.linalg.norm(xquat[k, b])
+            orient.Set(Gf.Quatf(float(q[0]), float(q[1]), float(q[2]), float(q[3])), float(k))
+        _add_geoms(stage, body.GetPrim(), mjm, b, color, opacity)
+
+
+def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np.ndarray, xquat: np.ndarray,
+              ref_xpos: np.ndarray | None = None, ref_xquat: np.ndarray | None = None,
+              offsets: np.ndarray | None = None, ground: float = 0.0) -> dict:
+    """Writes a stage with the rollout ``xpos`` (T, nworld, nbody, 3) and ``xquat`` (T, nworld, nbody, 4, w x y z)
+    and, when given, the reference as ghosts. Returns what was written (path, frames, worlds, bodies)."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+    path = os.fspath(path)
+    if not path.endswith((".usda", ".usdc", ".usd")):
+        raise ValueError(f"{path}: expected a .usda, .usdc or .usd file name")
+    xpos, xquat = np.asarray(xpos), np.asarray(xquat)
+    nframe, nworld = xpos.shape[:2]
+    offsets = grid_offsets(nworld) if offsets is None else np.asarray(offsets)
+    if os.path.exists(path):
+        os.remove(path)
+    stage = Usd.Stage.CreateNew(path)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(float(fps))
+    stage.SetFramesPerSecond(float(fps))
+    stage.SetStartTimeCode(0.0)
+    stage.SetEndTimeCode(float(nframe - 1))
+    world = UsdGeom.Xform.Define(stage, "/World")
+    stage.SetDefaultPrim(world.GetPrim())
+    lo = offsets.min(0) - 2.0
+    hi = offsets.max(0) + 2.0
+    ground_mesh = UsdGeom.Mesh.Define(stage, "/World/Ground")
+    pts = [Gf.Vec3f(float(lo[0]), float(lo[1]), ground), Gf.Vec3f(float(hi[0]), float(lo[1]), ground),
+           Gf.Vec3f(float(hi[0]), float(hi[1]), ground), Gf.Vec3f(float(lo[0]), float(hi[1]), ground)]
+    ground_mesh.CreatePointsAttr(Vt.Vec3fArray(pts))
+    ground_mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4]))
+    ground_mesh.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 2, 3]))
+    ground_mesh.CreateExtentAttr(Vt.Vec3fArray([pts[0], pts[2]]))
+    ground_mesh.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(0.6, 0.6, 0.6)]))
+    for w in range(nworld):
+        env = UsdGeom.Xform.Define(stage, f"/World/env_{w}")
+        env.AddTranslateOp().Set(Gf.Vec3d(*map(float, offsets[w])))
+        _add_character(stage, Sdf.Path(f"/World/env_{w}/sim"), mjm, xpos[:, w], xquat[:, w], SIM_COLOR, 1.0)
+        if ref_xpos is not None:
+            _add_character(stage, Sdf.Path(f"/World/env_{w}/ref"), mjm, np.asarray(ref_xpos)[:, w],
+                           np.asarray(ref_xquat)[:, w], REF_COLOR, REF_OPACITY)
+    stage.GetRootLayer().Save()
+    return {"path": path, "frames": nframe, "worlds": nworld, "bodies": mjm.nbody - 1,
+            "ghost": ref_xpos is not None}
