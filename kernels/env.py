@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import heading_quat_inv, quat_from_wxyz
+from .math import JNT_BALL, heading_quat_inv, qpos_quat, quat_from_wxyz, quat_log, quat_normalize
 
 
 @wp.kernel
@@ -111,3 +111,30 @@ def reset_worlds(
     for i in range(nv):
         qvel[worldid, i] = ref_qvel[worldid, i]
         qacc_warmstart[worldid, i] = 0.0
+
+
+@wp.kernel
+def pose_targets(
+    # Model:
+    jnt_type: wp.array[int],
+    jnt_qposadr: wp.array[int],
+    jnt_actadr: wp.array[int],
+    # Data in:
+    qpos: wp.array2d[float],
+    action: wp.array2d[float],
+    scale: float,
+    # Data out:
+    target: wp.array2d[float],
+):
+    """PD targets = the pose ``qpos`` in action layout (a ball joint's rotation vector, a hinge's angle) plus
+    ``scale`` times ``action``. Launch dim: (nworld, njnt)."""
+    worldid, jntid = wp.tid()
+    adr = jnt_actadr[jntid]
+    if adr < 0:
+        return
+    if jnt_type[jntid] == JNT_BALL:
+        r = quat_log(quat_normalize(qpos_quat(qpos, worldid, jnt_qposadr[jntid])))
+        for k in range(3):
+            target[worldid, adr + k] = r[k] + scale * action[worldid, adr + k]
+    else:
+        target[worldid, adr] = qpos[worldid, jnt_qposadr[jntid]] + scale * action[worldid, adr]

@@ -94,3 +94,18 @@ def test_allowed_contacts_are_checked():
     with pytest.raises(ValueError, match="allowed_contacts: no bodies \\['hand'\\]"):
         _env(allowed_contacts=("hand",))
     assert wmimic.character_path("humanoid")
+
+
+def test_gymnasium_adapter():
+    import pytest
+
+    gym = pytest.importorskip("gymnasium")
+    from wmimic.gym import GymVectorEnv
+
+    env = GymVectorEnv(EnvConfig(num_envs=3, time_limit=1 / 30), device=DEVICE)
+    obs, info = env.reset(seed=1)
+    assert obs.shape == (3, 227) and env.single_action_space.shape == (28,)
+    assert isinstance(env.observation_space, gym.spaces.Box)
+    obs, reward, terminated, truncated, info = env.step(np.zeros((3, 28), dtype=np.float32))
+    assert reward.shape == (3,) and truncated.all() and not terminated.any()
+    assert info["final_obs"].shape == (3, 227)

@@ -107,6 +107,10 @@ def train_cmd(args: argparse.Namespace) -> int:
     from wmimic.ppo import PPOConfig
     from wmimic.train import TrainConfig, _device_check, load_checkpoint, train
 
+    from wmimic import distributed as dist_mod
+
+    if args.nproc and args.nproc > 1 and not dist_mod.launched():
+        return _torchrun(args.nproc, args.argv)
     device = args.device or _default_device()
     _device_check(device)
     cuda = device.startswith("cuda")
@@ -125,10 +129,42 @@ def train_cmd(args: argparse.Namespace) -> int:
                           device=device, out=out)
     print(f"wmimic train: motion {cfg.env.motion}, {cfg.env.num_envs} worlds on {cfg.device}, "
           f"{'until iteration ' + str(cfg.iterations) if cfg.iterations else f'{cfg.minutes:g} min'}, run {cfg.out}")
-    metrics = train(cfg, resume=args.resume, progress=not args.no_progress)
+    group = dist_mod.Distributed(cfg.device) if dist_mod.launched() else None
+    try:
+        metrics = train(cfg, resume=args.resume, progress=not args.no_progress, distributed=group)
+    finally:
+        if group is not None:
+            group.close()
+    if group is not None and group.rank != 0:
+        return 0
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in metrics.items()}))
     print(f"checkpoints: {cfg.out}/last.pt, {cfg.out}/best.pt")
     return 0
+
+
+def _torchrun(nproc: int, argv: list[str]) -> int:
+    """Re-runs this ``wmimic train`` command under torchrun with ``nproc`` processes (NVLink multicast off)."""
+    import os
+    import subprocess
+
+    from wmimic.distributed import NCCL_ENV
+
+    rest = []
+    skip = False
+    for i, a in enumerate(argv):
+        if skip:
+            skip = False
+            continue
+        if a == "--nproc":
+            skip = True
+            continue
+        if a.startswith("--nproc="):
+            continue
+        rest.append(a)
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}", "-m", "wmimic",
+           *rest]
+    print("wmimic train: " + " ".join(cmd))
+    return subprocess.call(cmd, env={**os.environ, **NCCL_ENV})
 
 
 def eval_cmd(args: argparse.Namespace) -> int:
@@ -185,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None, help="run directory (default runs/MOTION)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--nproc", type=int, default=None,
+                   help="processes (GPUs) for data-parallel training, launched through torchrun")
     p.set_defaults(func=train_cmd)
 
     p = sub.add_parser("eval", help="evaluate a checkpoint deterministically and write the metrics as JSON")
@@ -196,6 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=eval_cmd)
 
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     from wmimic.train import TrainingError
 
     try:

@@ -15,8 +15,9 @@ per body (in body order, world body excluded) its position relative to the root,
 of its frame) and its linear and angular velocities, all in the root's heading frame (kernels/env.py).
 
 Action (action_dim = m.nact, 28 for the humanoid): PD targets (a rotation vector per ball joint, an angle per hinge,
-in joint order) in normalized units: target = ``action_scale`` * action, ``action_scale`` = 1 rad by default. PD
-control (wmimic.control) runs every physics substep of the control step.
+in joint order) in normalized units: target = ``action_scale`` * action, ``action_scale`` = 1 rad by default
+(DeepMimic's absolute targets), or with ``residual`` the reference pose at the step's start plus that. PD control
+(wmimic.control) runs every physics substep of the control step.
 
 Episodes start at a clip time drawn uniformly (RSI) and end on a fall (a body other than the allowed ones, the feet
 by default, touches the ground; or a non-finite state), at the time limit, or at the end of a clip that does not
@@ -60,6 +61,9 @@ class EnvConfig:
     """Bodies that may touch the ground without ending the episode (override per clip, e.g. hands for a roll)."""
     action_scale: float = 1.0
     """PD target [rad] per unit of normalized action."""
+    residual: bool = False
+    """Targets relative to the reference pose of the step (target = reference + scale action) instead of DeepMimic's
+    absolute targets (target = scale action)."""
 
 
 class ImitationEnv:
@@ -98,6 +102,7 @@ class ImitationEnv:
         self._phase = torch.zeros(n, device=td)
         self._steps = torch.zeros(n, dtype=torch.int64, device=td)
         self._action = torch.zeros(n, m.nact, device=td)
+        self._policy_action = torch.zeros(n, m.nact, device=td)
         self._obs = torch.zeros(n, self.obs_dim, device=td)
         self._final_obs = torch.zeros(n, self.obs_dim, device=td)
         self._done = torch.zeros(n, dtype=torch.int32, device=td)
@@ -105,7 +110,7 @@ class ImitationEnv:
         self._timeout = torch.zeros(n, dtype=torch.int32, device=td)
         self._wp = {k: wp.from_torch(v) for k, v in (
             ("episode_time", self._episode_time), ("clip_time", self._clip_time), ("phase", self._phase),
-            ("action", self._action), ("obs", self._obs), ("final_obs", self._final_obs), ("done", self._done),
+            ("action", self._action), ("policy_action", self._policy_action), ("obs", self._obs), ("final_obs", self._final_obs), ("done", self._done),
             ("fall", self._fall_flag), ("timeout", self._timeout))}
         self._reward = reward_buffers(m, n)
         self._reward_t = {k: wp.to_torch(v) for k, v in self._reward.items() if k != "com_delta"}
@@ -172,7 +177,15 @@ class ImitationEnv:
         """One control step for all worlds; see the module docstring."""
         if tuple(actions.shape) != (self.num_envs, self.action_dim):
             raise ValueError(f"actions: shape {tuple(actions.shape)}, expected ({self.num_envs}, {self.action_dim})")
-        self._action.copy_(actions.to(self._action.device) * self.cfg.action_scale)
+        if self.cfg.residual:
+            self._policy_action.copy_(actions.to(self._action.device))
+            m = self.m
+            wp.launch(_env.pose_targets, dim=(self.num_envs, m.njnt),
+                      inputs=[m.jnt_type, m.jnt_qposadr, m.jnt_actadr, self.d_ref.qpos, self._wp["policy_action"],
+                              float(self.cfg.action_scale)],
+                      outputs=[self._wp["action"]], device=m.device)
+        else:
+            self._action.copy_(actions.to(self._action.device) * self.cfg.action_scale)
         self._substeps()
         self._episode_time += self.dt
         self._steps += 1

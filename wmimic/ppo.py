@@ -136,10 +136,11 @@ def gae(rewards, values, dones, timeouts, final_values, last_value, gamma: float
 
 
 def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor], cfg: PPOConfig,
-               generator: torch.Generator, check=None, after_backward=None) -> dict[str, float]:
+               generator: torch.Generator, check=None, after_backward=None, reduce_mean=None) -> dict[str, float]:
     """Clipped-surrogate PPO epochs over a flattened rollout ``batch`` (obs, actions, log_probs, advantages,
     returns). ``check(name, tensor)`` is called on each loss (the NaN guard), ``after_backward(model)`` after each
-    backward pass (distributed gradient averaging). Returns mean losses."""
+    backward pass (distributed gradient averaging), ``reduce_mean(tensor)`` averages the KL estimate over ranks so
+that the adaptive learning rate stays the same everywhere. Returns mean losses."""
     n = batch["obs"].shape[0]
     adv = batch["advantages"]
     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
@@ -166,7 +167,10 @@ def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: dict
             nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
             optimizer.step()
             with torch.no_grad():
-                kl = float((batch["log_probs"][idx] - logp).mean())
+                kl_t = (batch["log_probs"][idx] - logp).mean().reshape(1)
+                if reduce_mean is not None:
+                    kl_t = reduce_mean(kl_t)
+                kl = float(kl_t)
                 stats["policy_loss"] += float(policy_loss)
                 stats["value_loss"] += float(value_loss)
                 stats["approx_kl"] += kl

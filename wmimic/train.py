@@ -114,10 +114,14 @@ class _Logger:
     """CSV and TensorBoard, written by the training loop (rank 0 in distributed runs)."""
 
     def __init__(self, out: pathlib.Path, resume: bool):
-        from torch.utils.tensorboard import SummaryWriter
-
         self.csv_path = out / "metrics.csv"
-        self.writer = SummaryWriter(str(out / "tb"))
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError as e:  # tensorboard is a dependency; a bare environment may still lack it
+            print(f"wmimic train: warning: no TensorBoard logs ({e}); metrics.csv is still written")
+            self.writer = None
+        else:
+            self.writer = SummaryWriter(str(out / "tb"))
         self.header = None
         if resume and self.csv_path.is_file():
             with open(self.csv_path) as f:
@@ -130,13 +134,16 @@ class _Logger:
                 csv.writer(f).writerow(self.header)
         with open(self.csv_path, "a", newline="") as f:
             csv.writer(f).writerow([row.get(k, "") for k in self.header])
+        if self.writer is None:
+            return
         for k, v in row.items():
             if k != "iteration" and isinstance(v, (int, float)):
                 self.writer.add_scalar(k, v, row["iteration"])
         self.writer.flush()
 
     def close(self):
-        self.writer.close()
+        if self.writer is not None:
+            self.writer.close()
 
 
 def _nan_check(iteration: int, name: str, x: torch.Tensor):
@@ -153,12 +160,14 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
     """Runs PPO as ``cfg`` says; returns the last iteration's metrics. ``distributed`` (wmimic.distributed) merges
     gradients and normalizer statistics across ranks; only rank 0 writes files."""
     rank0 = distributed is None or distributed.rank == 0
+    rank = 0 if distributed is None else distributed.rank
     out = pathlib.Path(cfg.out)
     if rank0:
         out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    env = ImitationEnv(cfg.env, device=cfg.device, seed=cfg.seed)
+    torch.manual_seed(cfg.seed + rank)
+    np.random.seed(cfg.seed + rank)
+    device = cfg.device if distributed is None else distributed.device
+    env = ImitationEnv(cfg.env, device=device, seed=cfg.seed + rank)
     td = env.torch_device
     model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(td)
     if distributed is not None:
@@ -176,7 +185,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
         gen.set_state(ckpt["rng"]["ppo"])
         torch.set_rng_state(ckpt["rng"]["torch"])
         iteration, best, env_steps = ckpt["iteration"], ckpt["best"], ckpt["env_steps"]
-        _set_env_state(env, ckpt["env_state"])
+        if distributed is None:
+            _set_env_state(env, ckpt["env_state"])
+        else:
+            mine = torch.load(out / f"env_state.rank{rank}.pt", map_location="cpu", weights_only=False)
+            _set_env_state(env, mine["env_state"])
+            torch.set_rng_state(mine["torch"])
         obs = env._obs.clone()
     if rank0:
         with open(out / "config.json", "w") as f:
@@ -195,13 +209,18 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
     ran = 0
 
     def checkpoint(path, it):
+        if distributed is not None:  # every rank's own worlds, for --resume
+            atomic_save({"env_state": _env_state(env), "torch": torch.get_rng_state(), "iteration": it},
+                        out / f"env_state.rank{rank}.pt")
+            if not rank0:
+                return
         atomic_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": model.state_dict(),
                      "optimizer": optimizer.state_dict(), "rng": {"ppo": gen.get_state(), "torch": torch.get_rng_state()},
                      "iteration": it, "best": best, "env_steps": env_steps, "config": cfg.to_dict(),
                      "obs_dim": env.obs_dim, "action_dim": env.action_dim, "character": env.m.body_names,
                      "env_state": _env_state(env)}, path)
 
-    if rank0 and not resume:
+    if not resume:
         checkpoint(last_path, iteration)  # the untrained policy: a checkpoint exists from the start
     try:
         while True:
@@ -250,10 +269,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                     "returns": ret.reshape(-1)}
             losses = ppo_update(model, optimizer, flat, cfg.ppo, gen,
                                 check=lambda name, x: _nan_check(iteration, name, x),
-                                after_backward=None if distributed is None else distributed.average_gradients)
+                                after_backward=None if distributed is None else distributed.average_gradients,
+                                reduce_mean=None if distributed is None else distributed.mean)
             # The normalizer moves after the update, so that the update sees the rollout's action distribution.
             if distributed is not None:
                 distributed.merge_normalizer(model.normalizer, buf["obs"])
+                distributed.check_identical(model, iteration)
             else:
                 model.normalizer.update(buf["obs"])
             iteration += 1
@@ -271,13 +292,19 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                 "fall_rate": float(falls) / n_fin if n_fin else 0.0,
                 **losses,
             }
+            score = metrics["episode_return"] if n_fin else metrics["reward"] * T
+            if distributed is not None:  # rank 0's score decides, for every rank alike
+                score_t = torch.tensor([score], dtype=torch.float64, device=env.torch_device)
+                distributed.broadcast(score_t)
+                score = float(score_t)
+            improved = score > best
+            if improved:
+                best = score
+                checkpoint(best_path, iteration)
+            checkpoint(last_path, iteration)
+            if distributed is not None:
+                distributed.barrier()
             if rank0:
-                checkpoint(last_path, iteration)
-                score = metrics["episode_return"] if n_fin else metrics["reward"] * T
-                if score > best:
-                    best = score
-                    checkpoint(best_path, iteration)
-                    checkpoint(last_path, iteration)  # records the new best
                 logger.log(metrics)
                 if bar is not None:
                     bar.update(1)
@@ -299,8 +326,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
 
 
 def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | None = None,
-             seconds: float | None = None) -> dict:
-    """Runs the checkpoint's policy deterministically, one episode per world, and returns the imitation metrics:
+             seconds: float | None = None, deterministic: bool = True, seed: int = 12345) -> dict:
+    """Runs the checkpoint's policy (its mean action, or sampled when not ``deterministic``), one episode per world,
+    and returns the imitation metrics:
     mean root-relative body position error [m], mean joint rotation error [rad], end-effector error [m], fall rate,
     mean episode length [steps and s], normalized return (return over the largest possible, one per step)."""
     ckpt = load_checkpoint(checkpoint)
@@ -308,10 +336,11 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
     env_cfg = dataclasses.replace(cfg.env, num_envs=episodes)
     if seconds is not None:
         env_cfg = dataclasses.replace(env_cfg, time_limit=seconds)
-    env = ImitationEnv(env_cfg, device=device or cfg.device, seed=cfg.seed + 12345)
+    env = ImitationEnv(env_cfg, device=device or cfg.device, seed=cfg.seed + seed)
     _check_compatible(ckpt, env, checkpoint)
     model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
     model.load_state_dict(ckpt["model"])
+    torch.manual_seed(seed)
     obs = env.reset()
     max_steps = int(round(env_cfg.time_limit / env.dt))
     alive = torch.ones(episodes, dtype=torch.bool, device=env.torch_device)
@@ -321,7 +350,7 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
     sums = {"body_pos_err": 0.0, "joint_rot_err": 0.0, "end_eff_err": 0.0}
     samples = 0
     for _ in range(max_steps):
-        action, _, _ = model.act(obs, deterministic=True)
+        action, _, _ = model.act(obs, deterministic=deterministic)
         obs, reward, done, info = env.step(action)
         a = alive.cpu().numpy()
         pm = pose_metrics(env.m, env.d, env.d_ref)  # the restarted worlds are excluded through ``alive``
