@@ -129,3 +129,36 @@ def test_dataclass_roundtrip():
     cfg = _cfg("x")
     assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
     assert dataclasses.replace(cfg, iterations=7).iterations == 7
+
+
+def test_ppo_learns_a_known_optimum():
+    """The learner alone on a contextual bandit (reward -|a - W o|^2, one-step episodes): PPO must approach the
+    optimal linear policy. Checks the signs and plumbing of the surrogate, GAE and the normalizer."""
+    from wmimic.ppo import ActorCritic, gae, ppo_update
+
+    torch.manual_seed(0)
+    gen = torch.Generator().manual_seed(0)
+    cfg = PPOConfig(hidden=(64, 64), init_std=0.5, lr=3e-3, desired_kl=0.0, num_epochs=5, num_minibatches=4)
+    model = ActorCritic(4, 2, cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    w = torch.tensor([[1.0, -0.5, 0.0, 0.3], [0.0, 0.4, -1.0, 0.2]])
+
+    def rollout():
+        obs = torch.randn(512, 4)
+        action, logp, value = model.act(obs)
+        reward = -((action - obs @ w.T) ** 2).sum(-1)
+        return obs, action, logp, value, reward
+
+    first = float(rollout()[-1].mean())
+    for _ in range(60):
+        obs, action, logp, value, reward = rollout()
+        ones = torch.ones(1, 512)
+        adv, ret = gae(reward[None], value[None], ones, 0 * ones, 0 * ones, torch.zeros(512), 0.95, 0.95)
+        ppo_update(model, opt, {"obs": obs, "actions": action, "log_probs": logp, "advantages": adv[0],
+                                "returns": ret[0]}, cfg, gen)
+        model.normalizer.update(obs)
+    with torch.no_grad():
+        obs = torch.randn(2048, 4)
+        mean = model.distribution(obs).mean
+        err = float(((mean - obs @ w.T) ** 2).sum(-1).mean())
+    assert first < -1.0 and err < 0.1 * (-first), f"mean-action error {err:.3f}, untrained reward {first:.3f}"

@@ -109,3 +109,22 @@ def test_bad_extension_is_named(tmp_path):
     mjm, xpos, xquat = _walk_frames(1, 2)
     with pytest.raises(ValueError, match="expected a .usda, .usdc or .usd"):
         write_usd(tmp_path / "x.obj", mjm, 30.0, xpos, xquat)
+
+
+def test_render_a_frame_to_png(tmp_path):
+    import subprocess
+    import sys
+
+    from wmimic.cli import main
+
+    usd = tmp_path / "walk.usda"
+    assert main(["play-motion", "--seconds", "0.3", "--num-envs", "1", "--usd", str(usd), "--device", DEVICE]) == 0
+    png = tmp_path / "walk.png"
+    probe = subprocess.run([sys.executable, "-c", "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string("
+                            "'<mujoco/>'), 8, 8)"], capture_output=True, text=True,
+                           env={**__import__("os").environ, "MUJOCO_GL": "egl"})
+    if probe.returncode != 0:
+        pytest.skip(f"no offscreen OpenGL (MUJOCO_GL=egl) on this machine: {probe.stderr.strip()[-200:]}")
+    assert main(["render", "--usd", str(usd), "--png", str(png), "--frame", "5"]) == 0
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and int.from_bytes(data[16:20], "big") == 640

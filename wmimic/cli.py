@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import sys
 
@@ -144,7 +145,6 @@ def train_cmd(args: argparse.Namespace) -> int:
 
 def _torchrun(nproc: int, argv: list[str]) -> int:
     """Re-runs this ``wmimic train`` command under torchrun with ``nproc`` processes (NVLink multicast off)."""
-    import os
     import subprocess
 
     from wmimic.distributed import NCCL_ENV
@@ -165,6 +165,15 @@ def _torchrun(nproc: int, argv: list[str]) -> int:
            *rest]
     print("wmimic train: " + " ".join(cmd))
     return subprocess.call(cmd, env={**os.environ, **NCCL_ENV})
+
+
+def render_cmd(args: argparse.Namespace) -> int:
+    import subprocess
+
+    # MuJoCo picks its OpenGL platform when first imported, and this process has imported it already: render in a
+    # fresh one with an offscreen platform (MUJOCO_GL=egl unless set, e.g. to osmesa).
+    cmd = [sys.executable, "-m", "wmimic.render", str(args.usd), str(args.png), str(args.frame), str(args.world)]
+    return subprocess.call(cmd, env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
 
 
 def eval_cmd(args: argparse.Namespace) -> int:
@@ -224,6 +233,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--nproc", type=int, default=None,
                    help="processes (GPUs) for data-parallel training, launched through torchrun")
     p.set_defaults(func=train_cmd)
+
+    p = sub.add_parser("render", help="render one frame of a written USD file to PNG (MuJoCo's offscreen renderer)")
+    p.add_argument("--usd", required=True, help="a file written by play or play-motion")
+    p.add_argument("--png", required=True, help="output PNG")
+    p.add_argument("--frame", type=int, default=0, help="time code")
+    p.add_argument("--world", type=int, default=0, help="which world of the grid")
+    p.set_defaults(func=render_cmd)
 
     p = sub.add_parser("eval", help="evaluate a checkpoint deterministically and write the metrics as JSON")
     p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")

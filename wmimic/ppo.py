@@ -35,10 +35,10 @@ class PPOConfig:
     """Weight of the value loss."""
     max_grad_norm: float = 1.0
     """Gradient-norm clip."""
-    init_std: float = 0.05
-    """Action standard deviation in normalized units (DeepMimic: fixed 0.05)."""
-    learn_std: bool = False
-    """Learn the log-std (per action dimension) instead of keeping it fixed."""
+    init_std: float = 0.2
+    """Initial action standard deviation in normalized units (DeepMimic: 0.05, fixed)."""
+    learn_std: bool = True
+    """Learn the log-std (per action dimension); False keeps it at init_std as DeepMimic does."""
     hidden: tuple[int, ...] = (1024, 512)
     """Hidden ReLU layers of the policy and of the value network (DeepMimic 1024, 512)."""
     obs_clip: float = 5.0
