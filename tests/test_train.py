@@ -162,3 +162,14 @@ def test_ppo_learns_a_known_optimum():
         mean = model.distribution(obs).mean
         err = float(((mean - obs @ w.T) ** 2).sum(-1).mean())
     assert first < -1.0 and err < 0.1 * (-first), f"mean-action error {err:.3f}, untrained reward {first:.3f}"
+
+
+def test_nan_check_names_the_world_of_rollout_buffers():
+    from wmimic.train import _nan_check
+
+    obs = torch.zeros(4, 5, 7)  # (step, world, feature)
+    obs[2, 3, 6] = float("nan")
+    with pytest.raises(TrainingError, match=r"iteration 9: non-finite obs, world 3 "):
+        _nan_check(9, "obs", obs, world_axis=1)
+    with pytest.raises(TrainingError, match=r"iteration 9: non-finite loss \(index"):
+        _nan_check(9, "loss", torch.tensor(float("inf")))

@@ -110,8 +110,9 @@ class ImitationEnv:
         self._timeout = torch.zeros(n, dtype=torch.int32, device=td)
         self._wp = {k: wp.from_torch(v) for k, v in (
             ("episode_time", self._episode_time), ("clip_time", self._clip_time), ("phase", self._phase),
-            ("action", self._action), ("policy_action", self._policy_action), ("obs", self._obs), ("final_obs", self._final_obs), ("done", self._done),
-            ("fall", self._fall_flag), ("timeout", self._timeout))}
+            ("action", self._action), ("policy_action", self._policy_action), ("obs", self._obs),
+            ("final_obs", self._final_obs), ("done", self._done), ("fall", self._fall_flag),
+            ("timeout", self._timeout))}
         self._reward = reward_buffers(m, n)
         self._reward_t = {k: wp.to_torch(v) for k, v in self._reward.items() if k != "com_delta"}
         self._graph = None
@@ -128,11 +129,14 @@ class ImitationEnv:
         reference_state(self.m, self.d_ref, self.motion, self._wp["clip_time"])
         kinematics(self.m, self.d_ref)
 
-    def _observe(self, out: str):
+    def _observe(self, out: str, fresh: bool = False):
+        """The observation into ``out``; ``fresh``: d's kinematics, com_pos and com_vel are of its current state
+        already (as after the reward), else they are computed first."""
         m, d = self.m, self.d
-        kinematics(m, d)
-        com_pos(m, d)
-        com_vel(m, d)
+        if not fresh:
+            kinematics(m, d)
+            com_pos(m, d)
+            com_vel(m, d)
         wp.launch(_env.observation, dim=self.num_envs,
                   inputs=[m.nbody, self._root, m.ground_height, m.body_rootid, d.xpos, d.xquat, d.subtree_com,
                           d.cvel, self._wp["phase"]],
@@ -202,7 +206,7 @@ class ImitationEnv:
         done = fall | timeout
         reward = torch.where(fall, torch.zeros_like(self._reward_t["total"]), self._reward_t["total"])
         reward = torch.nan_to_num(reward, nan=0.0)
-        self._observe("final_obs")
+        self._observe("final_obs", fresh=True)  # imitation_reward ran com_pos and com_vel on this state
         info = {
             "final_obs": self._final_obs.clone(),
             "fall": fall,
@@ -212,4 +216,4 @@ class ImitationEnv:
         }
         self._restart(done)
         self._observe("obs")
-        return self._obs.clone(), reward.clone(), done, info
+        return self._obs.clone(), reward, done, info

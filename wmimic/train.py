@@ -146,12 +146,13 @@ class _Logger:
             self.writer.close()
 
 
-def _nan_check(iteration: int, name: str, x: torch.Tensor):
-    """Raises TrainingError naming the iteration (and the world, for per-world data) of the first non-finite value."""
+def _nan_check(iteration: int, name: str, x: torch.Tensor, world_axis: int | None = None):
+    """Raises TrainingError naming the iteration (and the world, the index along ``world_axis`` of per-world data)
+    of the first non-finite value."""
     bad = ~torch.isfinite(x)
     if bool(bad.any()):
         where = torch.nonzero(bad)[0].tolist()
-        world = f", world {where[-1]}" if x.dim() >= 1 and len(where) else ""
+        world = "" if world_axis is None else f", world {where[world_axis]}"
         raise TrainingError(f"iteration {iteration}: non-finite {name}{world} (index {where})")
 
 
@@ -258,8 +259,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                 return_sum += (ep_return * done).sum()
                 ep_return = torch.where(done, torch.zeros_like(ep_return), ep_return)
                 obs = nobs
-            for k in ("obs", "rewards"):
-                _nan_check(iteration, k, buf[k].transpose(0, 1) if k == "obs" else buf[k])
+            for k in ("obs", "rewards"):  # rollout buffers are (step, world, ...)
+                _nan_check(iteration, k, buf[k], world_axis=1)
             with torch.no_grad():
                 last_value = model.value(obs)
             adv, ret = gae(buf["rewards"], buf["values"], buf["dones"], buf["timeouts"], buf["final_values"],
@@ -279,12 +280,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                 model.normalizer.update(buf["obs"])
             iteration += 1
             ran += 1
-            env_steps += T * N * (1 if distributed is None else distributed.world_size)
+            batch = T * N * (1 if distributed is None else distributed.world_size)
+            env_steps += batch
             n_fin = float(finished)
             metrics = {
                 "iteration": iteration,
                 "env_steps": env_steps,
-                "steps_per_s": T * N * (1 if distributed is None else distributed.world_size) / (time.time() - t_start),
+                "steps_per_s": batch / (time.time() - t_start),
                 "reward": float(buf["rewards"].mean()),
                 **{f"reward_{k}": float(v) / T for k, v in terms.items()},
                 "episode_length": float(length_sum) / n_fin if n_fin else float("nan"),
@@ -297,8 +299,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                 score_t = torch.tensor([score], dtype=torch.float64, device=env.torch_device)
                 distributed.broadcast(score_t)
                 score = float(score_t)
-            improved = score > best
-            if improved:
+            if score > best:
                 best = score
                 checkpoint(best_path, iteration)
             checkpoint(last_path, iteration)
@@ -312,15 +313,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                         f"{metrics['steps_per_s']:,.0f} steps/s reward {metrics['reward']:.3f} "
                         + " ".join(f"{k} {metrics['reward_' + k]:.2f}" for k in REWARD_TERMS)
                         + f" ep_len {metrics['episode_length']:.1f} falls {metrics['fall_rate']:.2f}")
-    except TrainingError:
-        if rank0 and logger is not None:
-            logger.close()
-        raise
     finally:
         if bar is not None:
             bar.close()
-    if rank0 and logger is not None:
-        logger.close()
+        if logger is not None:
+            logger.close()
     metrics["run_dir"] = str(out)
     return metrics
 
@@ -331,18 +328,12 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
     and returns the imitation metrics:
     mean root-relative body position error [m], mean joint rotation error [rad], end-effector error [m], fall rate,
     mean episode length [steps and s], normalized return (return over the largest possible, one per step)."""
-    ckpt = load_checkpoint(checkpoint)
-    cfg = TrainConfig.from_dict(ckpt["config"])
-    env_cfg = dataclasses.replace(cfg.env, num_envs=episodes)
-    if seconds is not None:
-        env_cfg = dataclasses.replace(env_cfg, time_limit=seconds)
-    env = ImitationEnv(env_cfg, device=device or cfg.device, seed=cfg.seed + seed)
-    _check_compatible(ckpt, env, checkpoint)
-    model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
-    model.load_state_dict(ckpt["model"])
+    overrides = {"num_envs": episodes} if seconds is None else {"num_envs": episodes, "time_limit": seconds}
+    cfg, env, model = _load_policy(checkpoint, device, seed=seed, **overrides)
     torch.manual_seed(seed)
     obs = env.reset()
-    max_steps = int(round(env_cfg.time_limit / env.dt))
+    max_steps = int(round(env.cfg.time_limit / env.dt))
+    joints = [j for j in range(env.m.njnt) if env.m.host["jnt_type"][j] != 0]  # all but the free root
     alive = torch.ones(episodes, dtype=torch.bool, device=env.torch_device)
     ret = torch.zeros(episodes, device=env.torch_device)
     length = torch.zeros(episodes, device=env.torch_device)
@@ -357,8 +348,7 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
         keep = a & ~done.cpu().numpy()
         if keep.any():
             sums["body_pos_err"] += float(pm["body_pos_err_local"][keep].sum())
-            jre = pm["joint_rot_err"][:, [j for j in range(env.m.njnt) if env.m.host["jnt_type"][j] != 0]]
-            sums["joint_rot_err"] += float(jre.mean(1)[keep].sum())
+            sums["joint_rot_err"] += float(pm["joint_rot_err"][:, joints].mean(1)[keep].sum())
             sums["end_eff_err"] += float(pm["end_eff_err"][keep].sum())
             samples += int(keep.sum())
         ret += reward * alive
@@ -371,7 +361,7 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
         "checkpoint": str(checkpoint),
         "motion": cfg.env.motion,
         "episodes": episodes,
-        "seconds": env_cfg.time_limit,
+        "seconds": env.cfg.time_limit,
         "body_pos_err": sums["body_pos_err"] / max(samples, 1),
         "joint_rot_err": sums["joint_rot_err"] / max(samples, 1),
         "end_eff_err": sums["end_eff_err"] / max(samples, 1),
@@ -381,6 +371,22 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
         "normalized_return": float((ret / max_steps).mean()),
     }
     return res
+
+
+def _load_policy(checkpoint: str | os.PathLike, device: str | None, seed: int = 0, **env_overrides):
+    """The checkpoint's run configuration, an environment built from it (``env_overrides`` replace fields of its
+    EnvConfig; ``device`` its device; its worlds draw with the run's seed plus ``seed``) and the policy with the
+    checkpoint's weights. Returns (cfg, env, model)."""
+    ckpt = load_checkpoint(checkpoint)
+    cfg = TrainConfig.from_dict(ckpt["config"])
+    if device:
+        _device_check(device)
+    env = ImitationEnv(dataclasses.replace(cfg.env, **env_overrides), device=device or cfg.device,
+                       seed=cfg.seed + seed)
+    _check_compatible(ckpt, env, checkpoint)
+    model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
+    model.load_state_dict(ckpt["model"])
+    return cfg, env, model
 
 
 def _device_check(device: str):
@@ -394,15 +400,7 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
             seed: int = 0) -> dict:
     """Plays the checkpoint's policy deterministically (no resets: a world that falls stays down) and records the
     simulated and reference body poses at the control rate, for USD export."""
-    ckpt = load_checkpoint(checkpoint)
-    cfg = TrainConfig.from_dict(ckpt["config"])
-    if device:
-        _device_check(device)
-    env_cfg = dataclasses.replace(cfg.env, num_envs=num_envs, time_limit=1e9)
-    env = ImitationEnv(env_cfg, device=device or cfg.device, seed=seed)
-    _check_compatible(ckpt, env, checkpoint)
-    model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
-    model.load_state_dict(ckpt["model"])
+    _, env, model = _load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=1e9)
     obs = env.reset()
     frames = {"xpos": [env.d.xpos.numpy()], "xquat": [env.d.xquat.numpy()], "ref_xpos": [env.d_ref.xpos.numpy()],
               "ref_xquat": [env.d_ref.xquat.numpy()]}
