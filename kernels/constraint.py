@@ -279,11 +279,24 @@ def contact_rows(
 
 
 @wp.kernel
-def count_rows(efc_active: wp.array2d[int], nefc: wp.array[int]):
-    """nefc: instantiated rows per world. Launch dim: (nworld, njmax); nefc zeroed."""
-    worldid, row = wp.tid()
-    if efc_active[worldid, row] != 0:
-        wp.atomic_add(nefc, worldid, 1)
+def efc_row_list(
+    # Model:
+    njmax: int,
+    # Data in:
+    efc_active: wp.array2d[int],
+    # Data out:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+):
+    """The instantiated rows of each world in row order (the first nefc of ``efc_rows``), so that the solver's
+    per-world loops visit those only. Launch dim: nworld."""
+    worldid = wp.tid()
+    n = int(0)
+    for r in range(njmax):
+        if efc_active[worldid, r] != 0:
+            efc_rows[worldid, n] = r
+            n += 1
+    nefc[worldid] = n
 
 
 @wp.func
@@ -351,45 +364,71 @@ def efc_params(
 f64 = wp.float64
 
 
-@wp.func
-def _cost(
-    worldid: int, nv: int, njmax: int, qM: wp.array3d[float], qfrc_smooth: wp.array2d[float],
-    qacc_smooth: wp.array2d[float], efc_J: wp.array3d[float], efc_D: wp.array2d[float],
-    efc_aref: wp.array2d[float], qacc: wp.array2d[f64],
-) -> f64:
-    """The primal cost at ``qacc``: 1/2 (M qacc - qfrc_smooth) . (qacc - qacc_smooth) + constraint terms."""
-    gauss = f64(0.0)
+@wp.kernel
+def solver_init_rows(
+    # Model:
+    nv: int,
+    # Data in:
+    qacc_smooth: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
+    # Data out:
+    cost_smooth: wp.array2d[f64],
+    cost_warm: wp.array2d[f64],
+):
+    """Per row, the constraint cost 1/2 D min(0, J qacc - aref)^2 at qacc_smooth and at the warm start (into solver
+    scratch: ``efc_Jaref`` and ``efc_Jp``, rewritten by every iteration). Launch dim: (nworld, njmax)."""
+    worldid, row = wp.tid()
+    dr = f64(efc_D[worldid, row])
+    if dr == f64(0.0):
+        return
+    xs = -f64(efc_aref[worldid, row])
+    xw = xs
     for i in range(nv):
-        mi = f64(0.0)
-        for j in range(nv):
-            mi += f64(qM[worldid, i, j]) * qacc[worldid, j]
-        gauss += (mi - f64(qfrc_smooth[worldid, i])) * (qacc[worldid, i] - f64(qacc_smooth[worldid, i]))
-    cost = f64(0.5) * gauss
-    for r in range(njmax):
-        dr = f64(efc_D[worldid, r])
-        if dr > f64(0.0):
-            jaref = -f64(efc_aref[worldid, r])
-            for i in range(nv):
-                jaref += f64(efc_J[worldid, r, i]) * qacc[worldid, i]
-            if jaref < f64(0.0):
-                cost += f64(0.5) * dr * jaref * jaref
-    return cost
+        j = f64(efc_J[worldid, row, i])
+        xs += j * f64(qacc_smooth[worldid, i])
+        xw += j * f64(qacc_warmstart[worldid, i])
+    cost_smooth[worldid, row] = f64(0.5) * dr * wp.min(xs, f64(0.0)) * xs
+    cost_warm[worldid, row] = f64(0.5) * dr * wp.min(xw, f64(0.0)) * xw
+
+
+@wp.kernel
+def solver_init_gauss(
+    # Model:
+    nv: int,
+    # Data in:
+    qM: wp.array3d[float],
+    qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+    # Data out:
+    gauss_warm: wp.array2d[f64],
+):
+    """Per dof, (M qacc - qfrc_smooth)_i (qacc - qacc_smooth)_i at the warm start; the Gauss cost is half their sum
+    (at qacc_smooth it is exactly 0). Launch dim: (nworld, nv)."""
+    worldid, i = wp.tid()
+    ma = f64(0.0)
+    for j in range(nv):
+        ma += f64(qM[worldid, i, j]) * f64(qacc_warmstart[worldid, j])
+    gauss_warm[worldid, i] = (ma - f64(qfrc_smooth[worldid, i])) * (
+        f64(qacc_warmstart[worldid, i]) - f64(qacc_smooth[worldid, i]))
 
 
 @wp.kernel
 def solver_init(
     # Model:
     nv: int,
-    njmax: int,
     warmstart: int,
     # Data in:
-    qM: wp.array3d[float],
-    qfrc_smooth: wp.array2d[float],
     qacc_smooth: wp.array2d[float],
     qacc_warmstart: wp.array2d[float],
-    efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float],
-    efc_aref: wp.array2d[float],
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    cost_smooth: wp.array2d[f64],
+    cost_warm: wp.array2d[f64],
+    gauss_warm: wp.array2d[f64],
     # Data out:
     solver_qacc: wp.array2d[f64],
     solver_cost: wp.array[f64],
@@ -397,19 +436,21 @@ def solver_init(
     solver_done: wp.array[int],
 ):
     """Starts from the warm start (the previous step's qacc) when its cost is lower than qacc_smooth's, as
-    MuJoCo does. Launch dim: nworld."""
+    MuJoCo does; sums the terms of :func:`solver_init_rows` and :func:`solver_init_gauss`. Launch dim: nworld."""
     worldid = wp.tid()
+    warm = f64(0.0)
     for i in range(nv):
-        solver_qacc[worldid, i] = f64(qacc_warmstart[worldid, i])
-    warm = _cost(worldid, nv, njmax, qM, qfrc_smooth, qacc_smooth, efc_J, efc_D, efc_aref, solver_qacc)
+        warm += gauss_warm[worldid, i]
+    warm *= f64(0.5)
+    cost = f64(0.0)
+    for k in range(nefc[worldid]):
+        r = efc_rows[worldid, k]
+        cost += cost_smooth[worldid, r]
+        warm += cost_warm[worldid, r]
+    use_warm = warmstart != 0 and warm < cost
     for i in range(nv):
-        solver_qacc[worldid, i] = f64(qacc_smooth[worldid, i])
-    cost = _cost(worldid, nv, njmax, qM, qfrc_smooth, qacc_smooth, efc_J, efc_D, efc_aref, solver_qacc)
-    if warmstart != 0 and warm < cost:
-        cost = warm
-        for i in range(nv):
-            solver_qacc[worldid, i] = f64(qacc_warmstart[worldid, i])
-    solver_cost[worldid] = cost
+        solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
+    solver_cost[worldid] = wp.where(use_warm, warm, cost)
     solver_niter[worldid] = 0
     solver_done[worldid] = 0
 
@@ -451,9 +492,9 @@ def solver_constraints(
 
 @wp.kernel
 def solver_active_list(
-    # Model:
-    njmax: int,
     # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
     efc_state: wp.array2d[int],
     solver_done: wp.array[int],
     # Data out:
@@ -466,7 +507,8 @@ def solver_active_list(
     if solver_done[worldid] != 0:
         return
     n = int(0)
-    for r in range(njmax):
+    for k in range(nefc[worldid]):
+        r = efc_rows[worldid, k]
         if efc_state[worldid, r] != 0:
             efc_active_rows[worldid, n] = r
             n += 1
@@ -520,7 +562,8 @@ def solver_hessian(
     # Data out:
     solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over active rows) J (lower triangle). Launch dim: (nworld, nv, nv)."""
+    """H = M + J' diag(D over active rows) J (lower triangle read by the factorization). Launch dim:
+    (nworld, nv, nv)."""
     worldid, i, j = wp.tid()
     if solver_done[worldid] != 0 or j > i:
         return
@@ -529,46 +572,6 @@ def solver_hessian(
         r = efc_active_rows[worldid, k]
         h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
-
-
-@wp.kernel
-def solver_newton(
-    # Model:
-    nv: int,
-    # Data in:
-    solver_grad: wp.array2d[f64],
-    solver_done: wp.array[int],
-    # Data in/out:
-    solver_H: wp.array3d[f64],
-    # Data out:
-    solver_search: wp.array2d[f64],
-):
-    """Cholesky factorization of H in place (lower triangle) and search = H^-1 grad. Launch dim: nworld."""
-    worldid = wp.tid()
-    if solver_done[worldid] != 0:
-        return
-    for j in range(nv):
-        s = solver_H[worldid, j, j]
-        for k in range(j):
-            s -= solver_H[worldid, j, k] * solver_H[worldid, j, k]
-        ljj = wp.sqrt(wp.max(s, f64(1.0e-300)))
-        solver_H[worldid, j, j] = ljj
-        for i in range(j + 1, nv):
-            t = solver_H[worldid, i, j]
-            for k in range(j):
-                t -= solver_H[worldid, i, k] * solver_H[worldid, j, k]
-            solver_H[worldid, i, j] = t / ljj
-    for i in range(nv):
-        t = solver_grad[worldid, i]
-        for k in range(i):
-            t -= solver_H[worldid, i, k] * solver_search[worldid, k]
-        solver_search[worldid, i] = t / solver_H[worldid, i, i]
-    for ii in range(nv):
-        i = nv - 1 - ii
-        t = solver_search[worldid, i]
-        for k in range(i + 1, nv):
-            t -= solver_H[worldid, k, i] * solver_search[worldid, k]
-        solver_search[worldid, i] = t / solver_H[worldid, i, i]
 
 
 @wp.kernel
@@ -607,11 +610,12 @@ def solver_direction(
 def solver_linesearch(
     # Model:
     nv: int,
-    njmax: int,
     iterations: int,
     tolerance: float,
     scale: float,
     # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
     qfrc_smooth: wp.array2d[float],
     qacc_smooth: wp.array2d[float],
     efc_D: wp.array2d[float],
@@ -648,10 +652,12 @@ def solver_linesearch(
     lo = zero
     hi = f64(-1.0)
     alpha = f64(1.0)
+    nrow = nefc[worldid]
     for _ in range(LS_ITERATIONS):
         g = c1 + alpha * c2
         h = c2
-        for r in range(njmax):
+        for k in range(nrow):
+            r = efc_rows[worldid, k]
             dr = f64(efc_D[worldid, r])
             jp = efc_Jp[worldid, r]
             x = efc_Jaref[worldid, r] + alpha * jp
@@ -678,7 +684,8 @@ def solver_linesearch(
         gauss += (solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i] - f64(qfrc_smooth[worldid, i])) * (
             a - f64(qacc_smooth[worldid, i]))
     cost = f64(0.5) * gauss
-    for r in range(njmax):
+    for k in range(nrow):
+        r = efc_rows[worldid, k]
         dr = f64(efc_D[worldid, r])
         x = efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r]
         if dr > zero and x < zero:
@@ -695,9 +702,9 @@ def solver_linesearch(
 
 @wp.kernel
 def constraint_force(
-    # Model:
-    njmax: int,
     # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
     efc_J: wp.array3d[float],
     efc_force: wp.array2d[float],
     solver_qacc: wp.array2d[f64],
@@ -710,7 +717,8 @@ def constraint_force(
     Launch dim: (nworld, nv)."""
     worldid, i = wp.tid()
     f = float(0.0)
-    for r in range(njmax):
+    for k in range(nefc[worldid]):
+        r = efc_rows[worldid, k]
         f += efc_J[worldid, r, i] * efc_force[worldid, r]
     qfrc_constraint[worldid, i] = f
     a = float(solver_qacc[worldid, i])

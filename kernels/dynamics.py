@@ -10,6 +10,9 @@ adj_M = -adj_b x^T) on the tape instead.
 
 from __future__ import annotations
 
+import functools
+import types
+
 import warp as wp
 
 from .math import JNT_BALL, JNT_FREE, force_cross, inert_mul, qpos_quat, quat_diff, quat_exp, quat_log, \
@@ -284,55 +287,57 @@ def smooth_force(
     )
 
 
-@wp.kernel(enable_backward=False)
-def factor_m(
-    # Model:
-    nv: int,
-    dt_damping: float,
-    dof_damping: wp.array[float],
-    # Data in:
-    qM: wp.array3d[float],
-    # Data out:
-    qLD: wp.array3d[float],
-):
-    """Dense Cholesky factor L (lower) of qM + dt_damping diag(dof_damping). Launch dim: nworld."""
-    worldid = wp.tid()
-    for j in range(nv):
-        s = qM[worldid, j, j] + dt_damping * dof_damping[j]
-        for k in range(j):
-            s -= qLD[worldid, j, k] * qLD[worldid, j, k]
-        ljj = wp.sqrt(wp.max(s, 1.0e-30))
-        qLD[worldid, j, j] = ljj
-        for i in range(j + 1, nv):
-            t = qM[worldid, i, j]
-            for k in range(j):
-                t -= qLD[worldid, i, k] * qLD[worldid, j, k]
-            qLD[worldid, i, j] = t / ljj
+TILE_BLOCK_DIM = 32
+"""Threads per world of the tiled (one block per world) factorization and solve kernels on CUDA."""
 
 
-@wp.kernel(enable_backward=False)
-def solve_m(
-    # Model:
-    nv: int,
-    # Data in:
-    qLD: wp.array3d[float],
-    b: wp.array2d[float],
-    # Data out:
-    x: wp.array2d[float],
-):
-    """x = (L L^T)^-1 b by forward and back substitution. Launch dim: nworld."""
-    worldid = wp.tid()
-    for i in range(nv):
-        s = b[worldid, i]
-        for k in range(i):
-            s -= qLD[worldid, i, k] * x[worldid, k]
-        x[worldid, i] = s / qLD[worldid, i, i]
-    for ii in range(nv):
-        i = nv - 1 - ii
-        s = x[worldid, i]
-        for k in range(i + 1, nv):
-            s -= qLD[worldid, k, i] * x[worldid, k]
-        x[worldid, i] = s / qLD[worldid, i, i]
+@functools.cache
+def cholesky_kernels(nv: int) -> types.SimpleNamespace:
+    """The dense Cholesky kernels for ``nv`` dofs, one block of threads per world (Warp tiles, cuSolverDx on CUDA;
+    the tile shape is a compile-time constant, hence a kernel set per ``nv``). Launch with ``wp.launch_tiled``,
+    dim nworld, ``block_dim=TILE_BLOCK_DIM``:
+
+    - ``factor_m(dt_damping, dof_damping, qM, qLD)``: the factor L (lower, zeros above) of
+      qM + dt_damping diag(dof_damping), float32;
+    - ``solve_m(qLD, b, x)``: x = (L L^T)^-1 b, float32;
+    - ``newton(grad, done, H, search)``: search = H^-1 grad for the worlds not ``done``, float64, with H's lower
+      triangle read (the Newton step of the constraint solver).
+    """
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def factor_m(
+        dt_damping: float,
+        dof_damping: wp.array[float],
+        qM: wp.array3d[float],
+        qLD: wp.array3d[float],
+    ):
+        worldid = wp.tid()
+        a = wp.tile_load(qM[worldid], shape=(nv, nv))
+        a = wp.tile_diag_add(a, wp.tile_load(dof_damping, shape=nv) * dt_damping)
+        wp.tile_cholesky_inplace(a)
+        wp.tile_store(qLD[worldid], a)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def solve_m(qLD: wp.array3d[float], b: wp.array2d[float], x: wp.array2d[float]):
+        worldid = wp.tid()
+        lower = wp.tile_load(qLD[worldid], shape=(nv, nv))
+        wp.tile_store(x[worldid], wp.tile_cholesky_solve(lower, wp.tile_load(b[worldid], shape=nv)))
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def newton(
+        grad: wp.array2d[wp.float64],
+        done: wp.array[int],
+        H: wp.array3d[wp.float64],
+        search: wp.array2d[wp.float64],
+    ):
+        worldid = wp.tid()
+        if done[worldid] != 0:
+            return
+        h = wp.tile_load(H[worldid], shape=(nv, nv))
+        wp.tile_cholesky_inplace(h)
+        wp.tile_store(search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(grad[worldid], shape=nv)))
+
+    return types.SimpleNamespace(factor_m=factor_m, solve_m=solve_m, newton=newton)
 
 
 @wp.kernel(enable_backward=False)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import warp as wp
 
 from wmimic.kernels import constraint as _c
+from wmimic.kernels import dynamics as _dyn
 from wmimic.types import Data, Model
 
 
@@ -47,8 +48,8 @@ def make_constraint(m: Model, d: Data):
               inputs=[m.nv, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox, m.efc_rscale, d.qvel, d.efc_J,
                       d.efc_pos, d.efc_margin, d.efc_active],
               outputs=[d.efc_R, d.efc_D, d.efc_aref], device=m.device)
-    d.nefc.zero_()
-    wp.launch(_c.count_rows, dim=(d.nworld, m.njmax), inputs=[d.efc_active], outputs=[d.nefc], device=m.device)
+    wp.launch(_c.efc_row_list, dim=d.nworld, inputs=[m.njmax, d.efc_active], outputs=[d.efc_rows, d.nefc],
+              device=m.device)
 
 
 def _newton_iteration(m: Model, d: Data):
@@ -56,7 +57,7 @@ def _newton_iteration(m: Model, d: Data):
     wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
               inputs=[m.nv, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref, d.solver_done, 0],
               outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
-    wp.launch(_c.solver_active_list, dim=d.nworld, inputs=[m.njmax, d.efc_state, d.solver_done],
+    wp.launch(_c.solver_active_list, dim=d.nworld, inputs=[d.efc_rows, d.nefc, d.efc_state, d.solver_done],
               outputs=[d.efc_active_rows, d.efc_nactive], device=m.device)
     wp.launch(_c.solver_gradient, dim=(d.nworld, m.nv),
               inputs=[m.nv, m.njmax, d.qM, d.qfrc_smooth, d.solver_qacc, d.efc_J, d.efc_D, d.efc_Jaref,
@@ -65,14 +66,16 @@ def _newton_iteration(m: Model, d: Data):
     wp.launch(_c.solver_hessian, dim=(d.nworld, m.nv, m.nv),
               inputs=[d.qM, d.efc_J, d.efc_D, d.efc_active_rows, d.efc_nactive, d.solver_done],
               outputs=[d.solver_H], device=m.device)
-    wp.launch(_c.solver_newton, dim=d.nworld, inputs=[m.nv, d.solver_grad, d.solver_done, d.solver_H],
-              outputs=[d.solver_search], device=m.device)
+    wp.launch_tiled(_dyn.cholesky_kernels(m.nv).newton, dim=d.nworld,
+                    inputs=[d.solver_grad, d.solver_done, d.solver_H], outputs=[d.solver_search],
+                    block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
     wp.launch(_c.solver_direction, dim=(d.nworld, max(m.nv, m.njmax)),
               inputs=[m.nv, m.njmax, d.qM, d.efc_J, d.efc_D, d.solver_search, d.solver_done],
               outputs=[d.solver_Mp, d.efc_Jp], device=m.device)
     scale = 1.0 / (m.opt_meaninertia * max(1, m.nv))
     wp.launch(_c.solver_linesearch, dim=d.nworld,
-              inputs=[m.nv, m.njmax, m.opt_iterations, m.opt_tolerance, scale, d.qfrc_smooth, d.qacc_smooth,
+              inputs=[m.nv, m.opt_iterations, m.opt_tolerance, scale, d.efc_rows, d.nefc, d.qfrc_smooth,
+                      d.qacc_smooth,
                       d.efc_D, d.efc_Jaref, d.efc_Jp, d.solver_Ma, d.solver_Mp, d.solver_grad, d.solver_search,
                       d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done],
               outputs=[d.solver_continue], device=m.device)
@@ -85,14 +88,22 @@ def fwd_constraint(m: Model, d: Data):
     ill-conditioned for a float32 solve to reach the problem's own precision)."""
     if m.njmax == 0:
         return
+    # the candidates' costs, term by term, in solver scratch (efc_Jaref, efc_Jp, solver_Ma), then the choice
+    wp.launch(_c.solver_init_rows, dim=(d.nworld, m.njmax),
+              inputs=[m.nv, d.qacc_smooth, d.qacc_warmstart, d.efc_J, d.efc_D, d.efc_aref],
+              outputs=[d.efc_Jaref, d.efc_Jp], device=m.device)
+    wp.launch(_c.solver_init_gauss, dim=(d.nworld, m.nv),
+              inputs=[m.nv, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart], outputs=[d.solver_Ma],
+              device=m.device)
     wp.launch(_c.solver_init, dim=d.nworld,
-              inputs=[m.nv, m.njmax, int(not m.disable_warmstart), d.qM, d.qfrc_smooth, d.qacc_smooth,
-                      d.qacc_warmstart, d.efc_J, d.efc_D, d.efc_aref],
+              inputs=[m.nv, int(not m.disable_warmstart), d.qacc_smooth, d.qacc_warmstart, d.efc_rows, d.nefc,
+                      d.efc_Jaref, d.efc_Jp, d.solver_Ma],
               outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done], device=m.device)
     d.solver_continue.fill_(1)
     wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
     wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
               inputs=[m.nv, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref, d.solver_done, 1],
               outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
-    wp.launch(_c.constraint_force, dim=(d.nworld, m.nv), inputs=[m.njmax, d.efc_J, d.efc_force, d.solver_qacc],
+    wp.launch(_c.constraint_force, dim=(d.nworld, m.nv),
+              inputs=[d.efc_rows, d.nefc, d.efc_J, d.efc_force, d.solver_qacc],
               outputs=[d.qacc, d.qfrc_constraint, d.qacc_warmstart], device=m.device)

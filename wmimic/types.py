@@ -358,6 +358,8 @@ class Data:
     """J times the solver's search direction (nworld, njmax) (scratch)."""
     efc_state: wp.array
     """1 where a row is active (Jaref < 0) at the solution (nworld, njmax)."""
+    efc_rows: wp.array
+    """The instantiated rows of each world in row order, the first nefc valid (nworld, njmax)."""
     efc_active_rows: wp.array
     """The active rows of each world in row order, the first efc_nactive valid (nworld, njmax) (solver scratch)."""
     efc_nactive: wp.array
@@ -447,6 +449,7 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "efc_Jaref": ((nworld, m.njmax), wp.float64),
         "efc_Jp": ((nworld, m.njmax), wp.float64),
         "efc_state": ((nworld, m.njmax), int),
+        "efc_rows": ((nworld, m.njmax), int),
         "efc_active_rows": ((nworld, m.njmax), int),
         "efc_nactive": ((nworld,), int),
         "efc_force": ((nworld, m.njmax), float),
