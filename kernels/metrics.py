@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import JNT_BALL, JNT_FREE, heading, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, wrap_angle
+from .math import JNT_BALL, JNT_FREE, heading, heading_quat_inv, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, wrap_angle
 
 
 @wp.kernel(enable_backward=False)
@@ -31,7 +31,9 @@ def pose_metrics(
     joint_rot_err: wp.array2d[float],
     body_pos_err: wp.array[float],
     body_pos_err_local: wp.array[float],
+    body_pos_err_heading: wp.array[float],
     end_eff_err: wp.array[float],
+    end_eff_err_local: wp.array[float],
     com_err: wp.array[float],
     root_height_err: wp.array[float],
     heading_err: wp.array[float],
@@ -54,7 +56,11 @@ def pose_metrics(
     r1 = ref_xpos[worldid, root_body]
     pos_sum = float(0.0)
     local_sum = float(0.0)
+    heading_sum = float(0.0)
+    hq0 = heading_quat_inv(quat_from_wxyz(xquat[worldid, root_body]))
+    hq1 = heading_quat_inv(quat_from_wxyz(ref_xquat[worldid, root_body]))
     eff_sum = float(0.0)
+    eff_local_sum = float(0.0)
     neff = int(0)
     com0 = wp.vec3(0.0)
     com1 = wp.vec3(0.0)
@@ -63,9 +69,12 @@ def pose_metrics(
         p0 = xpos[worldid, bodyid]
         p1 = ref_xpos[worldid, bodyid]
         pos_sum += wp.length(p0 - p1)
-        local_sum += wp.length((p0 - r0) - (p1 - r1))
+        local = wp.length((p0 - r0) - (p1 - r1))
+        local_sum += local
+        heading_sum += wp.length(wp.quat_rotate(hq0, p0 - r0) - wp.quat_rotate(hq1, p1 - r1))
         if body_endeff[bodyid] != 0:
             eff_sum += wp.length(p0 - p1)
+            eff_local_sum += local
             neff += 1
         mass = body_mass[bodyid]
         com0 += mass * xipos[worldid, bodyid]
@@ -74,7 +83,9 @@ def pose_metrics(
     nb = float(wp.max(nbody - 1, 1))
     body_pos_err[worldid] = pos_sum / nb
     body_pos_err_local[worldid] = local_sum / nb
+    body_pos_err_heading[worldid] = heading_sum / nb
     end_eff_err[worldid] = eff_sum / float(wp.max(neff, 1))
+    end_eff_err_local[worldid] = eff_local_sum / float(wp.max(neff, 1))
     com_err[worldid] = wp.length(com0 / msum - com1 / msum)
     root_height_err[worldid] = wp.abs(r0[2] - r1[2])
     h0 = heading(quat_from_wxyz(xquat[worldid, root_body]))

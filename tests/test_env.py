@@ -109,3 +109,31 @@ def test_gymnasium_adapter():
     obs, reward, terminated, truncated, info = env.step(np.zeros((3, 28), dtype=np.float32))
     assert reward.shape == (3,) and truncated.all() and not terminated.any()
     assert info["final_obs"].shape == (3, 227)
+
+
+def test_mujoco_physics_matches_warp_physics():
+    """physics="mujoco" (MuJoCo C substeps, the CPU default) and physics="warp" (wmimic's kernels) give the same
+    episode: 10 control steps (200 substeps) under random PD targets from the same RSI states."""
+    out = {}
+    for physics in ("warp", "mujoco"):
+        env = ImitationEnv(EnvConfig(num_envs=6, physics=physics), device="cpu", seed=3)
+        assert env.physics == physics
+        env.reset()
+        gen = torch.Generator().manual_seed(1)
+        rewards = []
+        for _ in range(10):
+            _, reward, done, _ = env.step(0.3 * torch.randn(6, 28, generator=gen))
+            assert not bool(done.any())
+            rewards.append(reward.numpy().copy())
+        out[physics] = np.array(rewards), env.d.qpos.numpy().copy(), env.d.qvel.numpy().copy()
+    np.testing.assert_allclose(out["mujoco"][0], out["warp"][0], atol=1e-3)
+    np.testing.assert_allclose(out["mujoco"][1], out["warp"][1], atol=1e-3)
+    np.testing.assert_allclose(out["mujoco"][2], out["warp"][2], atol=2e-2)
+    assert ImitationEnv(EnvConfig(num_envs=1), device="cpu").physics == "mujoco", "the CPU default"
+
+
+def test_physics_option_errors():
+    import pytest
+
+    with pytest.raises(ValueError, match="physics: 'bullet', expected auto, warp or mujoco"):
+        _env(physics="bullet")

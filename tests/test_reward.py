@@ -185,6 +185,11 @@ def test_pose_metrics_match_numpy():
         assert res["body_pos_err"][w] == pytest.approx(dist.mean(), rel=1e-4)
         assert res["body_pos_err_local"][w] == pytest.approx(local.mean(), rel=1e-4)
         assert res["end_eff_err"][w] == pytest.approx(np.linalg.norm(s.xpos[ee] - r.xpos[ee], axis=1).mean(), rel=1e-4)
+        assert res["end_eff_err_local"][w] == pytest.approx(local[ee - 1].mean(), rel=1e-4)
+        yaw = [np.arctan2(x.xmat[1].reshape(3, 3)[1, 0], x.xmat[1].reshape(3, 3)[0, 0]) for x in (s, r)]
+        unyaw = [np.array([[np.cos(a), np.sin(a), 0], [-np.sin(a), np.cos(a), 0], [0, 0, 1]]) for a in yaw]
+        rel = [(x.xpos[1:] - x.xpos[1]) @ u.T for x, u in zip((s, r), unyaw)]
+        assert res["body_pos_err_heading"][w] == pytest.approx(np.linalg.norm(rel[0] - rel[1], axis=1).mean(), rel=1e-4)
         assert res["com_err"][w] == pytest.approx(np.linalg.norm(s.subtree_com[1] - r.subtree_com[1]), rel=1e-4)
         assert res["root_height_err"][w] == pytest.approx(abs(s.xpos[1, 2] - r.xpos[1, 2]), rel=1e-4, abs=1e-6)
         h = [np.arctan2(x.xmat[1].reshape(3, 3)[1, 0], x.xmat[1].reshape(3, 3)[0, 0]) for x in (s, r)]

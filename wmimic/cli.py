@@ -122,10 +122,11 @@ def train_cmd(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, iterations=args.iterations if args.iterations is not None else cfg.iterations,
                                   minutes=args.minutes if args.minutes is not None else 0.0)
     else:
-        num_envs = args.num_envs or (4096 if cuda else 16)
-        env = EnvConfig(motion=args.motion, num_envs=num_envs, time_limit=args.time_limit)
+        num_envs = args.num_envs or (4096 if cuda else 64)
+        env = EnvConfig(motion=args.motion, num_envs=num_envs, time_limit=args.time_limit, physics=args.physics,
+                        residual=not args.absolute_targets)
         ppo = PPOConfig() if cuda else PPOConfig(num_steps=16, hidden=(256, 128))
-        iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 10)
+        iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
         cfg = TrainConfig(env=env, ppo=ppo, iterations=iterations, minutes=args.minutes or 0.0, seed=args.seed,
                           device=device, out=out)
     print(f"wmimic train: motion {cfg.env.motion}, {cfg.env.num_envs} worlds on {cfg.device}, "
@@ -186,7 +187,8 @@ def eval_cmd(args: argparse.Namespace) -> int:
 
     if args.device:
         _device_check(args.device)
-    res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds)
+    res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds,
+                   physics=args.physics)
     out = args.json or str(pathlib.Path(args.checkpoint).with_suffix(".eval.json"))
     with open(out, "w") as f:
         json.dump(res, f, indent=2)
@@ -220,10 +222,14 @@ def main(argv: list[str] | None = None) -> int:
 
     p = sub.add_parser("train", help="train a policy to imitate a clip with PPO")
     p.add_argument("--motion", default="walk", help="shipped clip name or a clip file (default: the shipped walk)")
-    p.add_argument("--num-envs", type=int, default=None, help="worlds (default: 16 on CPU, 4096 on CUDA)")
+    p.add_argument("--num-envs", type=int, default=None, help="worlds (default: 64 on CPU, 4096 on CUDA)")
     p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda when present)")
+    p.add_argument("--physics", choices=("auto", "warp", "mujoco"), default="auto",
+                   help="who steps the physics: wmimic's Warp kernels or MuJoCo C (CPU only); auto: mujoco on CPU")
+    p.add_argument("--absolute-targets", action="store_true",
+                   help="DeepMimic's absolute PD targets instead of targets relative to the reference pose")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--iterations", type=int, default=None, help="PPO iterations to reach (default 10)")
+    g.add_argument("--iterations", type=int, default=None, help="PPO iterations to reach (default 40)")
     g.add_argument("--minutes", type=float, default=None, help="wall-clock budget instead of iterations")
     p.add_argument("--time-limit", type=float, default=20.0, help="longest episode [s]")
     p.add_argument("--seed", type=int, default=0)
@@ -247,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=None, help="episode length [s] (default: the run's limit)")
     p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: the run's)")
     p.add_argument("--json", default=None, help="output file (default: CHECKPOINT.eval.json)")
+    p.add_argument("--physics", choices=("auto", "warp", "mujoco"), default=None,
+                   help="who steps the physics (default: the run's; auto is MuJoCo C on the CPU)")
     p.set_defaults(func=eval_cmd)
 
     args = parser.parse_args(argv)

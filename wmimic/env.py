@@ -15,9 +15,15 @@ per body (in body order, world body excluded) its position relative to the root,
 of its frame) and its linear and angular velocities, all in the root's heading frame (kernels/env.py).
 
 Action (action_dim = m.nact, 28 for the humanoid): PD targets (a rotation vector per ball joint, an angle per hinge,
-in joint order) in normalized units: target = ``action_scale`` * action, ``action_scale`` = 1 rad by default
-(DeepMimic's absolute targets), or with ``residual`` the reference pose at the step's start plus that. PD control
+in joint order) in normalized units: by default (``residual``) the reference pose at the step's start plus
+``action_scale`` * action, ``action_scale`` = 1 rad; with ``residual=False`` DeepMimic's absolute targets,
+target = ``action_scale`` * action. PD control
 (wmimic.control) runs every physics substep of the control step.
+
+Physics (``EnvConfig.physics``): on CUDA wmimic's Warp kernels; on the CPU by default MuJoCo C itself (the
+reference wmimic's step matches, tests/test_contact.py), which steps all worlds on all cores while the PD control,
+reference motion, reward, observation and resets stay Warp kernels. Both run the same MJCF, PD torques and 600 Hz
+substeps; the ground-contact flag for termination comes from the state at the end of the control step.
 
 Episodes start at a clip time drawn uniformly (RSI) and end on a fall (a body other than the allowed ones, the feet
 by default, touches the ground; or a non-finite state), at the time limit, or at the end of a clip that does not
@@ -28,11 +34,16 @@ captured graph and a step never synchronizes with the host.
 from __future__ import annotations
 
 import dataclasses
+import os
 
+import mujoco
+import numpy as np
 import torch
 import warp as wp
+from mujoco import rollout as _rollout
 
-from wmimic.control import control_step
+from wmimic.constraint import collision
+from wmimic.control import control_step, pd_control
 from wmimic.io import character_path, load_mjcf, make_data, put_model
 from wmimic.kernels import env as _env
 from wmimic.motion import load_motion
@@ -61,9 +72,15 @@ class EnvConfig:
     """Bodies that may touch the ground without ending the episode (override per clip, e.g. hands for a roll)."""
     action_scale: float = 1.0
     """PD target [rad] per unit of normalized action."""
-    residual: bool = False
-    """Targets relative to the reference pose of the step (target = reference + scale action) instead of DeepMimic's
-    absolute targets (target = scale action)."""
+    residual: bool = True
+    """Targets relative to the reference pose of the step (target = reference + scale action); False gives
+    DeepMimic's absolute targets (target = scale action). Residual targets start from the reference's PD tracking
+    and learn several times faster early on (tests/test_learning.py; bench/RESULTS.md)."""
+    physics: str = "auto"
+    """Who integrates the substeps: "warp" (wmimic's kernels, any device), "mujoco" (MuJoCo C through
+    mujoco.rollout on all CPU cores, CPU device only: the same MJCF, PD kernel and substeps, the simulator wmimic is
+    checked against, about 20 times faster than Warp's single-threaded CPU kernels), or "auto": warp on CUDA,
+    mujoco on the CPU."""
 
 
 class ImitationEnv:
@@ -116,6 +133,14 @@ class ImitationEnv:
         self._reward = reward_buffers(m, n)
         self._reward_t = {k: wp.to_torch(v) for k, v in self._reward.items() if k != "com_delta"}
         self._graph = None
+        if cfg.physics not in ("auto", "warp", "mujoco"):
+            raise ValueError(f"physics: {cfg.physics!r}, expected auto, warp or mujoco")
+        cpu = not wp.get_device(self.device).is_cuda
+        self.physics = ("mujoco" if cpu else "warp") if cfg.physics == "auto" else cfg.physics
+        if self.physics == "mujoco":
+            if not cpu:
+                raise ValueError(f"physics='mujoco' steps on the CPU; the env's device is {self.device}")
+            self._mj_init()
 
     # -- helpers -------------------------------------------------------------------------------------------
 
@@ -157,7 +182,51 @@ class ImitationEnv:
                   inputs=[m.nq, m.nv, self._wp["done"], self.d_ref.qpos, self.d_ref.qvel],
                   outputs=[d.qpos, d.qvel, d.qacc_warmstart], device=m.device)
 
+    def _mj_init(self):
+        mjm, n = self.mjm, self.num_envs
+        self._mj_spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        ns = mujoco.mj_stateSize(mjm, self._mj_spec)
+        nthread = max(1, min(len(os.sched_getaffinity(0)), n))
+        self._mj_rollout = _rollout.Rollout(nthread=nthread)
+        self._mj_models = [mjm] * n
+        self._mj_datas = [mujoco.MjData(mjm) for _ in range(nthread)]
+        self._mj_state0 = np.zeros((n, ns))
+        self._mj_state = np.zeros((n, 1, ns))
+        self._mj_ctrl = np.zeros((n, 1, mjm.nu))
+        self._mj_sensor = np.zeros((n, 1, mjm.nsensordata))
+        self._mj_warm = np.zeros((n, mjm.nv))
+        # mjSTATE_FULLPHYSICS starts with time, qpos, qvel
+        self._mj_q = slice(1, 1 + mjm.nq)
+        self._mj_v = slice(1 + mjm.nq, 1 + mjm.nq + mjm.nv)
+
+    def _mj_substeps(self):
+        """The control step's substeps in MuJoCo C: PD torques from wmimic's kernel, then one mj_step per world."""
+        m, d = self.m, self.d
+        qpos, qvel, ctrl = d.qpos.numpy(), d.qvel.numpy(), d.ctrl.numpy()  # views of the CPU arrays
+        s0 = self._mj_state0
+        s0[:, self._mj_q] = qpos
+        s0[:, self._mj_v] = qvel
+        warm, h = self._mj_warm, self.m.opt_timestep
+        warm[:] = d.qacc_warmstart.numpy()
+        for _ in range(self.nsubstep):
+            pd_control(m, d, self._wp["action"])
+            self._mj_ctrl[:, 0] = ctrl
+            self._mj_rollout.rollout(self._mj_models, self._mj_datas, s0, self._mj_ctrl, nstep=1,
+                                     initial_warmstart=warm, skip_checks=True, state=self._mj_state,
+                                     sensordata=self._mj_sensor)
+            # the next warm start: this substep's acceleration, from the velocity change (every world gets its
+            # own, whichever thread steps it, so runs are reproducible)
+            np.subtract(self._mj_state[:, 0, self._mj_v], s0[:, self._mj_v], out=warm)
+            warm /= h
+            s0[:] = self._mj_state[:, 0]
+            qpos[:] = s0[:, self._mj_q]
+        qvel[:] = s0[:, self._mj_v]
+        d.qacc_warmstart.numpy()[:] = warm
+
     def _substeps(self):
+        if self.physics == "mujoco":
+            self._mj_substeps()
+            return
         if self._graph is not None:
             wp.capture_launch(self._graph)
             return
@@ -196,6 +265,8 @@ class ImitationEnv:
         self._set_clip_time()
         m, d = self.m, self.d
         kinematics(m, d)
+        if self.physics == "mujoco":
+            collision(m, d)  # body_contact of the final state, for the termination
         imitation_reward(m, d, self.d_ref, self.cfg.reward_preset, self._reward)
         wp.launch(_env.termination, dim=self.num_envs,
                   inputs=[m.nbody, m.nq, float(self.cfg.time_limit), self._clip_end, self._fall, d.body_contact,

@@ -107,14 +107,17 @@ def pose_metrics(m: Model, d: Data, d_ref: Data) -> dict[str, np.ndarray]:
       hinges, |offset difference| [m] for slides);
       ``body_pos_err`` (nworld,) [m]: mean over bodies of the world-frame distance between body origins;
       ``body_pos_err_local`` (nworld,) [m]: the same for positions relative to the root body (DiffMimic's pose
-      error);
-      ``end_eff_err`` (nworld,) [m]: mean distance of the end effectors;
+      error); ``body_pos_err_heading`` (nworld,) [m]: relative to the root body in its heading frame (each state's
+      own yaw removed, so heading drift from the clip does not count);
+      ``end_eff_err`` (nworld,) [m]: mean distance of the end effectors, and ``end_eff_err_local`` relative to the
+      root body;
       ``com_err`` (nworld,) [m]: distance between the centres of mass;
       ``root_height_err`` (nworld,) [m] and ``heading_err`` (nworld,) [rad] of the root body.
     """
     n = d.nworld
     out = {k: wp.zeros(n, dtype=float, device=m.device) for k in (
-        "body_pos_err", "body_pos_err_local", "end_eff_err", "com_err", "root_height_err", "heading_err")}
+        "body_pos_err", "body_pos_err_local", "body_pos_err_heading", "end_eff_err", "end_eff_err_local", "com_err", "root_height_err",
+        "heading_err")}
     jre = wp.zeros((n, m.njnt), dtype=float, device=m.device)
     wp.launch(
         _metrics.pose_metrics,
@@ -123,8 +126,8 @@ def pose_metrics(m: Model, d: Data, d_ref: Data) -> dict[str, np.ndarray]:
             m.nbody, m.njnt, root_body(m), m.jnt_type, m.jnt_qposadr, m.body_mass, m.body_endeff,
             d.qpos, d.xpos, d.xquat, d.xipos, d_ref.qpos, d_ref.xpos, d_ref.xquat, d_ref.xipos,
         ],
-        outputs=[jre, out["body_pos_err"], out["body_pos_err_local"], out["end_eff_err"], out["com_err"],
-                 out["root_height_err"], out["heading_err"]],
+        outputs=[jre, out["body_pos_err"], out["body_pos_err_local"], out["body_pos_err_heading"], out["end_eff_err"], out["end_eff_err_local"],
+                 out["com_err"], out["root_height_err"], out["heading_err"]],
         device=m.device,
     )
     res = {k: v.numpy() for k, v in out.items()}
