@@ -32,7 +32,7 @@ def play_motion(args: argparse.Namespace) -> int:
     import numpy as np
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     import wmimic
 
     mjm = wmimic.load_mjcf(args.model or wmimic.character_path("humanoid"))
@@ -78,7 +78,7 @@ def play_cmd(args: argparse.Namespace) -> int:
     import numpy as np
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     from wmimic.train import rollout
     from wmimic.usd import write_usd
 
@@ -103,7 +103,7 @@ def train_cmd(args: argparse.Namespace) -> int:
 
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     from wmimic.env import EnvConfig
     from wmimic.ppo import PPOConfig
     from wmimic.train import TrainConfig, _device_check, load_checkpoint, train
@@ -139,7 +139,7 @@ def train_cmd(args: argparse.Namespace) -> int:
             group.close()
     if group is not None and group.rank != 0:
         return 0
-    print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in metrics.items()}))
+    print(json.dumps({k: (float(f"{v:.4g}") if isinstance(v, float) else v) for k, v in metrics.items()}))
     print(f"checkpoints: {cfg.out}/last.pt, {cfg.out}/best.pt")
     return 0
 
@@ -182,7 +182,7 @@ def eval_cmd(args: argparse.Namespace) -> int:
 
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     from wmimic.train import _device_check, evaluate
 
     if args.device:
