@@ -186,7 +186,8 @@ class ImitationEnv:
         mjm, n = self.mjm, self.num_envs
         self._mj_spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
         ns = mujoco.mj_stateSize(mjm, self._mj_spec)
-        nthread = max(1, min(len(os.sched_getaffinity(0)), n))
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        nthread = max(1, min(cores, n))
         self._mj_rollout = _rollout.Rollout(nthread=nthread)
         self._mj_models = [mjm] * n
         self._mj_datas = [mujoco.MjData(mjm) for _ in range(nthread)]
