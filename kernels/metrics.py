@@ -35,6 +35,7 @@ def pose_metrics(
     end_eff_err: wp.array[float],
     end_eff_err_local: wp.array[float],
     com_err: wp.array[float],
+    root_pos_err: wp.array[float],
     root_height_err: wp.array[float],
     heading_err: wp.array[float],
 ):
@@ -87,6 +88,7 @@ def pose_metrics(
     end_eff_err[worldid] = eff_sum / float(wp.max(neff, 1))
     end_eff_err_local[worldid] = eff_local_sum / float(wp.max(neff, 1))
     com_err[worldid] = wp.length(com0 / msum - com1 / msum)
+    root_pos_err[worldid] = wp.length(r0 - r1)
     root_height_err[worldid] = wp.abs(r0[2] - r1[2])
     h0 = heading(quat_from_wxyz(xquat[worldid, root_body]))
     h1 = heading(quat_from_wxyz(ref_xquat[worldid, root_body]))

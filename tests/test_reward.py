@@ -191,6 +191,7 @@ def test_pose_metrics_match_numpy():
         rel = [(x.xpos[1:] - x.xpos[1]) @ u.T for x, u in zip((s, r), unyaw)]
         assert res["body_pos_err_heading"][w] == pytest.approx(np.linalg.norm(rel[0] - rel[1], axis=1).mean(), rel=1e-4)
         assert res["com_err"][w] == pytest.approx(np.linalg.norm(s.subtree_com[1] - r.subtree_com[1]), rel=1e-4)
+        assert res["root_pos_err"][w] == pytest.approx(np.linalg.norm(s.xpos[1] - r.xpos[1]), rel=1e-4, abs=1e-6)
         assert res["root_height_err"][w] == pytest.approx(abs(s.xpos[1, 2] - r.xpos[1, 2]), rel=1e-4, abs=1e-6)
         h = [np.arctan2(x.xmat[1].reshape(3, 3)[1, 0], x.xmat[1].reshape(3, 3)[0, 0]) for x in (s, r)]
         assert res["heading_err"][w] == pytest.approx(abs(np.angle(np.exp(1j * (h[0] - h[1])))), abs=1e-5)

@@ -17,8 +17,7 @@ of its frame) and its linear and angular velocities, all in the root's heading f
 Action (action_dim = m.nact, 28 for the humanoid): PD targets (a rotation vector per ball joint, an angle per hinge,
 in joint order) in normalized units: by default (``residual``) the reference pose at the step's start plus
 ``action_scale`` * action, ``action_scale`` = 1 rad; with ``residual=False`` DeepMimic's absolute targets,
-target = ``action_scale`` * action. PD control
-(wmimic.control) runs every physics substep of the control step.
+target = ``action_scale`` * action. PD control (wmimic.control) runs every physics substep of the control step.
 
 Physics (``EnvConfig.physics``): on CUDA wmimic's Warp kernels; on the CPU by default MuJoCo C itself (the
 reference wmimic's step matches, tests/test_contact.py), which steps all worlds on all cores while the PD control,

@@ -112,11 +112,12 @@ def pose_metrics(m: Model, d: Data, d_ref: Data) -> dict[str, np.ndarray]:
       ``end_eff_err`` (nworld,) [m]: mean distance of the end effectors, and ``end_eff_err_local`` relative to the
       root body;
       ``com_err`` (nworld,) [m]: distance between the centres of mass;
-      ``root_height_err`` (nworld,) [m] and ``heading_err`` (nworld,) [rad] of the root body.
+      ``root_pos_err`` (nworld,) [m] (world frame), ``root_height_err`` (nworld,) [m] and ``heading_err``
+      (nworld,) [rad] of the root body.
     """
     n = d.nworld
     out = {k: wp.zeros(n, dtype=float, device=m.device) for k in (
-        "body_pos_err", "body_pos_err_local", "body_pos_err_heading", "end_eff_err", "end_eff_err_local", "com_err", "root_height_err",
+        "body_pos_err", "body_pos_err_local", "body_pos_err_heading", "end_eff_err", "end_eff_err_local", "com_err", "root_pos_err", "root_height_err",
         "heading_err")}
     jre = wp.zeros((n, m.njnt), dtype=float, device=m.device)
     wp.launch(
@@ -127,7 +128,7 @@ def pose_metrics(m: Model, d: Data, d_ref: Data) -> dict[str, np.ndarray]:
             d.qpos, d.xpos, d.xquat, d.xipos, d_ref.qpos, d_ref.xpos, d_ref.xquat, d_ref.xipos,
         ],
         outputs=[jre, out["body_pos_err"], out["body_pos_err_local"], out["body_pos_err_heading"], out["end_eff_err"], out["end_eff_err_local"],
-                 out["com_err"], out["root_height_err"], out["heading_err"]],
+                 out["com_err"], out["root_pos_err"], out["root_height_err"], out["heading_err"]],
         device=m.device,
     )
     res = {k: v.numpy() for k, v in out.items()}

@@ -327,9 +327,9 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
              physics: str | None = None) -> dict:
     """Runs the checkpoint's policy (its mean action, or sampled when not ``deterministic``), one episode per world,
     and returns the imitation metrics: mean root-relative body position error [m] (``body_pos_err``; in each root's
-    heading frame ``body_pos_err_heading``, which heading drift does not enter), mean joint
-    rotation error [rad], root-relative end-effector error [m], world-frame root position error [m] and heading
-    error [rad] (drift from the clip), fall rate, mean episode length [steps and s], normalized return (return over
+    heading frame ``body_pos_err_heading``, which heading drift does not enter), mean joint rotation error [rad],
+    root-relative end-effector error [m], world-frame root position error [m] and heading error [rad] (drift from
+    the clip), fall rate, mean episode length [steps and s], normalized return (return over
     the largest possible, one per step). ``physics`` overrides the run's (EnvConfig.physics): a policy trained on
     CUDA replays on the CPU in MuJoCo C by default."""
     overrides = {"num_envs": episodes} if seconds is None else {"num_envs": episodes, "time_limit": seconds}
@@ -344,23 +344,21 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
     ret = torch.zeros(episodes, device=env.torch_device)
     length = torch.zeros(episodes, device=env.torch_device)
     fell = torch.zeros(episodes, dtype=torch.bool, device=env.torch_device)
-    sums = {"body_pos_err": 0.0, "body_pos_err_heading": 0.0, "joint_rot_err": 0.0, "end_eff_err": 0.0, "root_pos_err": 0.0, "heading_err": 0.0}
+    # eval metric <- pose_metrics field, per world and step, averaged over the living worlds' steps
+    fields = {"body_pos_err": "body_pos_err_local", "body_pos_err_heading": "body_pos_err_heading",
+              "end_eff_err": "end_eff_err_local", "root_pos_err": "root_pos_err", "heading_err": "heading_err"}
+    sums = dict.fromkeys([*fields, "joint_rot_err"], 0.0)
     samples = 0
     for _ in range(max_steps):
         action, _, _ = model.act(obs, deterministic=deterministic)
         obs, reward, done, info = env.step(action)
         a = alive.cpu().numpy()
         pm = pose_metrics(env.m, env.d, env.d_ref)  # the restarted worlds are excluded through ``alive``
-        root = env._root
-        root_err = np.linalg.norm(env.d.xpos.numpy()[:, root] - env.d_ref.xpos.numpy()[:, root], axis=1)
         keep = a & ~done.cpu().numpy()
         if keep.any():
-            sums["body_pos_err"] += float(pm["body_pos_err_local"][keep].sum())
-            sums["body_pos_err_heading"] += float(pm["body_pos_err_heading"][keep].sum())
+            for k, field in fields.items():
+                sums[k] += float(pm[field][keep].sum())
             sums["joint_rot_err"] += float(pm["joint_rot_err"][:, joints].mean(1)[keep].sum())
-            sums["end_eff_err"] += float(pm["end_eff_err_local"][keep].sum())
-            sums["root_pos_err"] += float(root_err[keep].sum())
-            sums["heading_err"] += float(pm["heading_err"][keep].sum())
             samples += int(keep.sum())
         ret += reward * alive
         length += alive.float()
@@ -373,12 +371,7 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
         "motion": cfg.env.motion,
         "episodes": episodes,
         "seconds": env.cfg.time_limit,
-        "body_pos_err": sums["body_pos_err"] / max(samples, 1),
-        "body_pos_err_heading": sums["body_pos_err_heading"] / max(samples, 1),
-        "joint_rot_err": sums["joint_rot_err"] / max(samples, 1),
-        "end_eff_err": sums["end_eff_err"] / max(samples, 1),
-        "root_pos_err": sums["root_pos_err"] / max(samples, 1),
-        "heading_err": sums["heading_err"] / max(samples, 1),
+        **{k: v / max(samples, 1) for k, v in sums.items()},
         "fall_rate": float(fell.float().mean()),
         "episode_length_steps": float(length.mean()),
         "episode_length_s": float(length.mean()) * env.dt,
