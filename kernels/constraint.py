@@ -364,6 +364,12 @@ def efc_params(
 f64 = wp.float64
 
 
+@wp.func
+def _row_cost(dr: f64, x: f64) -> f64:
+    """A row's constraint cost 1/2 D min(0, x)^2 at x = J qacc - aref."""
+    return f64(0.5) * dr * wp.min(x, f64(0.0)) * x
+
+
 @wp.kernel
 def solver_init_rows(
     # Model:
@@ -378,7 +384,7 @@ def solver_init_rows(
     cost_smooth: wp.array2d[f64],
     cost_warm: wp.array2d[f64],
 ):
-    """Per row, the constraint cost 1/2 D min(0, J qacc - aref)^2 at qacc_smooth and at the warm start (into solver
+    """Per row, the constraint cost (:func:`_row_cost`) at qacc_smooth and at the warm start (into solver
     scratch: ``efc_Jaref`` and ``efc_Jp``, rewritten by every iteration). Launch dim: (nworld, njmax)."""
     worldid, row = wp.tid()
     dr = f64(efc_D[worldid, row])
@@ -390,8 +396,8 @@ def solver_init_rows(
         j = f64(efc_J[worldid, row, i])
         xs += j * f64(qacc_smooth[worldid, i])
         xw += j * f64(qacc_warmstart[worldid, i])
-    cost_smooth[worldid, row] = f64(0.5) * dr * wp.min(xs, f64(0.0)) * xs
-    cost_warm[worldid, row] = f64(0.5) * dr * wp.min(xw, f64(0.0)) * xw
+    cost_smooth[worldid, row] = _row_cost(dr, xs)
+    cost_warm[worldid, row] = _row_cost(dr, xw)
 
 
 @wp.kernel
@@ -519,7 +525,6 @@ def solver_active_list(
 def solver_gradient(
     # Model:
     nv: int,
-    njmax: int,
     # Data in:
     qM: wp.array3d[float],
     qfrc_smooth: wp.array2d[float],
@@ -635,7 +640,8 @@ def solver_linesearch(
 ):
     """Exact line search along p = -search: the cost is a convex piecewise quadratic in the step alpha, whose
     derivative is found to vanish by safeguarded Newton iterations in a bracket; then the convergence test of
-    MuJoCo's Newton solver (scaled improvement or scaled gradient below tolerance). Launch dim: nworld."""
+    MuJoCo's Newton solver (scaled improvement or scaled gradient below tolerance). The rows visited are the
+    instantiated ones (``efc_rows``), whose D is positive. Launch dim: nworld."""
     worldid = wp.tid()
     if solver_done[worldid] != 0:
         return
@@ -661,7 +667,7 @@ def solver_linesearch(
             dr = f64(efc_D[worldid, r])
             jp = efc_Jp[worldid, r]
             x = efc_Jaref[worldid, r] + alpha * jp
-            if dr > zero and x < zero:
+            if x < zero:
                 g += dr * jp * x
                 h += dr * jp * jp
         if g < zero:
@@ -686,10 +692,7 @@ def solver_linesearch(
     cost = f64(0.5) * gauss
     for k in range(nrow):
         r = efc_rows[worldid, k]
-        dr = f64(efc_D[worldid, r])
-        x = efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r]
-        if dr > zero and x < zero:
-            cost += f64(0.5) * dr * x * x
+        cost += _row_cost(f64(efc_D[worldid, r]), efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r])
     improvement = f64(scale) * (solver_cost[worldid] - cost)
     solver_cost[worldid] = cost
     niter = solver_niter[worldid] + 1

@@ -4,7 +4,7 @@ engine_passive, engine_forward).
 
 Subtree sums use host-built (body, ancestor) and (dof, ancestor dof) pair lists with atomic adds into zeroed
 outputs, so that the differentiable kernels carry no loop-carried locals. The factorization and solves are not
-differentiated kernel by kernel; wmimic.dynamics records their adjoint (x = M^-1 b gives adj_b = M^-1 adj_x and
+differentiated kernel by kernel; wmimic.forward.solve_m records their adjoint (x = M^-1 b gives adj_b = M^-1 adj_x and
 adj_M = -adj_b x^T) on the tape instead.
 """
 

@@ -23,7 +23,6 @@ def test_training_raises_the_imitation_reward(tmp_path):
     before = evaluate(tmp_path / "untrained.pt", episodes=32, seconds=2.0)
     after = evaluate(tmp_path / "last.pt", episodes=32, seconds=2.0)
     gain = after["normalized_return"] - before["normalized_return"]
-    print(f"normalized return {before['normalized_return']:.3f} -> {after['normalized_return']:.3f}")
     assert gain > 0.08 and after["body_pos_err"] < before["body_pos_err"], (
         f"normalized return {before['normalized_return']:.3f} -> {after['normalized_return']:.3f}, body error "
         f"{before['body_pos_err']:.3f} -> {after['body_pos_err']:.3f} m")

@@ -60,7 +60,7 @@ def _newton_iteration(m: Model, d: Data):
     wp.launch(_c.solver_active_list, dim=d.nworld, inputs=[d.efc_rows, d.nefc, d.efc_state, d.solver_done],
               outputs=[d.efc_active_rows, d.efc_nactive], device=m.device)
     wp.launch(_c.solver_gradient, dim=(d.nworld, m.nv),
-              inputs=[m.nv, m.njmax, d.qM, d.qfrc_smooth, d.solver_qacc, d.efc_J, d.efc_D, d.efc_Jaref,
+              inputs=[m.nv, d.qM, d.qfrc_smooth, d.solver_qacc, d.efc_J, d.efc_D, d.efc_Jaref,
                       d.efc_active_rows, d.efc_nactive, d.solver_done],
               outputs=[d.solver_Ma, d.solver_grad], device=m.device)
     wp.launch(_c.solver_hessian, dim=(d.nworld, m.nv, m.nv),

@@ -183,8 +183,7 @@ class ImitationEnv:
 
     def _mj_init(self):
         mjm, n = self.mjm, self.num_envs
-        self._mj_spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        ns = mujoco.mj_stateSize(mjm, self._mj_spec)
+        ns = mujoco.mj_stateSize(mjm, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
         nthread = max(1, min(cores, n))
         self._mj_rollout = _rollout.Rollout(nthread=nthread)
