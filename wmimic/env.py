@@ -74,12 +74,12 @@ class EnvConfig:
     residual: bool = True
     """Targets relative to the reference pose of the step (target = reference + scale action); False gives
     DeepMimic's absolute targets (target = scale action). Residual targets start from the reference's PD tracking
-    and learn several times faster early on (tests/test_learning.py; bench/RESULTS.md)."""
+    and learn faster early on (60 CPU iterations: +0.14 normalized return against +0.03; bench/env_cpu.py)."""
     physics: str = "auto"
     """Who integrates the substeps: "warp" (wmimic's kernels, any device), "mujoco" (MuJoCo C through
     mujoco.rollout on all CPU cores, CPU device only: the same MJCF, PD kernel and substeps, the simulator wmimic is
-    checked against, about 20 times faster than Warp's single-threaded CPU kernels), or "auto": warp on CUDA,
-    mujoco on the CPU."""
+    checked against, about 15 times faster than Warp's single-threaded CPU kernels, bench/env_cpu.py), or "auto":
+    warp on CUDA, mujoco on the CPU."""
 
 
 class ImitationEnv:
