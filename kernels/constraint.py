@@ -427,6 +427,7 @@ def solver_init(
     # Model:
     nv: int,
     warmstart: int,
+    iterations: int,
     # Data in:
     qacc_smooth: wp.array2d[float],
     qacc_warmstart: wp.array2d[float],
@@ -442,7 +443,7 @@ def solver_init(
     solver_done: wp.array[int],
 ):
     """Starts from the warm start (the previous step's qacc) when its cost is lower than qacc_smooth's, as
-    MuJoCo does; sums the terms of :func:`solver_init_rows` and :func:`solver_init_gauss`. Launch dim: nworld."""
+    MuJoCo does (done at once when ``iterations`` is 0); sums the terms of :func:`solver_init_rows` and :func:`solver_init_gauss`. Launch dim: nworld."""
     worldid = wp.tid()
     warm = f64(0.0)
     for i in range(nv):
@@ -458,7 +459,7 @@ def solver_init(
         solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
     solver_cost[worldid] = wp.where(use_warm, warm, cost)
     solver_niter[worldid] = 0
-    solver_done[worldid] = 0
+    solver_done[worldid] = wp.where(iterations > 0, 0, 1)
 
 
 @wp.kernel
@@ -466,6 +467,8 @@ def solver_constraints(
     # Model:
     nv: int,
     # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
     solver_qacc: wp.array2d[f64],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
@@ -477,16 +480,20 @@ def solver_constraints(
     efc_state: wp.array2d[int],
     efc_force: wp.array2d[float],
 ):
-    """Jaref = J qacc - aref; a row is active (quadratic) where Jaref < 0, with force -D Jaref. Skips converged
-    worlds unless ``final`` (the pass after the loop). Launch dim: (nworld, njmax)."""
-    worldid, row = wp.tid()
+    """Jaref = J qacc - aref; a row is active (quadratic) where Jaref < 0, with force -D Jaref. Thread k takes the
+    k-th instantiated row (``efc_rows``), so the busy threads of a world are contiguous. Skips converged worlds
+    unless ``final`` (the pass after the loop), which also zeroes the rows not instantiated. Launch dim:
+    (nworld, njmax)."""
+    worldid, k = wp.tid()
     if solver_done[worldid] != 0 and final == 0:
         return
-    if efc_D[worldid, row] == 0.0:
-        efc_Jaref[worldid, row] = f64(0.0)
-        efc_state[worldid, row] = 0
-        efc_force[worldid, row] = 0.0
+    if final != 0 and efc_D[worldid, k] == 0.0:
+        efc_Jaref[worldid, k] = f64(0.0)
+        efc_state[worldid, k] = 0
+        efc_force[worldid, k] = 0.0
+    if k >= nefc[worldid]:
         return
+    row = efc_rows[worldid, k]
     jaref = -f64(efc_aref[worldid, row])
     for i in range(nv):
         jaref += f64(efc_J[worldid, row, i]) * solver_qacc[worldid, i]
@@ -557,6 +564,9 @@ def solver_gradient(
 
 @wp.kernel
 def solver_hessian(
+    # Model:
+    m_pair_i: wp.array[int],
+    m_pair_j: wp.array[int],
     # Data in:
     qM: wp.array3d[float],
     efc_J: wp.array3d[float],
@@ -567,11 +577,15 @@ def solver_hessian(
     # Data out:
     solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over active rows) J (lower triangle read by the factorization). Launch dim:
-    (nworld, nv, nv)."""
-    worldid, i, j = wp.tid()
-    if solver_done[worldid] != 0 or j > i:
+    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof); the other entries
+    stay 0 from allocation. J' D J has no others: a plane is static in MuJoCo, so every contact row spans the dofs
+    of one body's ancestors (a joint limit those of one joint), all pairs of which are the mass matrix's.
+    Launch dim: (nworld, nmpair)."""
+    worldid, pairid = wp.tid()
+    if solver_done[worldid] != 0:
         return
+    i = m_pair_i[pairid]
+    j = m_pair_j[pairid]
     h = f64(qM[worldid, i, j])
     for k in range(efc_nactive[worldid]):
         r = efc_active_rows[worldid, k]
@@ -583,18 +597,18 @@ def solver_hessian(
 def solver_direction(
     # Model:
     nv: int,
-    njmax: int,
     # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
     qM: wp.array3d[float],
     efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float],
     solver_search: wp.array2d[f64],
     solver_done: wp.array[int],
     # Data out:
     solver_Mp: wp.array2d[f64],
     efc_Jp: wp.array2d[f64],
 ):
-    """With the Newton direction p = -search (search = H^-1 grad): M p and J p.
+    """With the Newton direction p = -search (search = H^-1 grad): M p, and J p of the k-th instantiated row.
     Launch dim: (nworld, max(nv, njmax))."""
     worldid, k = wp.tid()
     if solver_done[worldid] != 0:
@@ -604,19 +618,18 @@ def solver_direction(
         for j in range(nv):
             mp -= f64(qM[worldid, k, j]) * solver_search[worldid, j]
         solver_Mp[worldid, k] = mp
-    if k < njmax and efc_D[worldid, k] > 0.0:
+    if k < nefc[worldid]:
+        row = efc_rows[worldid, k]
         jp = f64(0.0)
         for j in range(nv):
-            jp -= f64(efc_J[worldid, k, j]) * solver_search[worldid, j]
-        efc_Jp[worldid, k] = jp
+            jp -= f64(efc_J[worldid, row, j]) * solver_search[worldid, j]
+        efc_Jp[worldid, row] = jp
 
 
 @wp.kernel
 def solver_linesearch(
     # Model:
     nv: int,
-    iterations: int,
-    tolerance: float,
     scale: float,
     # Data in:
     efc_rows: wp.array2d[int],
@@ -628,7 +641,6 @@ def solver_linesearch(
     efc_Jp: wp.array2d[f64],
     solver_Ma: wp.array2d[f64],
     solver_Mp: wp.array2d[f64],
-    solver_grad: wp.array2d[f64],
     solver_search: wp.array2d[f64],
     # Data in/out:
     solver_qacc: wp.array2d[f64],
@@ -636,11 +648,11 @@ def solver_linesearch(
     solver_niter: wp.array[int],
     solver_done: wp.array[int],
     # Data out:
-    solver_continue: wp.array[int],
+    solver_improvement: wp.array[f64],
 ):
     """Exact line search along p = -search: the cost is a convex piecewise quadratic in the step alpha, whose
-    derivative is found to vanish by safeguarded Newton iterations in a bracket; then the convergence test of
-    MuJoCo's Newton solver (scaled improvement or scaled gradient below tolerance). The rows visited are the
+    derivative is found to vanish by safeguarded Newton iterations in a bracket. Moves qacc, counts the iteration
+    and keeps the new cost and the scaled improvement for :func:`solver_check`. The rows visited are the
     instantiated ones (``efc_rows``), whose D is positive. Launch dim: nworld."""
     worldid = wp.tid()
     if solver_done[worldid] != 0:
@@ -648,13 +660,10 @@ def solver_linesearch(
     zero = f64(0.0)
     c1 = zero
     c2 = zero
-    gnorm = zero
     for i in range(nv):
         p = -solver_search[worldid, i]
         c1 += p * (solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i]))
         c2 += p * solver_Mp[worldid, i]
-        gnorm += solver_grad[worldid, i] * solver_grad[worldid, i]
-    gnorm = wp.sqrt(gnorm)
     lo = zero
     hi = f64(-1.0)
     alpha = f64(1.0)
@@ -693,11 +702,38 @@ def solver_linesearch(
     for k in range(nrow):
         r = efc_rows[worldid, k]
         cost += _row_cost(f64(efc_D[worldid, r]), efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r])
-    improvement = f64(scale) * (solver_cost[worldid] - cost)
+    solver_improvement[worldid] = f64(scale) * (solver_cost[worldid] - cost)
     solver_cost[worldid] = cost
-    niter = solver_niter[worldid] + 1
-    solver_niter[worldid] = niter
-    if improvement < f64(tolerance) or f64(scale) * gnorm < f64(tolerance) or niter >= iterations:
+    solver_niter[worldid] = solver_niter[worldid] + 1
+
+
+@wp.kernel
+def solver_check(
+    # Model:
+    nv: int,
+    iterations: int,
+    tolerance: float,
+    scale: float,
+    # Data in:
+    solver_grad: wp.array2d[f64],
+    solver_improvement: wp.array[f64],
+    solver_niter: wp.array[int],
+    # Data in/out:
+    solver_done: wp.array[int],
+    # Data out:
+    solver_continue: wp.array[int],
+):
+    """The convergence test of MuJoCo's Newton solver after an iteration, with the gradient at the new iterate:
+    done when the scaled improvement or the scaled gradient norm is below tolerance, or at the iteration limit;
+    otherwise raises the loop's flag. Launch dim: nworld."""
+    worldid = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    gnorm = f64(0.0)
+    for i in range(nv):
+        gnorm += solver_grad[worldid, i] * solver_grad[worldid, i]
+    gnorm = f64(scale) * wp.sqrt(gnorm)
+    if solver_improvement[worldid] < f64(tolerance) or gnorm < f64(tolerance) or solver_niter[worldid] >= iterations:
         solver_done[worldid] = 1
     else:
         solver_continue[0] = 1

@@ -182,6 +182,10 @@ def test_forward_with_constraints_matches_mujoco(case):
         assert err < bound, f"{case} world {w}: per-contact efc_force relative error {err:.2e}"
         assert d.nefc.numpy()[w] == x.nefc, f"{case} world {w}: nefc {d.nefc.numpy()[w]} != {x.nefc}"
     assert np.all(d.solver_niter.numpy() < m.opt_iterations), "the solver should converge"
+    # same convergence test as MuJoCo's Newton solver, so about as many iterations from the same warm start
+    ours, ref = d.solver_niter.numpy().mean(), np.mean([x.solver_niter[0] for x in mjds])
+    print(f"{case}: mean Newton iterations {ours:.2f}, MuJoCo {ref:.2f}")
+    assert ours <= ref + 0.5, f"{case}: {ours:.2f} Newton iterations per world on average, MuJoCo {ref:.2f}"
 
 
 def test_constraint_rows_match_mujoco():
@@ -305,3 +309,4 @@ def test_contact_buffers_hold_every_possible_contact():
 def test_unsupported_contacts_are_named(xml, match):
     with pytest.raises(ValueError, match=match):
         wmimic.put_model(mujoco.MjModel.from_xml_string(f"<mujoco>{xml}</mujoco>"), device=DEVICE)
+

@@ -375,11 +375,14 @@ class Data:
     solver_search: wp.array
     """H^-1 grad, the negative Newton direction (nworld, nv) (solver scratch)."""
     solver_H: wp.array
-    """Newton Hessian M + J' D J over active rows, then its Cholesky factor, float64 (nworld, nv, nv)."""
+    """Newton Hessian M + J' D J over active rows, on the mass matrix's pairs ``m_pair_*`` (zeros elsewhere), float64
+    (nworld, nv, nv)."""
     solver_qacc: wp.array
     """The solver's iterate, float64 (nworld, nv)."""
     solver_cost: wp.array
     """Primal cost at qacc (nworld,)."""
+    solver_improvement: wp.array
+    """Scaled cost decrease of the last iteration, float64 (nworld,) (solver scratch)."""
     solver_niter: wp.array
     """Newton iterations taken this step (nworld,)."""
     solver_done: wp.array
@@ -460,6 +463,7 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "solver_qacc": ((nworld, m.nv), wp.float64),
         "solver_H": ((nworld, m.nv, m.nv), wp.float64),
         "solver_cost": ((nworld,), wp.float64),
+        "solver_improvement": ((nworld,), wp.float64),
         "solver_niter": ((nworld,), int),
         "solver_done": ((nworld,), int),
         "solver_continue": ((1,), int),
