@@ -67,7 +67,8 @@ def mass_matrix(
 @wp.kernel
 def body_acc(
     # Model:
-    nbody: int,
+    level_start: int,
+    body_level: wp.array[int],
     body_parentid: wp.array[int],
     body_dofadr: wp.array[int],
     body_dofnum: wp.array[int],
@@ -78,16 +79,19 @@ def body_acc(
     # Data out:
     cacc: wp.array2d[wp.spatial_vector],
 ):
-    """Bias accelerations of rne (qacc = 0), gravity as an upward acceleration of the world. Launch dim: nworld."""
-    worldid = wp.tid()
-    cacc[worldid, 0] = wp.spatial_vector(wp.vec3(0.0), -gravity)
-    for bodyid in range(1, nbody):
-        acc = cacc[worldid, body_parentid[bodyid]]
-        dofadr = body_dofadr[bodyid]
-        for k in range(wp.static(MAX_BODY_DOF)):
-            if k < body_dofnum[bodyid]:
-                acc = acc + cdof_dot[worldid, dofadr + k] * qvel[worldid, dofadr + k]
-        cacc[worldid, bodyid] = acc
+    """Bias accelerations of rne (qacc = 0) for the bodies of one tree level, from their parents'; gravity as an
+    upward acceleration of the world. Launch dim: (nworld, bodies in the level)."""
+    worldid, i = wp.tid()
+    bodyid = body_level[level_start + i]
+    if bodyid == 0:
+        cacc[worldid, 0] = wp.spatial_vector(wp.vec3(0.0), -gravity)
+        return
+    acc = cacc[worldid, body_parentid[bodyid]]
+    dofadr = body_dofadr[bodyid]
+    for k in range(wp.static(MAX_BODY_DOF)):
+        if k < body_dofnum[bodyid]:
+            acc = acc + cdof_dot[worldid, dofadr + k] * qvel[worldid, dofadr + k]
+    cacc[worldid, bodyid] = acc
 
 
 @wp.kernel

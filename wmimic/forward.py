@@ -63,9 +63,11 @@ def rne(m: Model, d: Data):
     """As mj_rne with zero acceleration: ``qfrc_bias`` (gravity, Coriolis, centrifugal); also the generalized
     force ``qfrc_xfrc`` of ``xfrc_applied``. Needs :func:`com_vel`."""
     gravity = wp.vec3(0.0) if m.disable_gravity else m.opt_gravity
-    wp.launch(_dyn.body_acc, dim=d.nworld,
-              inputs=[m.nbody, m.body_parentid, m.body_dofadr, m.body_dofnum, gravity, d.qvel, d.cdof_dot],
-              outputs=[d.cacc], device=m.device)
+    for start, count in m.body_levels:
+        wp.launch(_dyn.body_acc, dim=(d.nworld, count),
+                  inputs=[start, m.body_level, m.body_parentid, m.body_dofadr, m.body_dofnum, gravity, d.qvel,
+                          d.cdof_dot],
+                  outputs=[d.cacc], device=m.device)
     wp.launch(_dyn.body_force, dim=(d.nworld, m.nbody),
               inputs=[m.body_rootid, d.cinert, d.cvel, d.cacc, d.xipos, d.subtree_com, d.xfrc_applied],
               outputs=[d.cfrc_body, d.cfrc_ext], device=m.device)

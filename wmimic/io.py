@@ -346,6 +346,11 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     treeend = np.arange(1, mjm.nbody + 1)
     for b in range(mjm.nbody - 1, 0, -1):
         treeend[parent[b]] = max(treeend[parent[b]], treeend[b])
+    depth = np.zeros(mjm.nbody, dtype=np.int32)
+    for b in range(1, mjm.nbody):
+        depth[b] = depth[parent[b]] + 1
+    level = np.argsort(depth, kind="stable").astype(np.int32)
+    levels = tuple((int(np.searchsorted(depth[level], k)), int(np.sum(depth == k))) for k in range(depth.max() + 1))
     ground = 0.0
     for g in range(mjm.ngeom):
         if mjm.geom_type[g] == int(mujoco.mjtGeom.mjGEOM_PLANE) and mjm.geom_bodyid[g] == 0:
@@ -420,6 +425,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         qpos0=arr(mjm.qpos0),
         qpos_spring=arr(mjm.qpos_spring),
         body_parentid=iarr(parent),
+        body_levels=levels,
+        body_level=iarr(level),
         body_rootid=iarr(mjm.body_rootid),
         body_treeend=iarr(treeend),
         body_jntadr=iarr(mjm.body_jntadr),

@@ -51,6 +51,11 @@ class Model:
     """Spring reference configuration (nq,)."""
     body_parentid: wp.array
     """Parent body id (nbody,)."""
+    body_levels: tuple[tuple[int, int], ...]
+    """(start in ``body_level``, count) of each tree level, world (level 0) first: the launches of the
+    parent-to-child recursions."""
+    body_level: wp.array
+    """Body ids grouped by tree depth, level after level (nbody,)."""
     body_rootid: wp.array
     """Id of the root body of each body's kinematic tree (nbody,)."""
     body_treeend: wp.array
