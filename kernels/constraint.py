@@ -5,8 +5,9 @@ Layout. Every world has the same fixed rows: first one per joint-limit slot (two
 per limited ball joint), then the rows of each contact slot (four for a pyramidal condim-3 contact, one for a
 frictionless condim-1 contact). A contact slot is one of the contacts a plane-geom pair can produce (a sphere 1,
 a capsule 2, a box 4), so the buffers hold every contact the model can make and cannot overflow. A row that is not
-instantiated this step (limit not reached, contact slot empty) has a zero Jacobian and ``efc_D = 0``: it adds
-nothing to the problem.
+instantiated this step (limit not reached, contact slot empty) has ``efc_D = 0`` and adds nothing to the problem;
+its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A row's Jacobian is zero outside the
+dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit the row's dofs only.
 
 Problem (MuJoCo's primal, pyramidal cones): minimize over qacc
     1/2 (qacc - qacc_smooth)' M (qacc - qacc_smooth) + sum_r 1/2 D_r min(0, J_r qacc - aref_r)^2,
@@ -31,6 +32,8 @@ EFC_FRICTIONLESS = wp.constant(2)
 
 MINVAL = wp.constant(1.0e-15)
 LS_ITERATIONS = wp.constant(40)
+SOLVER_BLOCK_DIM = 64
+"""Threads per world of the solver's block kernels (gradient, line search) on CUDA: at least nv for one pass."""
 
 
 @wp.func
@@ -177,23 +180,27 @@ def limit_rows(
 ):
     """Joint-limit rows as mj_instantiateLimit: a hinge or slide side has dist = side (range[side] - q) and
     J = -side on its dof; a ball joint has dist = max(range) - angle and J = -axis on its three dofs. A row is
-    instantiated when dist < margin. Launch dim: (nworld, nlimit, nv); row = limit slot."""
-    worldid, row, dofid = wp.tid()
+    instantiated when dist < margin. Thread k writes the joint's k-th dof. Launch dim: (nworld, nlimit, 3);
+    row = limit slot."""
+    worldid, row, k = wp.tid()
     jid = lim_jnt[row]
     dadr = jnt_dofadr[jid]
+    isball = jnt_type[jid] == JNT_BALL
+    if k > 0 and not isball:
+        return
+    dofid = dadr + k
     margin = jnt_margin[jid]
     r = jnt_range[jid]
     dist = float(0.0)
     jval = float(0.0)
-    if jnt_type[jid] == JNT_BALL:
+    if isball:
         rotvec = quat_log(quat_normalize(qpos_quat(qpos, worldid, jnt_qposadr[jid])))
         angle = wp.length(rotvec)
         axis = wp.vec3(1.0, 0.0, 0.0)
         if angle > MINVAL:
             axis = rotvec / angle
         dist = wp.max(r[0], r[1]) - angle
-        if dofid >= dadr and dofid < dadr + 3:
-            jval = -axis[dofid - dadr]
+        jval = -axis[k]
     else:
         side = lim_side[row]
         value = qpos[worldid, jnt_qposadr[jid]]
@@ -201,11 +208,10 @@ def limit_rows(
             dist = value - r[0]
         else:
             dist = r[1] - value
-        if dofid == dadr:
-            jval = -float(side)
+        jval = -float(side)
     active = dist < margin
     efc_J[worldid, row, dofid] = wp.where(active, jval, 0.0)
-    if dofid == 0:
+    if k == 0:
         efc_pos[worldid, row] = dist
         efc_margin[worldid, row] = margin
         efc_active[worldid, row] = wp.where(active, 1, 0)
@@ -237,7 +243,8 @@ def contact_rows(
     efc_active: wp.array2d[int],
 ):
     """Contact rows as mj_instantiateContact: the difference of the two bodies' point Jacobians at the contact,
-    in the contact frame; pyramidal edges J_n +- mu_k J_tk, one pair per tangent. Launch dim:
+    in the contact frame; pyramidal edges J_n +- mu_k J_tk, one pair per tangent. Writes the Jacobian of an
+    instantiated slot on the dofs that move one of its bodies only (see the module's layout). Launch dim:
     (nworld, nconmax, nv)."""
     worldid, slot, dofid = wp.tid()
     row = con_efcadr[slot]
@@ -250,16 +257,16 @@ def contact_rows(
             efc_margin[worldid, row + k] = con_includemargin[slot]
             efc_active[worldid, row + k] = active
     if active == 0:
-        for k in range(nrow):
-            efc_J[worldid, row + k, dofid] = 0.0
+        return
+    b2 = geom_bodyid[con_geom2[slot]]
+    b1 = geom_bodyid[con_geom1[slot]]
+    if body_dofmask[b2, dofid] == 0 and body_dofmask[b1, dofid] == 0:
         return
     p = contact_pos[worldid, slot]
     jac = wp.vec3(0.0)
     cd = cdof[worldid, dofid]
     ang = wp.vec3(cd[0], cd[1], cd[2])
     lin = wp.vec3(cd[3], cd[4], cd[5])
-    b2 = geom_bodyid[con_geom2[slot]]
-    b1 = geom_bodyid[con_geom1[slot]]
     if body_dofmask[b2, dofid] != 0:
         jac += lin + wp.cross(ang, p - subtree_com[worldid, body_rootid[b2]])
     if body_dofmask[b1, dofid] != 0:
@@ -323,7 +330,9 @@ def impedance(solimp: vec5, pos: float, margin: float) -> float:
 @wp.kernel
 def efc_params(
     # Model:
-    nv: int,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
     efc_solimp: wp.array[vec5],
     efc_k: wp.array[float],
     efc_b: wp.array[float],
@@ -354,7 +363,9 @@ def efc_params(
     imp = impedance(efc_solimp[row], pos, margin)
     r = wp.max(MINVAL, (1.0 - imp) * efc_diagapprox[row] / imp) * efc_rscale[row]
     vel = float(0.0)
-    for i in range(nv):
+    adr = efc_dofadr[row]
+    for t in range(efc_dofnum[row]):
+        i = efc_dof[adr + t]
         vel += efc_J[worldid, row, i] * qvel[worldid, i]
     efc_R[worldid, row] = r
     efc_D[worldid, row] = 1.0 / r
@@ -370,10 +381,18 @@ def _row_cost(dr: f64, x: f64) -> f64:
     return f64(0.5) * dr * wp.min(x, f64(0.0)) * x
 
 
+@wp.func
+def _block_sum(x: f64) -> f64:
+    """Sum over the threads of the block (every thread gets it; on the CPU the block is one thread)."""
+    return wp.tile_sum(wp.tile(x))[0]
+
+
 @wp.kernel
 def solver_init_rows(
     # Model:
-    nv: int,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
     # Data in:
     qacc_smooth: wp.array2d[float],
     qacc_warmstart: wp.array2d[float],
@@ -392,7 +411,9 @@ def solver_init_rows(
         return
     xs = -f64(efc_aref[worldid, row])
     xw = xs
-    for i in range(nv):
+    adr = efc_dofadr[row]
+    for t in range(efc_dofnum[row]):
+        i = efc_dof[adr + t]
         j = f64(efc_J[worldid, row, i])
         xs += j * f64(qacc_smooth[worldid, i])
         xw += j * f64(qacc_warmstart[worldid, i])
@@ -465,7 +486,9 @@ def solver_init(
 @wp.kernel
 def solver_constraints(
     # Model:
-    nv: int,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
     # Data in:
     efc_rows: wp.array2d[int],
     nefc: wp.array[int],
@@ -495,7 +518,9 @@ def solver_constraints(
         return
     row = efc_rows[worldid, k]
     jaref = -f64(efc_aref[worldid, row])
-    for i in range(nv):
+    adr = efc_dofadr[row]
+    for t in range(efc_dofnum[row]):
+        i = efc_dof[adr + t]
         jaref += f64(efc_J[worldid, row, i]) * solver_qacc[worldid, i]
     efc_Jaref[worldid, row] = jaref
     active = jaref < f64(0.0)
@@ -504,62 +529,63 @@ def solver_constraints(
 
 
 @wp.kernel
-def solver_active_list(
-    # Data in:
-    efc_rows: wp.array2d[int],
-    nefc: wp.array[int],
-    efc_state: wp.array2d[int],
-    solver_done: wp.array[int],
-    # Data out:
-    efc_active_rows: wp.array2d[int],
-    efc_nactive: wp.array[int],
-):
-    """The active rows of each world in row order, so that the gradient and Hessian loop over them only.
-    Launch dim: nworld."""
-    worldid = wp.tid()
-    if solver_done[worldid] != 0:
-        return
-    n = int(0)
-    for k in range(nefc[worldid]):
-        r = efc_rows[worldid, k]
-        if efc_state[worldid, r] != 0:
-            efc_active_rows[worldid, n] = r
-            n += 1
-    efc_nactive[worldid] = n
-
-
-@wp.kernel
 def solver_gradient(
     # Model:
     nv: int,
+    iterations: int,
+    tolerance: float,
+    scale: float,
+    check: int,
     # Data in:
     qM: wp.array3d[float],
     qfrc_smooth: wp.array2d[float],
     solver_qacc: wp.array2d[f64],
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    efc_state: wp.array2d[int],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
     efc_Jaref: wp.array2d[f64],
-    efc_active_rows: wp.array2d[int],
-    efc_nactive: wp.array[int],
+    solver_improvement: wp.array[f64],
+    solver_niter: wp.array[int],
+    # Data in/out:
     solver_done: wp.array[int],
     # Data out:
     solver_Ma: wp.array2d[f64],
     solver_grad: wp.array2d[f64],
+    solver_continue: wp.array[int],
 ):
-    """Ma = M qacc and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows).
-    Launch dim: (nworld, nv)."""
-    worldid, i = wp.tid()
+    """Ma = M qacc and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows), one block per world,
+    its threads sharing the dofs. With ``check`` (after an iteration), then MuJoCo's convergence test on the new
+    iterate: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the iteration
+    limit; otherwise the loop's flag is raised. Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
     if solver_done[worldid] != 0:
         return
-    ma = f64(0.0)
-    for j in range(nv):
-        ma += f64(qM[worldid, i, j]) * solver_qacc[worldid, j]
-    g = ma - f64(qfrc_smooth[worldid, i])
-    for k in range(efc_nactive[worldid]):
-        r = efc_active_rows[worldid, k]
-        g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
-    solver_Ma[worldid, i] = ma
-    solver_grad[worldid, i] = g
+    nthread = wp.block_dim()
+    nrow = nefc[worldid]
+    g2 = f64(0.0)
+    for i in range(lane, nv, nthread):
+        ma = f64(0.0)
+        for j in range(nv):
+            ma += f64(qM[worldid, i, j]) * solver_qacc[worldid, j]
+        g = ma - f64(qfrc_smooth[worldid, i])
+        for k in range(nrow):
+            r = efc_rows[worldid, k]
+            if efc_state[worldid, r] != 0:
+                g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+        solver_Ma[worldid, i] = ma
+        solver_grad[worldid, i] = g
+        g2 += g * g
+    if check == 0:
+        return
+    gnorm = f64(scale) * wp.sqrt(_block_sum(g2))
+    if lane == 0:
+        if solver_improvement[worldid] < f64(tolerance) or gnorm < f64(tolerance) or (
+                solver_niter[worldid] >= iterations):
+            solver_done[worldid] = 1
+        else:
+            solver_continue[0] = 1
 
 
 @wp.kernel
@@ -569,10 +595,11 @@ def solver_hessian(
     m_pair_j: wp.array[int],
     # Data in:
     qM: wp.array3d[float],
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    efc_state: wp.array2d[int],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
-    efc_active_rows: wp.array2d[int],
-    efc_nactive: wp.array[int],
     solver_done: wp.array[int],
     # Data out:
     solver_H: wp.array3d[f64],
@@ -587,9 +614,10 @@ def solver_hessian(
     i = m_pair_i[pairid]
     j = m_pair_j[pairid]
     h = f64(qM[worldid, i, j])
-    for k in range(efc_nactive[worldid]):
-        r = efc_active_rows[worldid, k]
-        h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
+    for k in range(nefc[worldid]):
+        r = efc_rows[worldid, k]
+        if efc_state[worldid, r] != 0:
+            h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
 
 
@@ -597,6 +625,9 @@ def solver_hessian(
 def solver_direction(
     # Model:
     nv: int,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
     # Data in:
     efc_rows: wp.array2d[int],
     nefc: wp.array[int],
@@ -621,7 +652,9 @@ def solver_direction(
     if k < nefc[worldid]:
         row = efc_rows[worldid, k]
         jp = f64(0.0)
-        for j in range(nv):
+        adr = efc_dofadr[row]
+        for t in range(efc_dofnum[row]):
+            j = efc_dof[adr + t]
             jp -= f64(efc_J[worldid, row, j]) * solver_search[worldid, j]
         efc_Jp[worldid, row] = jp
 
@@ -652,26 +685,31 @@ def solver_linesearch(
 ):
     """Exact line search along p = -search: the cost is a convex piecewise quadratic in the step alpha, whose
     derivative is found to vanish by safeguarded Newton iterations in a bracket. Moves qacc, counts the iteration
-    and keeps the new cost and the scaled improvement for :func:`solver_check`. The rows visited are the
-    instantiated ones (``efc_rows``), whose D is positive. Launch dim: nworld."""
-    worldid = wp.tid()
+    and keeps the new cost and the scaled improvement for :func:`solver_gradient`'s convergence test. The rows visited are the
+    instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads share the dofs and
+    rows, sums are block reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim
+    nworld."""
+    worldid, lane = wp.tid()
     if solver_done[worldid] != 0:
         return
+    nthread = wp.block_dim()
     zero = f64(0.0)
     c1 = zero
     c2 = zero
-    for i in range(nv):
+    for i in range(lane, nv, nthread):
         p = -solver_search[worldid, i]
         c1 += p * (solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i]))
         c2 += p * solver_Mp[worldid, i]
+    c1 = _block_sum(c1)
+    c2 = _block_sum(c2)
     lo = zero
     hi = f64(-1.0)
     alpha = f64(1.0)
     nrow = nefc[worldid]
     for _ in range(LS_ITERATIONS):
-        g = c1 + alpha * c2
-        h = c2
-        for k in range(nrow):
+        g = zero
+        h = zero
+        for k in range(lane, nrow, nthread):
             r = efc_rows[worldid, k]
             dr = f64(efc_D[worldid, r])
             jp = efc_Jp[worldid, r]
@@ -679,6 +717,8 @@ def solver_linesearch(
             if x < zero:
                 g += dr * jp * x
                 h += dr * jp * jp
+        g = c1 + alpha * c2 + _block_sum(g)
+        h = c2 + _block_sum(h)
         if g < zero:
             lo = alpha
         else:
@@ -692,51 +732,20 @@ def solver_linesearch(
             alpha = step
             break
         alpha = step
-    gauss = zero
-    for i in range(nv):
+    cost = zero
+    for i in range(lane, nv, nthread):
         a = solver_qacc[worldid, i] - alpha * solver_search[worldid, i]
         solver_qacc[worldid, i] = a
-        gauss += (solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i] - f64(qfrc_smooth[worldid, i])) * (
+        cost += f64(0.5) * (solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i] - f64(qfrc_smooth[worldid, i])) * (
             a - f64(qacc_smooth[worldid, i]))
-    cost = f64(0.5) * gauss
-    for k in range(nrow):
+    for k in range(lane, nrow, nthread):
         r = efc_rows[worldid, k]
         cost += _row_cost(f64(efc_D[worldid, r]), efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r])
-    solver_improvement[worldid] = f64(scale) * (solver_cost[worldid] - cost)
-    solver_cost[worldid] = cost
-    solver_niter[worldid] = solver_niter[worldid] + 1
-
-
-@wp.kernel
-def solver_check(
-    # Model:
-    nv: int,
-    iterations: int,
-    tolerance: float,
-    scale: float,
-    # Data in:
-    solver_grad: wp.array2d[f64],
-    solver_improvement: wp.array[f64],
-    solver_niter: wp.array[int],
-    # Data in/out:
-    solver_done: wp.array[int],
-    # Data out:
-    solver_continue: wp.array[int],
-):
-    """The convergence test of MuJoCo's Newton solver after an iteration, with the gradient at the new iterate:
-    done when the scaled improvement or the scaled gradient norm is below tolerance, or at the iteration limit;
-    otherwise raises the loop's flag. Launch dim: nworld."""
-    worldid = wp.tid()
-    if solver_done[worldid] != 0:
-        return
-    gnorm = f64(0.0)
-    for i in range(nv):
-        gnorm += solver_grad[worldid, i] * solver_grad[worldid, i]
-    gnorm = f64(scale) * wp.sqrt(gnorm)
-    if solver_improvement[worldid] < f64(tolerance) or gnorm < f64(tolerance) or solver_niter[worldid] >= iterations:
-        solver_done[worldid] = 1
-    else:
-        solver_continue[0] = 1
+    cost = _block_sum(cost)
+    if lane == 0:
+        solver_improvement[worldid] = f64(scale) * (solver_cost[worldid] - cost)
+        solver_cost[worldid] = cost
+        solver_niter[worldid] = solver_niter[worldid] + 1
 
 
 @wp.kernel

@@ -34,7 +34,7 @@ def make_constraint(m: Model, d: Data):
     if m.njmax == 0:
         return
     if m.nlimit:
-        wp.launch(_c.limit_rows, dim=(d.nworld, m.nlimit, m.nv),
+        wp.launch(_c.limit_rows, dim=(d.nworld, m.nlimit, 3),
                   inputs=[m.lim_jnt, m.lim_side, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, m.jnt_range, m.jnt_margin,
                           d.qpos],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
@@ -45,55 +45,57 @@ def make_constraint(m: Model, d: Data):
                           d.contact_pos, d.contact_frame, d.contact_active],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     wp.launch(_c.efc_params, dim=(d.nworld, m.njmax),
-              inputs=[m.nv, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox, m.efc_rscale, d.qvel, d.efc_J,
+              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox, m.efc_rscale, d.qvel, d.efc_J,
                       d.efc_pos, d.efc_margin, d.efc_active],
               outputs=[d.efc_R, d.efc_D, d.efc_aref], device=m.device)
     wp.launch(_c.efc_row_list, dim=d.nworld, inputs=[m.njmax, d.efc_active], outputs=[d.efc_rows, d.nefc],
               device=m.device)
 
 
-def _solver_point(m: Model, d: Data):
-    """At the solver's iterate: Jaref and row states, the active-row list, M qacc and the gradient."""
+def _solver_point(m: Model, d: Data, check: bool):
+    """At the solver's iterate: Jaref and row states, M qacc and the gradient; with ``check``, the convergence
+    test after an iteration."""
     wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
-              inputs=[m.nv, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref, d.solver_done, 0],
+              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D,
+                      d.efc_aref, d.solver_done, 0],
               outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
-    wp.launch(_c.solver_active_list, dim=d.nworld, inputs=[d.efc_rows, d.nefc, d.efc_state, d.solver_done],
-              outputs=[d.efc_active_rows, d.efc_nactive], device=m.device)
-    wp.launch(_c.solver_gradient, dim=(d.nworld, m.nv),
-              inputs=[m.nv, d.qM, d.qfrc_smooth, d.solver_qacc, d.efc_J, d.efc_D, d.efc_Jaref,
-                      d.efc_active_rows, d.efc_nactive, d.solver_done],
-              outputs=[d.solver_Ma, d.solver_grad], device=m.device)
+    wp.launch_tiled(_c.solver_gradient, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), int(check), d.qM, d.qfrc_smooth,
+                            d.solver_qacc, d.efc_rows, d.nefc, d.efc_state, d.efc_J, d.efc_D, d.efc_Jaref,
+                            d.solver_improvement, d.solver_niter, d.solver_done],
+                    outputs=[d.solver_Ma, d.solver_grad, d.solver_continue], device=m.device)
 
 
 def _solver_search(m: Model, d: Data):
     """The Newton direction of the worlds still running: Hessian, its Cholesky solve, then M p and J p."""
     wp.launch(_c.solver_hessian, dim=(d.nworld, m.m_pair_i.shape[0]),
-              inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.efc_J, d.efc_D, d.efc_active_rows, d.efc_nactive,
+              inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.efc_rows, d.nefc, d.efc_state, d.efc_J, d.efc_D,
                       d.solver_done],
               outputs=[d.solver_H], device=m.device)
     wp.launch_tiled(_dyn.cholesky_kernels(m.nv).newton, dim=d.nworld,
                     inputs=[d.solver_grad, d.solver_done, d.solver_H], outputs=[d.solver_search],
                     block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
     wp.launch(_c.solver_direction, dim=(d.nworld, max(m.nv, m.njmax)),
-              inputs=[m.nv, d.efc_rows, d.nefc, d.qM, d.efc_J, d.solver_search, d.solver_done],
+              inputs=[m.nv, m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.qM, d.efc_J,
+                      d.solver_search, d.solver_done],
               outputs=[d.solver_Mp, d.efc_Jp], device=m.device)
+
+
+def _scale(m: Model) -> float:
+    """MuJoCo's scale of the solver's improvement and gradient: 1 / (meaninertia nv)."""
+    return 1.0 / (m.opt_meaninertia * max(1, m.nv))
 
 
 def _newton_iteration(m: Model, d: Data):
     """One iteration in MuJoCo's order: line search and move, the new point's gradient, the convergence test on
     it, and the next direction for the worlds that go on."""
     d.solver_continue.zero_()
-    scale = 1.0 / (m.opt_meaninertia * max(1, m.nv))
-    wp.launch(_c.solver_linesearch, dim=d.nworld,
-              inputs=[m.nv, scale, d.efc_rows, d.nefc, d.qfrc_smooth, d.qacc_smooth, d.efc_D, d.efc_Jaref,
-                      d.efc_Jp, d.solver_Ma, d.solver_Mp, d.solver_search, d.solver_qacc, d.solver_cost,
-                      d.solver_niter, d.solver_done],
-              outputs=[d.solver_improvement], device=m.device)
-    _solver_point(m, d)
-    wp.launch(_c.solver_check, dim=d.nworld,
-              inputs=[m.nv, m.opt_iterations, m.opt_tolerance, scale, d.solver_grad, d.solver_improvement,
-                      d.solver_niter, d.solver_done],
-              outputs=[d.solver_continue], device=m.device)
+    wp.launch_tiled(_c.solver_linesearch, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, _scale(m), d.efc_rows, d.nefc, d.qfrc_smooth, d.qacc_smooth, d.efc_D,
+                            d.efc_Jaref, d.efc_Jp, d.solver_Ma, d.solver_Mp, d.solver_search, d.solver_qacc,
+                            d.solver_cost, d.solver_niter, d.solver_done],
+                    outputs=[d.solver_improvement], device=m.device)
+    _solver_point(m, d, check=True)
     _solver_search(m, d)
 
 
@@ -106,7 +108,7 @@ def fwd_constraint(m: Model, d: Data):
         return
     # the candidates' costs, term by term, in solver scratch (efc_Jaref, efc_Jp, solver_Ma), then the choice
     wp.launch(_c.solver_init_rows, dim=(d.nworld, m.njmax),
-              inputs=[m.nv, d.qacc_smooth, d.qacc_warmstart, d.efc_J, d.efc_D, d.efc_aref],
+              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qacc_smooth, d.qacc_warmstart, d.efc_J, d.efc_D, d.efc_aref],
               outputs=[d.efc_Jaref, d.efc_Jp], device=m.device)
     wp.launch(_c.solver_init_gauss, dim=(d.nworld, m.nv),
               inputs=[m.nv, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart], outputs=[d.solver_Ma],
@@ -115,12 +117,13 @@ def fwd_constraint(m: Model, d: Data):
               inputs=[m.nv, int(not m.disable_warmstart), m.opt_iterations, d.qacc_smooth, d.qacc_warmstart,
                       d.efc_rows, d.nefc, d.efc_Jaref, d.efc_Jp, d.solver_Ma],
               outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done], device=m.device)
-    _solver_point(m, d)
+    _solver_point(m, d, check=False)
     _solver_search(m, d)
     d.solver_continue.fill_(int(m.opt_iterations > 0))
     wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
     wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
-              inputs=[m.nv, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref, d.solver_done, 1],
+              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref,
+                      d.solver_done, 1],
               outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
     wp.launch(_c.constraint_force, dim=(d.nworld, m.nv),
               inputs=[d.efc_rows, d.nefc, d.efc_J, d.efc_force, d.solver_qacc],

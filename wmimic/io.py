@@ -360,6 +360,16 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     jnt_actadr, nact, dof_motor, pd_missing = _pd_layout(mjm)
     cl = _constraint_layout(mjm)
     rows, pairs, con = cl["rows"], cl["pairs"], cl["con"]
+    # the dofs each efc row's Jacobian can touch: a limit its joint's, a contact its bodies' ancestors'
+    row_dofs = [list(range(mjm.jnt_dofadr[j], mjm.jnt_dofadr[j] + (3 if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL else 1)))
+                for j in cl["lim_jnt"]]
+    for g1, g2, dim in zip(con["geom1"], con["geom2"], con["dim"]):
+        dofs = np.flatnonzero(cl["dofmask"][mjm.geom_bodyid[g1]] | cl["dofmask"][mjm.geom_bodyid[g2]]).tolist()
+        row_dofs += [dofs] * (1 if dim == 1 else 4)
+    assert len(row_dofs) == len(rows["type"])
+    efc_dofnum = np.array([len(x) for x in row_dofs], dtype=np.int32)
+    efc_dofadr = np.concatenate([[0], np.cumsum(efc_dofnum)[:-1]]).astype(np.int32)
+    efc_dof = np.array([i for x in row_dofs for i in x], dtype=np.int32)
     pair_body, pair_anc = [], []
     for b in range(1, mjm.nbody):
         a = b
@@ -496,6 +506,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         con_dim=iarr(con["dim"]),
         con_friction=arr(np.asarray(con["friction"], dtype=np.float64).reshape(-1, 2), wp.vec2),
         con_includemargin=arr(np.asarray(con["includemargin"], dtype=np.float64)),
+        efc_dofadr=iarr(efc_dofadr),
+        efc_dofnum=iarr(efc_dofnum),
+        efc_dof=iarr(efc_dof if len(efc_dof) else np.zeros(1, dtype=np.int32)),
         efc_solimp=arr(np.asarray(rows["solimp"], dtype=np.float64).reshape(-1, 5), vec5),
         efc_k=arr(np.asarray(rows["k"], dtype=np.float64)),
         efc_b=arr(np.asarray(rows["b"], dtype=np.float64)),

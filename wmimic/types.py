@@ -195,6 +195,14 @@ class Model:
     """Tangential friction coefficients of each contact slot (nconmax,) vec2."""
     con_includemargin: wp.array
     """margin - gap of each contact slot (nconmax,)."""
+    efc_dofadr: wp.array
+    """First entry in ``efc_dof`` of each efc row (njmax,)."""
+    efc_dofnum: wp.array
+    """Number of dofs each efc row's Jacobian can touch (njmax,): 1 or 3 for a joint limit, the dofs of the
+    contact bodies' ancestors for a contact row."""
+    efc_dof: wp.array
+    """The dofs of each efc row, row after row, ascending (sum of efc_dofnum,); the row's Jacobian is zero on
+    every other dof."""
     efc_solimp: wp.array
     """solimp of each efc row, clamped as MuJoCo does (njmax,) 5-vector."""
     efc_k: wp.array
@@ -365,10 +373,6 @@ class Data:
     """1 where a row is active (Jaref < 0) at the solution (nworld, njmax)."""
     efc_rows: wp.array
     """The instantiated rows of each world in row order, the first nefc valid (nworld, njmax)."""
-    efc_active_rows: wp.array
-    """The active rows of each world in row order, the first efc_nactive valid (nworld, njmax) (solver scratch)."""
-    efc_nactive: wp.array
-    """Number of active rows (nworld,) (solver scratch)."""
     efc_force: wp.array
     """Constraint forces (nworld, njmax)."""
     solver_Ma: wp.array
@@ -458,8 +462,6 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "efc_Jp": ((nworld, m.njmax), wp.float64),
         "efc_state": ((nworld, m.njmax), int),
         "efc_rows": ((nworld, m.njmax), int),
-        "efc_active_rows": ((nworld, m.njmax), int),
-        "efc_nactive": ((nworld,), int),
         "efc_force": ((nworld, m.njmax), float),
         "solver_Ma": ((nworld, m.nv), wp.float64),
         "solver_Mp": ((nworld, m.nv), wp.float64),
