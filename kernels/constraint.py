@@ -616,8 +616,9 @@ def solver_hessian(
     h = f64(qM[worldid, i, j])
     for k in range(nefc[worldid]):
         r = efc_rows[worldid, k]
-        if efc_state[worldid, r] != 0:
-            h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
+        ji = efc_J[worldid, r, i]
+        if ji != 0.0 and efc_state[worldid, r] != 0:
+            h += f64(efc_D[worldid, r]) * f64(ji) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
 
 
