@@ -388,75 +388,24 @@ def _block_sum(x: f64) -> f64:
 
 
 @wp.kernel
-def solver_init_rows(
-    # Model:
-    efc_dofadr: wp.array[int],
-    efc_dofnum: wp.array[int],
-    efc_dof: wp.array[int],
-    # Data in:
-    qacc_smooth: wp.array2d[float],
-    qacc_warmstart: wp.array2d[float],
-    efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float],
-    efc_aref: wp.array2d[float],
-    # Data out:
-    cost_smooth: wp.array2d[f64],
-    cost_warm: wp.array2d[f64],
-):
-    """Per row, the constraint cost (:func:`_row_cost`) at qacc_smooth and at the warm start (into solver
-    scratch: ``efc_Jaref`` and ``efc_Jp``, rewritten by every iteration). Launch dim: (nworld, njmax)."""
-    worldid, row = wp.tid()
-    dr = f64(efc_D[worldid, row])
-    if dr == f64(0.0):
-        return
-    xs = -f64(efc_aref[worldid, row])
-    xw = xs
-    adr = efc_dofadr[row]
-    for t in range(efc_dofnum[row]):
-        i = efc_dof[adr + t]
-        j = f64(efc_J[worldid, row, i])
-        xs += j * f64(qacc_smooth[worldid, i])
-        xw += j * f64(qacc_warmstart[worldid, i])
-    cost_smooth[worldid, row] = _row_cost(dr, xs)
-    cost_warm[worldid, row] = _row_cost(dr, xw)
-
-
-@wp.kernel
-def solver_init_gauss(
-    # Model:
-    nv: int,
-    # Data in:
-    qM: wp.array3d[float],
-    qfrc_smooth: wp.array2d[float],
-    qacc_smooth: wp.array2d[float],
-    qacc_warmstart: wp.array2d[float],
-    # Data out:
-    gauss_warm: wp.array2d[f64],
-):
-    """Per dof, (M qacc - qfrc_smooth)_i (qacc - qacc_smooth)_i at the warm start; the Gauss cost is half their sum
-    (at qacc_smooth it is exactly 0). Launch dim: (nworld, nv)."""
-    worldid, i = wp.tid()
-    ma = f64(0.0)
-    for j in range(nv):
-        ma += f64(qM[worldid, i, j]) * f64(qacc_warmstart[worldid, j])
-    gauss_warm[worldid, i] = (ma - f64(qfrc_smooth[worldid, i])) * (
-        f64(qacc_warmstart[worldid, i]) - f64(qacc_smooth[worldid, i]))
-
-
-@wp.kernel
 def solver_init(
     # Model:
     nv: int,
     warmstart: int,
     iterations: int,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
     # Data in:
+    qM: wp.array3d[float],
+    qfrc_smooth: wp.array2d[float],
     qacc_smooth: wp.array2d[float],
     qacc_warmstart: wp.array2d[float],
     efc_rows: wp.array2d[int],
     nefc: wp.array[int],
-    cost_smooth: wp.array2d[f64],
-    cost_warm: wp.array2d[f64],
-    gauss_warm: wp.array2d[f64],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
     # Data out:
     solver_qacc: wp.array2d[f64],
     solver_cost: wp.array[f64],
@@ -464,23 +413,41 @@ def solver_init(
     solver_done: wp.array[int],
 ):
     """Starts from the warm start (the previous step's qacc) when its cost is lower than qacc_smooth's, as
-    MuJoCo does (done at once when ``iterations`` is 0); sums the terms of :func:`solver_init_rows` and :func:`solver_init_gauss`. Launch dim: nworld."""
-    worldid = wp.tid()
-    warm = f64(0.0)
-    for i in range(nv):
-        warm += gauss_warm[worldid, i]
-    warm *= f64(0.5)
+    MuJoCo does (done at once when ``iterations`` is 0). The costs: the rows' (:func:`_row_cost`) at both points,
+    and the Gauss term 1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) at the warm start (0 at qacc_smooth).
+    One block per world, its threads sharing rows and dofs. Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
+    nthread = wp.block_dim()
     cost = f64(0.0)
-    for k in range(nefc[worldid]):
-        r = efc_rows[worldid, k]
-        cost += cost_smooth[worldid, r]
-        warm += cost_warm[worldid, r]
+    warm = f64(0.0)
+    for k in range(lane, nefc[worldid], nthread):
+        row = efc_rows[worldid, k]
+        dr = f64(efc_D[worldid, row])
+        xs = -f64(efc_aref[worldid, row])
+        xw = xs
+        adr = efc_dofadr[row]
+        for t in range(efc_dofnum[row]):
+            i = efc_dof[adr + t]
+            jval = f64(efc_J[worldid, row, i])
+            xs += jval * f64(qacc_smooth[worldid, i])
+            xw += jval * f64(qacc_warmstart[worldid, i])
+        cost += _row_cost(dr, xs)
+        warm += _row_cost(dr, xw)
+    for i in range(lane, nv, nthread):
+        ma = f64(0.0)
+        for j in range(nv):
+            ma += f64(qM[worldid, i, j]) * f64(qacc_warmstart[worldid, j])
+        warm += f64(0.5) * (ma - f64(qfrc_smooth[worldid, i])) * (
+            f64(qacc_warmstart[worldid, i]) - f64(qacc_smooth[worldid, i]))
+    cost = _block_sum(cost)
+    warm = _block_sum(warm)
     use_warm = warmstart != 0 and warm < cost
-    for i in range(nv):
+    for i in range(lane, nv, nthread):
         solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
-    solver_cost[worldid] = wp.where(use_warm, warm, cost)
-    solver_niter[worldid] = 0
-    solver_done[worldid] = wp.where(iterations > 0, 0, 1)
+    if lane == 0:
+        solver_cost[worldid] = wp.where(use_warm, warm, cost)
+        solver_niter[worldid] = 0
+        solver_done[worldid] = wp.where(iterations > 0, 0, 1)
 
 
 @wp.kernel

@@ -106,17 +106,11 @@ def fwd_constraint(m: Model, d: Data):
     ill-conditioned for a float32 solve to reach the problem's own precision)."""
     if m.njmax == 0:
         return
-    # the candidates' costs, term by term, in solver scratch (efc_Jaref, efc_Jp, solver_Ma), then the choice
-    wp.launch(_c.solver_init_rows, dim=(d.nworld, m.njmax),
-              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qacc_smooth, d.qacc_warmstart, d.efc_J, d.efc_D, d.efc_aref],
-              outputs=[d.efc_Jaref, d.efc_Jp], device=m.device)
-    wp.launch(_c.solver_init_gauss, dim=(d.nworld, m.nv),
-              inputs=[m.nv, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart], outputs=[d.solver_Ma],
-              device=m.device)
-    wp.launch(_c.solver_init, dim=d.nworld,
-              inputs=[m.nv, int(not m.disable_warmstart), m.opt_iterations, d.qacc_smooth, d.qacc_warmstart,
-                      d.efc_rows, d.nefc, d.efc_Jaref, d.efc_Jp, d.solver_Ma],
-              outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done], device=m.device)
+    wp.launch_tiled(_c.solver_init, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, int(not m.disable_warmstart), m.opt_iterations, m.efc_dofadr, m.efc_dofnum,
+                            m.efc_dof, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart, d.efc_rows, d.nefc,
+                            d.efc_J, d.efc_D, d.efc_aref],
+                    outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done], device=m.device)
     _solver_point(m, d, check=False)
     _solver_search(m, d)
     d.solver_continue.fill_(int(m.opt_iterations > 0))
