@@ -539,8 +539,9 @@ def solver_gradient(
         g = ma - f64(qfrc_smooth[worldid, i])
         for k in range(nrow):
             r = efc_rows[worldid, k]
-            if efc_state[worldid, r] != 0:
-                g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+            ji = efc_J[worldid, r, i]
+            if ji != 0.0 and efc_state[worldid, r] != 0:
+                g += f64(ji) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
         solver_Ma[worldid, i] = ma
         solver_grad[worldid, i] = g
         g2 += g * g
