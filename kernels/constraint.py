@@ -654,9 +654,9 @@ def solver_linesearch(
 ):
     """Exact line search along p = -search: the cost is a convex piecewise quadratic in the step alpha, whose
     derivative is found to vanish by safeguarded Newton iterations in a bracket. Moves qacc, counts the iteration
-    and keeps the new cost and the scaled improvement for :func:`solver_gradient`'s convergence test. The rows visited are the
-    instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads share the dofs and
-    rows, sums are block reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim
+    and keeps the new cost and the scaled improvement for the convergence test of :func:`solver_gradient`. The
+    rows visited are the instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads
+    share the dofs and rows, sums are block reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim
     nworld."""
     worldid, lane = wp.tid()
     if solver_done[worldid] != 0:

@@ -45,8 +45,8 @@ def make_constraint(m: Model, d: Data):
                           d.contact_pos, d.contact_frame, d.contact_active],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     wp.launch(_c.efc_params, dim=(d.nworld, m.njmax),
-              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox, m.efc_rscale, d.qvel, d.efc_J,
-                      d.efc_pos, d.efc_margin, d.efc_active],
+              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox,
+                      m.efc_rscale, d.qvel, d.efc_J, d.efc_pos, d.efc_margin, d.efc_active],
               outputs=[d.efc_R, d.efc_D, d.efc_aref], device=m.device)
     wp.launch(_c.efc_row_list, dim=d.nworld, inputs=[m.njmax, d.efc_active], outputs=[d.efc_rows, d.nefc],
               device=m.device)
@@ -120,8 +120,8 @@ def fwd_constraint(m: Model, d: Data):
     d.solver_continue.fill_(int(m.opt_iterations > 0))
     wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
     wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
-              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D, d.efc_aref,
-                      d.solver_done, 1],
+              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D,
+                      d.efc_aref, d.solver_done, 1],
               outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
     wp.launch(_c.constraint_force, dim=(d.nworld, m.nv),
               inputs=[d.efc_rows, d.nefc, d.efc_J, d.efc_force, d.solver_qacc],

@@ -361,7 +361,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     cl = _constraint_layout(mjm)
     rows, pairs, con = cl["rows"], cl["pairs"], cl["con"]
     # the dofs each efc row's Jacobian can touch: a limit its joint's, a contact its bodies' ancestors'
-    row_dofs = [list(range(mjm.jnt_dofadr[j], mjm.jnt_dofadr[j] + (3 if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL else 1)))
+    ball = int(mujoco.mjtJoint.mjJNT_BALL)
+    row_dofs = [list(range(mjm.jnt_dofadr[j], mjm.jnt_dofadr[j] + (3 if mjm.jnt_type[j] == ball else 1)))
                 for j in cl["lim_jnt"]]
     for g1, g2, dim in zip(con["geom1"], con["geom2"], con["dim"]):
         dofs = np.flatnonzero(cl["dofmask"][mjm.geom_bodyid[g1]] | cl["dofmask"][mjm.geom_bodyid[g2]]).tolist()
