@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import types
-from typing import Any
 
 import warp as wp
 
@@ -292,10 +291,6 @@ def smooth_force(
     )
 
 
-FACTOR = "tile"
-"""How the dense factorizations run: "tile" (Cholesky, one block per world) or "sparse" (MuJoCo's tree L'DL, one
-thread per world)."""
-
 TILE_BLOCK_DIM = 32
 """Threads per world of the tiled (one block per world) factorization and solve kernels on CUDA."""
 
@@ -347,110 +342,6 @@ def cholesky_kernels(nv: int) -> types.SimpleNamespace:
         wp.tile_store(search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(grad[worldid], shape=nv)))
 
     return types.SimpleNamespace(factor_m=factor_m, solve_m=solve_m, newton=newton)
-
-
-@wp.func
-def _ldl_factor(worldid: int, nv: int, dof_parentid: wp.array[int], a: wp.array3d[Any]):
-    """In place, MuJoCo's sparse L' D L factorization of a matrix with the mass matrix's tree pattern (nonzeros
-    at (dof, ancestor dof) only, lower triangle read): eliminating from the last dof back, there is no fill-in.
-    After it, a[i, i] holds D and a[k, i] (i an ancestor of k) the unit-diagonal L."""
-    for kk in range(nv):
-        k = nv - 1 - kk
-        i = dof_parentid[k]
-        while i >= 0:
-            tmp = a[worldid, k, i] / a[worldid, k, k]
-            j = i
-            while j >= 0:
-                a[worldid, i, j] = a[worldid, i, j] - tmp * a[worldid, k, j]
-                j = dof_parentid[j]
-            a[worldid, k, i] = tmp
-            i = dof_parentid[i]
-
-
-@wp.func
-def _ldl_solve(worldid: int, nv: int, dof_parentid: wp.array[int], f: wp.array3d[Any], x: wp.array2d[Any]):
-    """x = (L' D L)^-1 x in place, with the factor ``f`` of :func:`_ldl_factor`."""
-    for kk in range(nv):
-        k = nv - 1 - kk
-        i = dof_parentid[k]
-        while i >= 0:
-            x[worldid, i] = x[worldid, i] - f[worldid, k, i] * x[worldid, k]
-            i = dof_parentid[i]
-    for k in range(nv):
-        x[worldid, k] = x[worldid, k] / f[worldid, k, k]
-    for k in range(nv):
-        i = dof_parentid[k]
-        while i >= 0:
-            x[worldid, k] = x[worldid, k] - f[worldid, k, i] * x[worldid, i]
-            i = dof_parentid[i]
-
-
-@wp.kernel(enable_backward=False)
-def factor_m_sparse(
-    # Model:
-    nv: int,
-    dt_damping: float,
-    dof_parentid: wp.array[int],
-    dof_damping: wp.array[float],
-    m_pair_i: wp.array[int],
-    m_pair_j: wp.array[int],
-    # Data in:
-    qM: wp.array3d[float],
-    # Data out:
-    qLD: wp.array3d[float],
-):
-    """qLD = the L' D L factor of qM + dt_damping diag(dof_damping) (see :func:`_ldl_factor`). Launch dim: nworld."""
-    worldid = wp.tid()
-    for p in range(m_pair_i.shape[0]):
-        i = m_pair_i[p]
-        j = m_pair_j[p]
-        v = qM[worldid, i, j]
-        if i == j:
-            v += dt_damping * dof_damping[i]
-        qLD[worldid, i, j] = v
-    _ldl_factor(worldid, nv, dof_parentid, qLD)
-
-
-@wp.kernel(enable_backward=False)
-def solve_m_sparse(
-    # Model:
-    nv: int,
-    dof_parentid: wp.array[int],
-    # Data in:
-    qLD: wp.array3d[float],
-    b: wp.array2d[float],
-    # Data out:
-    x: wp.array2d[float],
-):
-    """x = M^-1 b with the factor of :func:`factor_m_sparse`. Launch dim: nworld."""
-    worldid = wp.tid()
-    for i in range(nv):
-        x[worldid, i] = b[worldid, i]
-    _ldl_solve(worldid, nv, dof_parentid, qLD, x)
-
-
-@wp.kernel(enable_backward=False)
-def newton_sparse(
-    # Model:
-    nv: int,
-    dof_parentid: wp.array[int],
-    # Data in:
-    grad: wp.array2d[wp.float64],
-    done: wp.array[int],
-    # Data in/out:
-    H: wp.array3d[wp.float64],
-    # Data out:
-    search: wp.array2d[wp.float64],
-):
-    """search = H^-1 grad for the worlds not ``done``, H factored in place (it has the mass matrix's pattern).
-    Launch dim: nworld."""
-    worldid = wp.tid()
-    if done[worldid] != 0:
-        return
-    _ldl_factor(worldid, nv, dof_parentid, H)
-    for i in range(nv):
-        search[worldid, i] = grad[worldid, i]
-    _ldl_solve(worldid, nv, dof_parentid, H, search)
 
 
 @wp.kernel(enable_backward=False)

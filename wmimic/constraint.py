@@ -72,13 +72,9 @@ def _solver_search(m: Model, d: Data):
               inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.efc_rows, d.nefc, d.efc_state, d.efc_J, d.efc_D,
                       d.solver_done],
               outputs=[d.solver_H], device=m.device)
-    if _dyn.FACTOR == "sparse":
-        wp.launch(_dyn.newton_sparse, dim=d.nworld, inputs=[m.nv, m.dof_parentid, d.solver_grad, d.solver_done],
-                  outputs=[d.solver_H, d.solver_search], device=m.device)
-    else:
-        wp.launch_tiled(_dyn.cholesky_kernels(m.nv).newton, dim=d.nworld,
-                        inputs=[d.solver_grad, d.solver_done, d.solver_H], outputs=[d.solver_search],
-                        block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
+    wp.launch_tiled(_dyn.cholesky_kernels(m.nv).newton, dim=d.nworld,
+                    inputs=[d.solver_grad, d.solver_done, d.solver_H], outputs=[d.solver_search],
+                    block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
     wp.launch(_c.solver_direction, dim=(d.nworld, max(m.nv, m.njmax)),
               inputs=[m.nv, m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.qM, d.efc_J,
                       d.solver_search, d.solver_done],

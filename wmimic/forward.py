@@ -30,11 +30,6 @@ def crb(m: Model, d: Data):
 
 def factor_m(m: Model, d: Data, dt_damping: float = 0.0, out: wp.array | None = None):
     """As mj_factorM: the Cholesky factor of ``qM + dt_damping diag(dof_damping)`` into ``out`` (``d.qLD``)."""
-    if _dyn.FACTOR == "sparse":
-        wp.launch(_dyn.factor_m_sparse, dim=d.nworld,
-                  inputs=[m.nv, dt_damping, m.dof_parentid, m.dof_damping, m.m_pair_i, m.m_pair_j, d.qM],
-                  outputs=[d.qLD if out is None else out], device=m.device)
-        return
     wp.launch_tiled(_dyn.cholesky_kernels(m.nv).factor_m, dim=d.nworld, inputs=[dt_damping, m.dof_damping, d.qM],
                     outputs=[d.qLD if out is None else out], block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
 
@@ -46,23 +41,16 @@ def solve_m(m: Model, d: Data, x: wp.array, y: wp.array, factor: wp.array | None
     """
     factor = d.qLD if factor is None else factor
     kernel = _dyn.cholesky_kernels(m.nv).solve_m
-
-    def launch(rhs, out):
-        if _dyn.FACTOR == "sparse":
-            wp.launch(_dyn.solve_m_sparse, dim=d.nworld, inputs=[m.nv, m.dof_parentid, factor, rhs], outputs=[out],
-                      device=m.device)
-        else:
-            wp.launch_tiled(kernel, dim=d.nworld, inputs=[factor, rhs], outputs=[out],
-                            block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
-
-    launch(y, x)
+    wp.launch_tiled(kernel, dim=d.nworld, inputs=[factor, y], outputs=[x], block_dim=_dyn.TILE_BLOCK_DIM,
+                    device=m.device)
     tape = _wp_context.runtime.tape
     if tape is None or not (y.requires_grad and x.requires_grad):
         return
 
     def backward():
         adj_y = wp.zeros_like(y, requires_grad=False)
-        launch(x.grad, adj_y)
+        wp.launch_tiled(kernel, dim=d.nworld, inputs=[factor, x.grad], outputs=[adj_y],
+                        block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
         y.grad += adj_y
         if d.qM.requires_grad:
             wp.launch(_dyn.solve_m_adjoint, dim=(d.nworld, m.nv, m.nv), inputs=[adj_y, x], outputs=[d.qM.grad],
