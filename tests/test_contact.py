@@ -310,3 +310,44 @@ def test_unsupported_contacts_are_named(xml, match):
     with pytest.raises(ValueError, match=match):
         wmimic.put_model(mujoco.MjModel.from_xml_string(f"<mujoco>{xml}</mujoco>"), device=DEVICE)
 
+
+
+_BLOCKS_CHILD = """
+import sys
+import mujoco, numpy as np, warp as wp
+import wmimic
+wp.config.log_level = wp.LOG_WARNING
+wp.config.enable_cpu_blocks = True
+s = np.load(sys.argv[1])
+m = wmimic.put_model(mujoco.MjModel.from_xml_path(wmimic.character_path("humanoid")), device="cpu")
+d = wmimic.make_data(m, len(s["qpos"]))
+for f in ("qpos", "qvel", "ctrl", "qacc_warmstart"):
+    getattr(d, f).assign(s[f])
+for _ in range(10):
+    wmimic.step(m, d)
+np.savez(sys.argv[2], qpos=d.qpos.numpy(), qacc=d.qacc.numpy(), niter=d.solver_niter.numpy())
+"""
+
+
+@pytest.mark.skipif(DEVICE != "cpu", reason="runs Warp's CPU device with several threads per block")
+def test_block_kernels_with_many_threads(tmp_path):
+    """The solver's block kernels (line search, gradient, warm-start choice, tiled Cholesky) with 64 and 32 threads
+    per world, as on CUDA: Warp's CPU device runs them so with ``enable_cpu_blocks`` (in a child process, since
+    the setting holds for the whole process). Ten steps from every humanoid state must give what one thread per
+    world gives."""
+    import subprocess
+    import sys
+
+    mjm = mujoco.MjModel.from_xml_path(MODELS["humanoid"])
+    states = [s for case in CASES if case.startswith("humanoid/") for s in _states(case)[1]]
+    fields = ("qpos", "qvel", "ctrl", "qacc_warmstart")
+    np.savez(tmp_path / "in.npz", **{f: np.stack([s[k] for s in states]) for k, f in enumerate(fields)})
+    subprocess.run([sys.executable, "-c", _BLOCKS_CHILD, str(tmp_path / "in.npz"), str(tmp_path / "out.npz")],
+                   check=True, timeout=600)
+    blocks = np.load(tmp_path / "out.npz")
+    m, d, _ = _load(mjm, states)
+    for _ in range(10):
+        wmimic.step(m, d)
+    np.testing.assert_array_equal(blocks["niter"], d.solver_niter.numpy())
+    np.testing.assert_allclose(blocks["qpos"], d.qpos.numpy(), atol=1e-5)
+    assert _rel(blocks["qacc"], d.qacc.numpy()) < 1e-4
