@@ -352,7 +352,8 @@ class Data:
     nefc: wp.array
     """Number of instantiated constraint rows (nworld,)."""
     efc_J: wp.array
-    """Constraint Jacobian, rows in the fixed layout of kernels/constraint.py (nworld, njmax, nv)."""
+    """Constraint Jacobian, rows in the fixed layout of kernels/constraint.py (nworld, njmax, nv); the rows not
+    instantiated this step (``efc_D`` 0) hold stale values, as MuJoCo's past nefc."""
     efc_pos: wp.array
     """Constraint distances (nworld, njmax)."""
     efc_margin: wp.array
