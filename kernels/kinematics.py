@@ -17,6 +17,7 @@ from .math import (
     JNT_SLIDE,
     motion_cross,
     qpos_quat,
+    quat_from_wxyz,
     quat_normalize,
     quat_to_wxyz,
     vec10,
@@ -70,8 +71,7 @@ def kinematics(
         return
     pid = body_parentid[bodyid]
     ppos = xpos[worldid, pid]
-    pq = xquat[worldid, pid]
-    pquat = wp.quat(pq[1], pq[2], pq[3], pq[0])
+    pquat = quat_from_wxyz(xquat[worldid, pid])
     pos = ppos + wp.quat_rotate(pquat, body_pos[bodyid])
     quat = wp.mul(pquat, body_quat[bodyid])
     jntadr = body_jntadr[bodyid]
@@ -125,8 +125,7 @@ def geom_pose(
     """Geom poses from their bodies' (the end of mj_kinematics). Launch dim: (nworld, ngeom)."""
     worldid, geomid = wp.tid()
     bodyid = geom_bodyid[geomid]
-    bq = xquat[worldid, bodyid]
-    bquat = wp.quat(bq[1], bq[2], bq[3], bq[0])
+    bquat = quat_from_wxyz(xquat[worldid, bodyid])
     geom_xpos[worldid, geomid] = xpos[worldid, bodyid] + wp.quat_rotate(bquat, geom_pos[geomid])
     geom_xmat[worldid, geomid] = wp.quat_to_matrix(wp.mul(bquat, geom_quat[geomid]))
 

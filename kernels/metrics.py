@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import JNT_BALL, JNT_FREE, heading, heading_quat_inv, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, wrap_angle
+from .math import (
+    JNT_BALL, JNT_FREE, heading, heading_quat_inv, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, wrap_angle,
+)
 
 
 @wp.kernel(enable_backward=False)
@@ -58,8 +60,10 @@ def pose_metrics(
     pos_sum = float(0.0)
     local_sum = float(0.0)
     heading_sum = float(0.0)
-    hq0 = heading_quat_inv(quat_from_wxyz(xquat[worldid, root_body]))
-    hq1 = heading_quat_inv(quat_from_wxyz(ref_xquat[worldid, root_body]))
+    rq0 = quat_from_wxyz(xquat[worldid, root_body])
+    rq1 = quat_from_wxyz(ref_xquat[worldid, root_body])
+    hq0 = heading_quat_inv(rq0)
+    hq1 = heading_quat_inv(rq1)
     eff_sum = float(0.0)
     eff_local_sum = float(0.0)
     neff = int(0)
@@ -90,6 +94,4 @@ def pose_metrics(
     com_err[worldid] = wp.length(com0 / msum - com1 / msum)
     root_pos_err[worldid] = wp.length(r0 - r1)
     root_height_err[worldid] = wp.abs(r0[2] - r1[2])
-    h0 = heading(quat_from_wxyz(xquat[worldid, root_body]))
-    h1 = heading(quat_from_wxyz(ref_xquat[worldid, root_body]))
-    heading_err[worldid] = wp.abs(wrap_angle(h0 - h1))
+    heading_err[worldid] = wp.abs(wrap_angle(heading(rq0) - heading(rq1)))

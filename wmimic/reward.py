@@ -116,9 +116,9 @@ def pose_metrics(m: Model, d: Data, d_ref: Data) -> dict[str, np.ndarray]:
       (nworld,) [rad] of the root body.
     """
     n = d.nworld
-    out = {k: wp.zeros(n, dtype=float, device=m.device) for k in (
-        "body_pos_err", "body_pos_err_local", "body_pos_err_heading", "end_eff_err", "end_eff_err_local", "com_err", "root_pos_err", "root_height_err",
-        "heading_err")}
+    out = {k: wp.zeros(n, dtype=float, device=m.device) for k in (  # in the kernel's output order
+        "body_pos_err", "body_pos_err_local", "body_pos_err_heading", "end_eff_err", "end_eff_err_local", "com_err",
+        "root_pos_err", "root_height_err", "heading_err")}
     jre = wp.zeros((n, m.njnt), dtype=float, device=m.device)
     wp.launch(
         _metrics.pose_metrics,
@@ -127,8 +127,7 @@ def pose_metrics(m: Model, d: Data, d_ref: Data) -> dict[str, np.ndarray]:
             m.nbody, m.njnt, root_body(m), m.jnt_type, m.jnt_qposadr, m.body_mass, m.body_endeff,
             d.qpos, d.xpos, d.xquat, d.xipos, d_ref.qpos, d_ref.xpos, d_ref.xquat, d_ref.xipos,
         ],
-        outputs=[jre, out["body_pos_err"], out["body_pos_err_local"], out["body_pos_err_heading"], out["end_eff_err"], out["end_eff_err_local"],
-                 out["com_err"], out["root_pos_err"], out["root_height_err"], out["heading_err"]],
+        outputs=[jre, *out.values()],
         device=m.device,
     )
     res = {k: v.numpy() for k, v in out.items()}
