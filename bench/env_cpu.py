@@ -13,19 +13,15 @@ seed 0) for each target mode; the untrained and the trained policy are evaluated
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
-import platform
 import shutil
-import sys
 import tempfile
 import time
 
-import mujoco
 import torch
 import warp as wp
 
-from step import RESULTS, _cpu_name, _version
+from step import record
 from wmimic.env import EnvConfig, ImitationEnv
 from wmimic.ppo import PPOConfig
 from wmimic.train import TrainConfig, evaluate, train
@@ -77,18 +73,9 @@ def main(argv: list[str] | None = None) -> int:
                       f"{after['body_pos_err']:.3f} |\n")
     print(table)
     if not args.no_record:
-        when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-        entry = (
-            f"\n## environment on the CPU, {when}\n\n"
-            f"- machine: {_cpu_name()}, {os.cpu_count()} cores; card: none used\n"
-            f"- versions: wmimic {_version()}, warp {wp.config.version}, mujoco {mujoco.__version__}, "
-            f"torch {torch.__version__}, python {platform.python_version()}\n"
-            f"- command: `python bench/env_cpu.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
-            f"learning: {args.iterations} iterations of 1024 samples per target mode\n\n" + table
-        )
-        with open(RESULTS, "a") as f:
-            f.write(entry)
-        print(f"appended to {RESULTS}")
+        record("environment on the CPU", "none used", "bench/env_cpu.py", argv,
+               f"learning: {args.iterations} iterations of 1024 samples per target mode", table,
+               versions=(f"torch {torch.__version__}",))
     return 0
 
 

@@ -123,6 +123,26 @@ def _cpu_name() -> str:
     return platform.processor() or "unknown CPU"
 
 
+def record(title: str, card: str, script: str, argv: list[str] | None, details: str, table: str,
+           versions: tuple[str, ...] = ()):
+    """Appends a run to bench/RESULTS.md: a section ``title`` with the time, the machine and ``card``, the versions
+    (wmimic, warp, mujoco, then ``versions``, then python), the command (``script`` with ``argv``, or the process's
+    arguments) and its ``details``, then ``table``."""
+    command = " ".join([script, *(argv if argv is not None else sys.argv[1:])])
+    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    names = [f"wmimic {_version()}", f"warp {wp.config.version}", f"mujoco {mujoco.__version__}", *versions,
+             f"python {platform.python_version()}"]
+    entry = (
+        f"\n## {title}, {when}\n\n"
+        f"- machine: {_cpu_name()}, {os.cpu_count()} cores; card: {card}\n"
+        f"- versions: {', '.join(names)}\n"
+        f"- command: `python {command}`; {details}\n\n" + table
+    )
+    with open(RESULTS, "a") as f:
+        f.write(entry)
+    print(f"appended to {RESULTS}")
+
+
 def _fmt(x: float | None) -> str:
     return "-" if x is None else f"{x:,.0f}"
 
@@ -158,20 +178,10 @@ def main(argv: list[str] | None = None) -> int:
     table = head + body
     print(table)
     if not args.no_record:
-        when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-        entry = (
-            f"\n## step, scenario `{args.scenario}`, {when}\n\n"
-            f"- machine: {_cpu_name()}, {os.cpu_count()} cores; card: {card or 'none'}\n"
-            f"- versions: wmimic {_version()}, warp {wp.config.version}, mujoco {mujoco.__version__}, "
-            f"python {platform.python_version()}\n"
-            f"- command: `python bench/step.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
-            f"model `characters/humanoid.xml`, timestep {mjm.opt.timestep:.6g} s, {args.steps} steps timed per "
-            f"row (wmimic CPU: {max(2, args.steps // 10)}), steps/s summed over worlds; MuJoCo 1 thread timed on "
-            f"at most {SERIAL_WORLDS} worlds\n\n" + table
-        )
-        with open(RESULTS, "a") as f:
-            f.write(entry)
-        print(f"appended to {RESULTS}")
+        record(f"step, scenario `{args.scenario}`", card or "none", "bench/step.py", argv,
+               f"model `characters/humanoid.xml`, timestep {mjm.opt.timestep:.6g} s, {args.steps} steps timed per "
+               f"row (wmimic CPU: {max(2, args.steps // 10)}), steps/s summed over worlds; MuJoCo 1 thread timed on "
+               f"at most {SERIAL_WORLDS} worlds", table)
     return 0
 
 
