@@ -16,8 +16,6 @@ strictly convex, so Newton's method with an exact line search reaches MuJoCo's s
 
 from __future__ import annotations
 
-import functools
-
 import warp as wp
 
 from .math import JNT_BALL, qpos_quat, quat_log, quat_normalize
@@ -34,8 +32,8 @@ EFC_FRICTIONLESS = wp.constant(2)
 
 MINVAL = wp.constant(1.0e-15)
 LS_ITERATIONS = wp.constant(40)
-SOLVER_BLOCK_DIM = 32
-"""Threads per world of the solver's block kernel (:func:`newton_solver`) on CUDA."""
+SOLVER_BLOCK_DIM = 64
+"""Threads per world of the solver's block kernels (gradient, line search) on CUDA: at least nv for one pass."""
 
 
 @wp.func
@@ -389,28 +387,40 @@ def _block_sum(x: f64) -> f64:
     return wp.tile_sum(wp.tile(x))[0]
 
 
-@wp.func_native("WP_TILE_SYNC();")
-def _block_sync():
-    """Barrier of the block's threads: what any of them wrote before it, all of them read after it (nothing to do
-    when the block is one thread)."""
-    ...
-
-
-@wp.func
-def _start(
-    worldid: int, lane: int, nthread: int, nv: int, nrow: int, warmstart: int,
-    efc_dofadr: wp.array[int], efc_dofnum: wp.array[int], efc_dof: wp.array[int],
-    qM: wp.array3d[float], qfrc_smooth: wp.array2d[float], qacc_smooth: wp.array2d[float],
-    qacc_warmstart: wp.array2d[float], efc_rows: wp.array2d[int], efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float], efc_aref: wp.array2d[float], solver_qacc: wp.array2d[f64],
-) -> f64:
-    """The starting point: the warm start (the previous step's qacc) when its cost is lower than qacc_smooth's, as
-    MuJoCo does. The costs: the rows' (:func:`_row_cost`) at both points, and the Gauss term
-    1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) at the warm start (0 at qacc_smooth). Writes ``solver_qacc``
-    and returns its cost."""
+@wp.kernel
+def solver_init(
+    # Model:
+    nv: int,
+    warmstart: int,
+    iterations: int,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
+    # Data in:
+    qM: wp.array3d[float],
+    qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
+    # Data out:
+    solver_qacc: wp.array2d[f64],
+    solver_cost: wp.array[f64],
+    solver_niter: wp.array[int],
+    solver_done: wp.array[int],
+):
+    """Starts from the warm start (the previous step's qacc) when its cost is lower than qacc_smooth's, as
+    MuJoCo does (done at once when ``iterations`` is 0). The costs: the rows' (:func:`_row_cost`) at both points,
+    and the Gauss term 1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) at the warm start (0 at qacc_smooth).
+    One block per world, its threads sharing rows and dofs. Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
+    nthread = wp.block_dim()
     cost = f64(0.0)
     warm = f64(0.0)
-    for k in range(lane, nrow, nthread):
+    for k in range(lane, nefc[worldid], nthread):
         row = efc_rows[worldid, k]
         dr = f64(efc_D[worldid, row])
         xs = -f64(efc_aref[worldid, row])
@@ -434,31 +444,93 @@ def _start(
     use_warm = warmstart != 0 and warm < cost
     for i in range(lane, nv, nthread):
         solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
-    return wp.where(use_warm, warm, cost)
+    if lane == 0:
+        solver_cost[worldid] = wp.where(use_warm, warm, cost)
+        solver_niter[worldid] = 0
+        solver_done[worldid] = wp.where(iterations > 0, 0, 1)
 
 
-@wp.func
-def _point(
-    worldid: int, lane: int, nthread: int, nv: int, nrow: int,
-    efc_dofadr: wp.array[int], efc_dofnum: wp.array[int], efc_dof: wp.array[int],
-    qM: wp.array3d[float], qfrc_smooth: wp.array2d[float], efc_rows: wp.array2d[int], efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float], efc_aref: wp.array2d[float], solver_qacc: wp.array2d[f64],
-    efc_Jaref: wp.array2d[f64], efc_state: wp.array2d[int], solver_Ma: wp.array2d[f64],
+@wp.kernel
+def solver_constraints(
+    # Model:
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
+    # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    solver_qacc: wp.array2d[f64],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
+    solver_done: wp.array[int],
+    final: int,
+    # Data out:
+    efc_Jaref: wp.array2d[f64],
+    efc_state: wp.array2d[int],
+    efc_force: wp.array2d[float],
+):
+    """Jaref = J qacc - aref; a row is active (quadratic) where Jaref < 0, with force -D Jaref. Thread k takes the
+    k-th instantiated row (``efc_rows``), so the busy threads of a world are contiguous. Skips converged worlds
+    unless ``final`` (the pass after the loop), which also zeroes the rows not instantiated. Launch dim:
+    (nworld, njmax)."""
+    worldid, k = wp.tid()
+    if solver_done[worldid] != 0 and final == 0:
+        return
+    if final != 0 and efc_D[worldid, k] == 0.0:
+        efc_Jaref[worldid, k] = f64(0.0)
+        efc_state[worldid, k] = 0
+        efc_force[worldid, k] = 0.0
+    if k >= nefc[worldid]:
+        return
+    row = efc_rows[worldid, k]
+    jaref = -f64(efc_aref[worldid, row])
+    adr = efc_dofadr[row]
+    for t in range(efc_dofnum[row]):
+        i = efc_dof[adr + t]
+        jaref += f64(efc_J[worldid, row, i]) * solver_qacc[worldid, i]
+    efc_Jaref[worldid, row] = jaref
+    active = jaref < f64(0.0)
+    efc_state[worldid, row] = wp.where(active, 1, 0)
+    efc_force[worldid, row] = wp.where(active, float(-f64(efc_D[worldid, row]) * jaref), 0.0)
+
+
+@wp.kernel
+def solver_gradient(
+    # Model:
+    nv: int,
+    iterations: int,
+    tolerance: float,
+    scale: float,
+    check: int,
+    # Data in:
+    qM: wp.array3d[float],
+    qfrc_smooth: wp.array2d[float],
+    solver_qacc: wp.array2d[f64],
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    efc_state: wp.array2d[int],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_Jaref: wp.array2d[f64],
+    solver_improvement: wp.array[f64],
+    solver_niter: wp.array[int],
+    # Data in/out:
+    solver_done: wp.array[int],
+    # Data out:
+    solver_Ma: wp.array2d[f64],
     solver_grad: wp.array2d[f64],
-) -> f64:
-    """At the iterate: Jaref = J qacc - aref and the row states (active, quadratic, where Jaref < 0), thread k taking
-    the k-th instantiated row; then Ma = M qacc and the gradient Ma - qfrc_smooth + J' (D Jaref over active
-    rows), the threads sharing the dofs. Returns the squared norm of the gradient."""
-    for k in range(lane, nrow, nthread):
-        row = efc_rows[worldid, k]
-        jaref = -f64(efc_aref[worldid, row])
-        adr = efc_dofadr[row]
-        for t in range(efc_dofnum[row]):
-            i = efc_dof[adr + t]
-            jaref += f64(efc_J[worldid, row, i]) * solver_qacc[worldid, i]
-        efc_Jaref[worldid, row] = jaref
-        efc_state[worldid, row] = wp.where(jaref < f64(0.0), 1, 0)
-    _block_sync()
+    solver_continue: wp.array[int],
+):
+    """Ma = M qacc and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows), one block per world,
+    its threads sharing the dofs. With ``check`` (after an iteration), then MuJoCo's convergence test on the new
+    iterate: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the iteration
+    limit; otherwise the loop's flag is raised. Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    nthread = wp.block_dim()
+    nrow = nefc[worldid]
     g2 = f64(0.0)
     for i in range(lane, nv, nthread):
         ma = f64(0.0)
@@ -467,73 +539,129 @@ def _point(
         g = ma - f64(qfrc_smooth[worldid, i])
         for k in range(nrow):
             r = efc_rows[worldid, k]
-            if efc_state[worldid, r] != 0:
-                ji = efc_J[worldid, r, i]
-                if ji != 0.0:
-                    g += f64(ji) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+            ji = efc_J[worldid, r, i]
+            if ji != 0.0 and efc_state[worldid, r] != 0:
+                g += f64(ji) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
         solver_Ma[worldid, i] = ma
         solver_grad[worldid, i] = g
         g2 += g * g
-    return _block_sum(g2)
+    if check == 0:
+        return
+    gnorm = f64(scale) * wp.sqrt(_block_sum(g2))
+    if lane == 0:
+        if solver_improvement[worldid] < f64(tolerance) or gnorm < f64(tolerance) or (
+                solver_niter[worldid] >= iterations):
+            solver_done[worldid] = 1
+        else:
+            solver_continue[0] = 1
 
 
-@wp.func
-def _hessian(
-    worldid: int, lane: int, nthread: int, nrow: int, m_pair_i: wp.array[int], m_pair_j: wp.array[int],
-    qM: wp.array3d[float], efc_rows: wp.array2d[int], efc_state: wp.array2d[int], efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float], solver_H: wp.array3d[f64],
+@wp.kernel
+def solver_hessian(
+    # Model:
+    m_pair_i: wp.array[int],
+    m_pair_j: wp.array[int],
+    # Data in:
+    qM: wp.array3d[float],
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    efc_state: wp.array2d[int],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    solver_done: wp.array[int],
+    # Data out:
+    solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof), the threads sharing
-    the pairs; the other entries stay 0 from allocation. J' D J has no others: a plane is static in MuJoCo, so
-    every contact row spans the dofs of one body's ancestors (a joint limit those of one joint), all pairs of
-    which are the mass matrix's."""
-    for p in range(lane, m_pair_i.shape[0], nthread):
-        i = m_pair_i[p]
-        j = m_pair_j[p]
-        h = f64(qM[worldid, i, j])
-        for k in range(nrow):
-            r = efc_rows[worldid, k]
-            if efc_state[worldid, r] != 0:
-                ji = efc_J[worldid, r, i]
-                if ji != 0.0:
-                    h += f64(efc_D[worldid, r]) * f64(ji) * f64(efc_J[worldid, r, j])
-        solver_H[worldid, i, j] = h
+    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof); the other entries
+    stay 0 from allocation. J' D J has no others: a plane is static in MuJoCo, so every contact row spans the dofs
+    of one body's ancestors (a joint limit those of one joint), all pairs of which are the mass matrix's.
+    Launch dim: (nworld, nmpair)."""
+    worldid, pairid = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    i = m_pair_i[pairid]
+    j = m_pair_j[pairid]
+    h = f64(qM[worldid, i, j])
+    for k in range(nefc[worldid]):
+        r = efc_rows[worldid, k]
+        ji = efc_J[worldid, r, i]
+        if ji != 0.0 and efc_state[worldid, r] != 0:
+            h += f64(efc_D[worldid, r]) * f64(ji) * f64(efc_J[worldid, r, j])
+    solver_H[worldid, i, j] = h
 
 
-@wp.func
-def _direction(
-    worldid: int, lane: int, nthread: int, nv: int, nrow: int,
-    efc_dofadr: wp.array[int], efc_dofnum: wp.array[int], efc_dof: wp.array[int],
-    qM: wp.array3d[float], efc_rows: wp.array2d[int], efc_J: wp.array3d[float], solver_search: wp.array2d[f64],
-    solver_Mp: wp.array2d[f64], efc_Jp: wp.array2d[f64],
+@wp.kernel
+def solver_direction(
+    # Model:
+    nv: int,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
+    # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    qM: wp.array3d[float],
+    efc_J: wp.array3d[float],
+    solver_search: wp.array2d[f64],
+    solver_done: wp.array[int],
+    # Data out:
+    solver_Mp: wp.array2d[f64],
+    efc_Jp: wp.array2d[f64],
 ):
-    """With the Newton direction p = -search (search = H^-1 grad): M p over the dofs and J p of the k-th
-    instantiated row, the threads sharing both."""
-    for i in range(lane, nv, nthread):
+    """With the Newton direction p = -search (search = H^-1 grad): M p, and J p of the k-th instantiated row.
+    Launch dim: (nworld, max(nv, njmax))."""
+    worldid, k = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    if k < nv:
         mp = f64(0.0)
         for j in range(nv):
-            mp -= f64(qM[worldid, i, j]) * solver_search[worldid, j]
-        solver_Mp[worldid, i] = mp
-    for k in range(lane, nrow, nthread):
+            mp -= f64(qM[worldid, k, j]) * solver_search[worldid, j]
+        solver_Mp[worldid, k] = mp
+    if k < nefc[worldid]:
         row = efc_rows[worldid, k]
         jp = f64(0.0)
         adr = efc_dofadr[row]
         for t in range(efc_dofnum[row]):
-            jp -= f64(efc_J[worldid, row, efc_dof[adr + t]]) * solver_search[worldid, efc_dof[adr + t]]
+            j = efc_dof[adr + t]
+            jp -= f64(efc_J[worldid, row, j]) * solver_search[worldid, j]
         efc_Jp[worldid, row] = jp
 
 
-@wp.func
-def _linesearch(
-    worldid: int, lane: int, nthread: int, nv: int, nrow: int,
-    efc_rows: wp.array2d[int], qfrc_smooth: wp.array2d[float], qacc_smooth: wp.array2d[float],
-    efc_D: wp.array2d[float], efc_Jaref: wp.array2d[f64], efc_Jp: wp.array2d[f64], solver_Ma: wp.array2d[f64],
-    solver_Mp: wp.array2d[f64], solver_search: wp.array2d[f64], solver_qacc: wp.array2d[f64],
-) -> f64:
+@wp.kernel
+def solver_linesearch(
+    # Model:
+    nv: int,
+    scale: float,
+    # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float],
+    efc_D: wp.array2d[float],
+    efc_Jaref: wp.array2d[f64],
+    efc_Jp: wp.array2d[f64],
+    solver_Ma: wp.array2d[f64],
+    solver_Mp: wp.array2d[f64],
+    solver_search: wp.array2d[f64],
+    # Data in/out:
+    solver_qacc: wp.array2d[f64],
+    solver_cost: wp.array[f64],
+    solver_niter: wp.array[int],
+    solver_done: wp.array[int],
+    # Data out:
+    solver_improvement: wp.array[f64],
+):
     """Exact line search along p = -search: the cost is a convex piecewise quadratic in the step alpha, whose
-    derivative is found to vanish by safeguarded Newton iterations in a bracket. Moves qacc and returns the new
-    cost. The rows visited are the instantiated ones, whose D is positive; sums are block reductions, so every
-    thread takes the same branches."""
+    derivative is found to vanish by safeguarded Newton iterations in a bracket. Moves qacc, counts the iteration
+    and keeps the new cost and the scaled improvement for the convergence test of :func:`solver_gradient`. The
+    rows visited are the instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads
+    share the dofs and rows, sums are block reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim
+    nworld."""
+    worldid, lane = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    nthread = wp.block_dim()
     zero = f64(0.0)
     c1 = zero
     c2 = zero
@@ -546,6 +674,7 @@ def _linesearch(
     lo = zero
     hi = f64(-1.0)
     alpha = f64(1.0)
+    nrow = nefc[worldid]
     for _ in range(LS_ITERATIONS):
         g = zero
         h = zero
@@ -581,111 +710,37 @@ def _linesearch(
     for k in range(lane, nrow, nthread):
         r = efc_rows[worldid, k]
         cost += _row_cost(f64(efc_D[worldid, r]), efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r])
-    return _block_sum(cost)
+    cost = _block_sum(cost)
+    if lane == 0:
+        solver_improvement[worldid] = f64(scale) * (solver_cost[worldid] - cost)
+        solver_cost[worldid] = cost
+        solver_niter[worldid] = solver_niter[worldid] + 1
 
 
-@functools.cache
-def newton_solver(nv: int) -> wp.Kernel:
-    """The constraint solver for ``nv`` dofs as one kernel, one block of threads per world (the Newton step's
-    Cholesky is a Warp tile of compile-time shape, hence a kernel per ``nv``): as mj_solNewton, the starting point
-    (:func:`_start`) and its gradient, then per iteration the Hessian, its Cholesky solve for the direction, the
-    exact line search, the new point's gradient and MuJoCo's convergence test (scaled improvement or scaled
-    gradient norm below ``tolerance``), at most ``iterations`` times; then ``efc_force`` = -D Jaref on the active
-    rows (0 elsewhere, including the rows not instantiated), ``qfrc_constraint`` = J' efc_force, and ``qacc``,
-    kept as the next step's warm start. A world's block leaves the loop on its own convergence, so no world waits
-    for another. Launch: ``wp.launch_tiled``, dim nworld, ``block_dim=SOLVER_BLOCK_DIM``."""
-
-    @wp.kernel(enable_backward=False, module="unique")
-    def newton(
-        # Model:
-        iterations: int,
-        tolerance: float,
-        scale: float,
-        warmstart: int,
-        efc_dofadr: wp.array[int],
-        efc_dofnum: wp.array[int],
-        efc_dof: wp.array[int],
-        m_pair_i: wp.array[int],
-        m_pair_j: wp.array[int],
-        # Data in:
-        qM: wp.array3d[float],
-        qfrc_smooth: wp.array2d[float],
-        qacc_smooth: wp.array2d[float],
-        efc_rows: wp.array2d[int],
-        nefc: wp.array[int],
-        efc_J: wp.array3d[float],
-        efc_D: wp.array2d[float],
-        efc_aref: wp.array2d[float],
-        # Data in/out:
-        qacc_warmstart: wp.array2d[float],
-        # Data out:
-        qacc: wp.array2d[float],
-        qfrc_constraint: wp.array2d[float],
-        efc_Jaref: wp.array2d[f64],
-        efc_Jp: wp.array2d[f64],
-        efc_state: wp.array2d[int],
-        efc_force: wp.array2d[float],
-        solver_Ma: wp.array2d[f64],
-        solver_Mp: wp.array2d[f64],
-        solver_grad: wp.array2d[f64],
-        solver_search: wp.array2d[f64],
-        solver_H: wp.array3d[f64],
-        solver_qacc: wp.array2d[f64],
-        solver_niter: wp.array[int],
-    ):
-        worldid, lane = wp.tid()
-        nthread = wp.block_dim()
-        nrow = nefc[worldid]
-        cost = _start(worldid, lane, nthread, nv, nrow, warmstart, efc_dofadr, efc_dofnum, efc_dof, qM,
-                      qfrc_smooth, qacc_smooth, qacc_warmstart, efc_rows, efc_J, efc_D, efc_aref, solver_qacc)
-        _block_sync()
-        _point(worldid, lane, nthread, nv, nrow, efc_dofadr, efc_dofnum, efc_dof, qM, qfrc_smooth, efc_rows, efc_J,
-               efc_D, efc_aref, solver_qacc, efc_Jaref, efc_state, solver_Ma, solver_grad)
-        niter = int(0)
-        for _ in range(iterations):
-            _hessian(worldid, lane, nthread, nrow, m_pair_i, m_pair_j, qM, efc_rows, efc_state, efc_J, efc_D,
-                     solver_H)
-            _block_sync()
-            h = wp.tile_load(solver_H[worldid], shape=(nv, nv))
-            wp.tile_cholesky_inplace(h)
-            wp.tile_store(solver_search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(solver_grad[worldid],
-                                                                                           shape=nv)))
-            _block_sync()
-            _direction(worldid, lane, nthread, nv, nrow, efc_dofadr, efc_dofnum, efc_dof, qM, efc_rows, efc_J,
-                       solver_search, solver_Mp, efc_Jp)
-            _block_sync()
-            new_cost = _linesearch(worldid, lane, nthread, nv, nrow, efc_rows, qfrc_smooth, qacc_smooth, efc_D,
-                                   efc_Jaref, efc_Jp, solver_Ma, solver_Mp, solver_search, solver_qacc)
-            improvement = f64(scale) * (cost - new_cost)
-            cost = new_cost
-            niter += 1
-            _block_sync()
-            g2 = _point(worldid, lane, nthread, nv, nrow, efc_dofadr, efc_dofnum, efc_dof, qM, qfrc_smooth,
-                        efc_rows, efc_J, efc_D, efc_aref, solver_qacc, efc_Jaref, efc_state, solver_Ma, solver_grad)
-            if improvement < f64(tolerance) or f64(scale) * wp.sqrt(g2) < f64(tolerance):
-                break
-        if lane == 0:
-            solver_niter[worldid] = niter
-        for r in range(lane, efc_D.shape[1], nthread):
-            if efc_D[worldid, r] == 0.0:
-                efc_Jaref[worldid, r] = f64(0.0)
-                efc_state[worldid, r] = 0
-                efc_force[worldid, r] = 0.0
-            else:
-                efc_force[worldid, r] = wp.where(efc_state[worldid, r] != 0,
-                                                 float(-f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]), 0.0)
-        _block_sync()
-        for i in range(lane, nv, nthread):
-            f = float(0.0)
-            for k in range(nrow):
-                r = efc_rows[worldid, k]
-                f += efc_J[worldid, r, i] * efc_force[worldid, r]
-            qfrc_constraint[worldid, i] = f
-            a = float(solver_qacc[worldid, i])
-            qacc[worldid, i] = a
-            qacc_warmstart[worldid, i] = a
-
-    return newton
+@wp.kernel
+def constraint_force(
+    # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    efc_J: wp.array3d[float],
+    efc_force: wp.array2d[float],
+    solver_qacc: wp.array2d[f64],
+    # Data out:
+    qacc: wp.array2d[float],
+    qfrc_constraint: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+):
+    """qacc from the solver, qfrc_constraint = J' efc_force; qacc is kept as the next step's warm start.
+    Launch dim: (nworld, nv)."""
+    worldid, i = wp.tid()
+    f = float(0.0)
+    for k in range(nefc[worldid]):
+        r = efc_rows[worldid, k]
+        f += efc_J[worldid, r, i] * efc_force[worldid, r]
+    qfrc_constraint[worldid, i] = f
+    a = float(solver_qacc[worldid, i])
+    qacc[worldid, i] = a
+    qacc_warmstart[worldid, i] = a
 
 
 @wp.kernel

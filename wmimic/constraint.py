@@ -1,8 +1,8 @@
 """Collision, constraint construction and the constraint solver, stage by stage as MuJoCo's (mj_collision,
 mj_makeConstraint with mj_referenceConstraint, mj_fwdConstraint). Kernels and layout: kernels/constraint.py.
 
-The solver is one kernel, a block of threads per world that iterates until its own world converges, so a step
-has no host synchronization and captures into a CUDA graph as it is.
+The solver loop is ``wp.capture_while`` on a device flag: on CUDA it is a conditional node of the captured graph
+(no host synchronization), on the CPU a loop that reads the flag.
 """
 
 from __future__ import annotations
@@ -52,9 +52,51 @@ def make_constraint(m: Model, d: Data):
               device=m.device)
 
 
+def _solver_point(m: Model, d: Data, check: bool):
+    """At the solver's iterate: Jaref and row states, M qacc and the gradient; with ``check``, the convergence
+    test after an iteration."""
+    wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
+              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D,
+                      d.efc_aref, d.solver_done, 0],
+              outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
+    wp.launch_tiled(_c.solver_gradient, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), int(check), d.qM, d.qfrc_smooth,
+                            d.solver_qacc, d.efc_rows, d.nefc, d.efc_state, d.efc_J, d.efc_D, d.efc_Jaref,
+                            d.solver_improvement, d.solver_niter, d.solver_done],
+                    outputs=[d.solver_Ma, d.solver_grad, d.solver_continue], device=m.device)
+
+
+def _solver_search(m: Model, d: Data):
+    """The Newton direction of the worlds still running: Hessian, its Cholesky solve, then M p and J p."""
+    wp.launch(_c.solver_hessian, dim=(d.nworld, m.m_pair_i.shape[0]),
+              inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.efc_rows, d.nefc, d.efc_state, d.efc_J, d.efc_D,
+                      d.solver_done],
+              outputs=[d.solver_H], device=m.device)
+    wp.launch_tiled(_dyn.cholesky_kernels(m.nv).newton, dim=d.nworld,
+                    inputs=[d.solver_grad, d.solver_done, d.solver_H], outputs=[d.solver_search],
+                    block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
+    wp.launch(_c.solver_direction, dim=(d.nworld, max(m.nv, m.njmax)),
+              inputs=[m.nv, m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.qM, d.efc_J,
+                      d.solver_search, d.solver_done],
+              outputs=[d.solver_Mp, d.efc_Jp], device=m.device)
+
+
 def _scale(m: Model) -> float:
     """MuJoCo's scale of the solver's improvement and gradient: 1 / (meaninertia nv)."""
     return 1.0 / (m.opt_meaninertia * max(1, m.nv))
+
+
+def _newton_iteration(m: Model, d: Data):
+    """One iteration in MuJoCo's order: line search and move, the new point's gradient, the convergence test on
+    it, and the next direction for the worlds that go on."""
+    d.solver_continue.zero_()
+    wp.launch_tiled(_c.solver_linesearch, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, _scale(m), d.efc_rows, d.nefc, d.qfrc_smooth, d.qacc_smooth, d.efc_D,
+                            d.efc_Jaref, d.efc_Jp, d.solver_Ma, d.solver_Mp, d.solver_search, d.solver_qacc,
+                            d.solver_cost, d.solver_niter, d.solver_done],
+                    outputs=[d.solver_improvement], device=m.device)
+    _solver_point(m, d, check=True)
+    _solver_search(m, d)
 
 
 def fwd_constraint(m: Model, d: Data):
@@ -64,10 +106,19 @@ def fwd_constraint(m: Model, d: Data):
     ill-conditioned for a float32 solve to reach the problem's own precision)."""
     if m.njmax == 0:
         return
-    wp.launch_tiled(_c.newton_solver(m.nv), dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
-                    inputs=[m.opt_iterations, m.opt_tolerance, _scale(m), int(not m.disable_warmstart),
-                            m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.m_pair_i, m.m_pair_j, d.qM, d.qfrc_smooth,
-                            d.qacc_smooth, d.efc_rows, d.nefc, d.efc_J, d.efc_D, d.efc_aref, d.qacc_warmstart],
-                    outputs=[d.qacc, d.qfrc_constraint, d.efc_Jaref, d.efc_Jp, d.efc_state, d.efc_force,
-                             d.solver_Ma, d.solver_Mp, d.solver_grad, d.solver_search, d.solver_H, d.solver_qacc,
-                             d.solver_niter], device=m.device)
+    wp.launch_tiled(_c.solver_init, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, int(not m.disable_warmstart), m.opt_iterations, m.efc_dofadr, m.efc_dofnum,
+                            m.efc_dof, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart, d.efc_rows, d.nefc,
+                            d.efc_J, d.efc_D, d.efc_aref],
+                    outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done], device=m.device)
+    _solver_point(m, d, check=False)
+    _solver_search(m, d)
+    d.solver_continue.fill_(int(m.opt_iterations > 0))
+    wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
+    wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
+              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D,
+                      d.efc_aref, d.solver_done, 1],
+              outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
+    wp.launch(_c.constraint_force, dim=(d.nworld, m.nv),
+              inputs=[d.efc_rows, d.nefc, d.efc_J, d.efc_force, d.solver_qacc],
+              outputs=[d.qacc, d.qfrc_constraint, d.qacc_warmstart], device=m.device)
