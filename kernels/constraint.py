@@ -32,8 +32,9 @@ EFC_FRICTIONLESS = wp.constant(2)
 
 MINVAL = wp.constant(1.0e-15)
 LS_ITERATIONS = wp.constant(40)
-SOLVER_BLOCK_DIM = 64
-"""Threads per world of the solver's block kernels (gradient, line search) on CUDA: at least nv for one pass."""
+SOLVER_BLOCK_DIM = 32
+"""Threads per world of the solver's block kernels (warm start, gradient, line search) on CUDA: one warp, which
+timed faster than 64 threads (bench/RESULTS.md, H200, 2026-12-13)."""
 
 
 @wp.func

@@ -331,8 +331,8 @@ np.savez(sys.argv[2], qpos=d.qpos.numpy(), qacc=d.qacc.numpy(), niter=d.solver_n
 
 @pytest.mark.skipif(DEVICE != "cpu", reason="runs Warp's CPU device with several threads per block")
 def test_block_kernels_with_many_threads(tmp_path):
-    """The solver's block kernels (line search, gradient, warm-start choice, tiled Cholesky) with 64 and 32 threads
-    per world, as on CUDA: Warp's CPU device runs them so with ``enable_cpu_blocks`` (in a child process, since
+    """The solver's block kernels (line search, gradient, warm-start choice, tiled Cholesky) with as many threads
+    per world as on CUDA: Warp's CPU device runs them so with ``enable_cpu_blocks`` (in a child process, since
     the setting holds for the whole process). Ten steps from every humanoid state must give what one thread per
     world gives."""
     import subprocess
