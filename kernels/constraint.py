@@ -388,6 +388,13 @@ def _block_sum(x: f64) -> f64:
     return wp.tile_sum(wp.tile(x))[0]
 
 
+@wp.func_native("WP_TILE_SYNC();")
+def _block_sync():
+    """Barrier of the block's threads: what any of them wrote before it, all of them read after it (nothing to do
+    when the block is one thread)."""
+    ...
+
+
 @wp.kernel
 def solver_init(
     # Model:
@@ -519,30 +526,43 @@ def solver_gradient(
     # Data in/out:
     solver_done: wp.array[int],
     # Data out:
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
     solver_Ma: wp.array2d[f64],
     solver_grad: wp.array2d[f64],
     solver_continue: wp.array[int],
 ):
-    """Ma = M qacc and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows), one block per world,
-    its threads sharing the dofs. With ``check`` (after an iteration), then MuJoCo's convergence test on the new
+    """The active rows in row order (``solver_active``, the first ``solver_nactive``; listed by the block's last
+    thread, for this kernel and :func:`solver_hessian` to loop over them only, without branches; the last, so
+    that the CPU's cooperative blocks, which run their threads in order between barriers, would show a missing
+    barrier), then Ma = M qacc
+    and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows), one block per world, its threads
+    sharing the dofs. With ``check`` (after an iteration), then MuJoCo's convergence test on the new
     iterate: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the iteration
     limit; otherwise the loop's flag is raised. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     if solver_done[worldid] != 0:
         return
     nthread = wp.block_dim()
-    nrow = nefc[worldid]
+    if lane == nthread - 1:
+        n = int(0)
+        for k in range(nefc[worldid]):
+            r = efc_rows[worldid, k]
+            if efc_state[worldid, r] != 0:
+                solver_active[worldid, n] = r
+                n += 1
+        solver_nactive[worldid] = n
+    _block_sync()
+    nactive = solver_nactive[worldid]
     g2 = f64(0.0)
     for i in range(lane, nv, nthread):
         ma = f64(0.0)
         for j in range(nv):
             ma += f64(qM[worldid, i, j]) * solver_qacc[worldid, j]
         g = ma - f64(qfrc_smooth[worldid, i])
-        for k in range(nrow):
-            r = efc_rows[worldid, k]
-            ji = efc_J[worldid, r, i]
-            if ji != 0.0 and efc_state[worldid, r] != 0:
-                g += f64(ji) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+        for k in range(nactive):
+            r = solver_active[worldid, k]
+            g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
         solver_Ma[worldid, i] = ma
         solver_grad[worldid, i] = g
         g2 += g * g
@@ -564,17 +584,16 @@ def solver_hessian(
     m_pair_j: wp.array[int],
     # Data in:
     qM: wp.array3d[float],
-    efc_rows: wp.array2d[int],
-    nefc: wp.array[int],
-    efc_state: wp.array2d[int],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
     solver_done: wp.array[int],
     # Data out:
     solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof); the other entries
-    stay 0 from allocation. J' D J has no others: a plane is static in MuJoCo, so every contact row spans the dofs
+    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof), the rows those of
+    ``solver_active``; the other entries stay 0 from allocation. J' D J has no others: a plane is static in MuJoCo, so every contact row spans the dofs
     of one body's ancestors (a joint limit those of one joint), all pairs of which are the mass matrix's.
     Launch dim: (nworld, nmpair)."""
     worldid, pairid = wp.tid()
@@ -583,11 +602,9 @@ def solver_hessian(
     i = m_pair_i[pairid]
     j = m_pair_j[pairid]
     h = f64(qM[worldid, i, j])
-    for k in range(nefc[worldid]):
-        r = efc_rows[worldid, k]
-        ji = efc_J[worldid, r, i]
-        if ji != 0.0 and efc_state[worldid, r] != 0:
-            h += f64(efc_D[worldid, r]) * f64(ji) * f64(efc_J[worldid, r, j])
+    for k in range(solver_nactive[worldid]):
+        r = solver_active[worldid, k]
+        h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
 
 

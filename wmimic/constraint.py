@@ -63,13 +63,14 @@ def _solver_point(m: Model, d: Data, check: bool):
                     inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), int(check), d.qM, d.qfrc_smooth,
                             d.solver_qacc, d.efc_rows, d.nefc, d.efc_state, d.efc_J, d.efc_D, d.efc_Jaref,
                             d.solver_improvement, d.solver_niter, d.solver_done],
-                    outputs=[d.solver_Ma, d.solver_grad, d.solver_continue], device=m.device)
+                    outputs=[d.solver_active, d.solver_nactive, d.solver_Ma, d.solver_grad, d.solver_continue],
+                    device=m.device)
 
 
 def _solver_search(m: Model, d: Data):
     """The Newton direction of the worlds still running: Hessian, its Cholesky solve, then M p and J p."""
     wp.launch(_c.solver_hessian, dim=(d.nworld, m.m_pair_i.shape[0]),
-              inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.efc_rows, d.nefc, d.efc_state, d.efc_J, d.efc_D,
+              inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
                       d.solver_done],
               outputs=[d.solver_H], device=m.device)
     wp.launch_tiled(_dyn.cholesky_kernels(m.nv).newton, dim=d.nworld,

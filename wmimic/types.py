@@ -376,6 +376,11 @@ class Data:
     """The instantiated rows of each world in row order, the first nefc valid (nworld, njmax)."""
     efc_force: wp.array
     """Constraint forces (nworld, njmax)."""
+    solver_active: wp.array
+    """The rows active (quadratic) at the solver's iterate, in row order, the first ``solver_nactive`` valid
+    (nworld, njmax) (solver scratch)."""
+    solver_nactive: wp.array
+    """Number of active rows at the solver's iterate (nworld,) (solver scratch)."""
     solver_Ma: wp.array
     """qM qacc (nworld, nv) (solver scratch)."""
     solver_Mp: wp.array
@@ -464,6 +469,8 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "efc_state": ((nworld, m.njmax), int),
         "efc_rows": ((nworld, m.njmax), int),
         "efc_force": ((nworld, m.njmax), float),
+        "solver_active": ((nworld, m.njmax), int),
+        "solver_nactive": ((nworld,), int),
         "solver_Ma": ((nworld, m.nv), wp.float64),
         "solver_Mp": ((nworld, m.nv), wp.float64),
         "solver_grad": ((nworld, m.nv), wp.float64),
