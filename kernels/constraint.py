@@ -383,6 +383,20 @@ def _row_cost(dr: f64, x: f64) -> f64:
 
 
 @wp.func
+def _row_dot(
+    x0: f64, worldid: int, row: int, efc_dofadr: wp.array[int], efc_dofnum: wp.array[int], efc_dof: wp.array[int],
+    efc_J: wp.array3d[float], v: wp.array2d[f64],
+) -> f64:
+    """x0 + J_row v in float64, over the dofs the row can touch (``efc_dof``)."""
+    x = x0
+    adr = efc_dofadr[row]
+    for t in range(efc_dofnum[row]):
+        i = efc_dof[adr + t]
+        x += f64(efc_J[worldid, row, i]) * v[worldid, i]
+    return x
+
+
+@wp.func
 def _block_sum(x: f64) -> f64:
     """Sum over the threads of the block (every thread gets it; on the CPU the block is one thread)."""
     return wp.tile_sum(wp.tile(x))[0]
@@ -492,11 +506,8 @@ def solver_constraints(
     if k >= nefc[worldid]:
         return
     row = efc_rows[worldid, k]
-    jaref = -f64(efc_aref[worldid, row])
-    adr = efc_dofadr[row]
-    for t in range(efc_dofnum[row]):
-        i = efc_dof[adr + t]
-        jaref += f64(efc_J[worldid, row, i]) * solver_qacc[worldid, i]
+    jaref = _row_dot(-f64(efc_aref[worldid, row]), worldid, row, efc_dofadr, efc_dofnum, efc_dof, efc_J,
+                     solver_qacc)
     efc_Jaref[worldid, row] = jaref
     active = jaref < f64(0.0)
     efc_state[worldid, row] = wp.where(active, 1, 0)
@@ -638,12 +649,8 @@ def solver_direction(
         solver_Mp[worldid, k] = mp
     if k < nefc[worldid]:
         row = efc_rows[worldid, k]
-        jp = f64(0.0)
-        adr = efc_dofadr[row]
-        for t in range(efc_dofnum[row]):
-            j = efc_dof[adr + t]
-            jp -= f64(efc_J[worldid, row, j]) * solver_search[worldid, j]
-        efc_Jp[worldid, row] = jp
+        efc_Jp[worldid, row] = -_row_dot(f64(0.0), worldid, row, efc_dofadr, efc_dofnum, efc_dof, efc_J,
+                                         solver_search)
 
 
 @wp.kernel
