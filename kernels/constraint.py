@@ -546,11 +546,10 @@ def solver_gradient(
     """The active rows in row order (``solver_active``, the first ``solver_nactive``; listed by the block's last
     thread, for this kernel and :func:`solver_hessian` to loop over them only, without branches; the last, so
     that the CPU's cooperative blocks, which run their threads in order between barriers, would show a missing
-    barrier), then Ma = M qacc
-    and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows), one block per world, its threads
-    sharing the dofs. With ``check`` (after an iteration), then MuJoCo's convergence test on the new
-    iterate: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the iteration
-    limit; otherwise the loop's flag is raised. Launch: ``wp.launch_tiled``, dim nworld."""
+    barrier), then Ma = M qacc and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows), one block
+    per world, its threads sharing the dofs. With ``check`` (after an iteration), then MuJoCo's convergence test
+    on the new iterate: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the
+    iteration limit; otherwise the loop's flag is raised. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     if solver_done[worldid] != 0:
         return
@@ -604,9 +603,9 @@ def solver_hessian(
     solver_H: wp.array3d[f64],
 ):
     """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof), the rows those of
-    ``solver_active``; the other entries stay 0 from allocation. J' D J has no others: a plane is static in MuJoCo, so every contact row spans the dofs
-    of one body's ancestors (a joint limit those of one joint), all pairs of which are the mass matrix's.
-    Launch dim: (nworld, nmpair)."""
+    ``solver_active``; the other entries stay 0 from allocation. J' D J has no others: a plane is static in
+    MuJoCo, so every contact row spans the dofs of one body's ancestors (a joint limit those of one joint), all
+    pairs of which are the mass matrix's. Launch dim: (nworld, nmpair)."""
     worldid, pairid = wp.tid()
     if solver_done[worldid] != 0:
         return
@@ -681,8 +680,8 @@ def solver_linesearch(
     derivative is found to vanish by safeguarded Newton iterations in a bracket. Moves qacc, counts the iteration
     and keeps the new cost and the scaled improvement for the convergence test of :func:`solver_gradient`. The
     rows visited are the instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads
-    share the dofs and rows, sums are block reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim
-    nworld."""
+    share the dofs and rows, sums are block reductions, so every thread takes the same branches.
+    Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     if solver_done[worldid] != 0:
         return
