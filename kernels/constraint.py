@@ -16,6 +16,8 @@ strictly convex, so Newton's method with an exact line search reaches MuJoCo's s
 
 from __future__ import annotations
 
+import functools
+
 import warp as wp
 
 from .math import JNT_BALL, qpos_quat, quat_log, quat_normalize
@@ -230,6 +232,9 @@ def contact_rows(
     geom_bodyid: wp.array[int],
     body_rootid: wp.array[int],
     body_dofmask: wp.array2d[int],
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
     # Data in:
     subtree_com: wp.array2d[wp.vec3],
     cdof: wp.array2d[wp.spatial_vector],
@@ -245,45 +250,48 @@ def contact_rows(
 ):
     """Contact rows as mj_instantiateContact: the difference of the two bodies' point Jacobians at the contact,
     in the contact frame; pyramidal edges J_n +- mu_k J_tk, one pair per tangent. Writes the Jacobian of an
-    instantiated slot on the dofs that move one of its bodies only (see the module's layout). Launch dim:
-    (nworld, nconmax, nv)."""
-    worldid, slot, dofid = wp.tid()
+    instantiated slot on the dofs its rows can touch (``efc_dof``, the dofs that move one of its bodies) only (see
+    the module's layout). Launch dim: (nworld, nconmax)."""
+    worldid, slot = wp.tid()
     row = con_efcadr[slot]
     dim = con_dim[slot]
-    nrow = wp.where(dim == 1, 1, 4)
     active = contact_active[worldid, slot]
-    if dofid == 0:
-        for k in range(nrow):
-            efc_pos[worldid, row + k] = contact_dist[worldid, slot]
-            efc_margin[worldid, row + k] = con_includemargin[slot]
-            efc_active[worldid, row + k] = active
+    dist = contact_dist[worldid, slot]
+    margin = con_includemargin[slot]
+    for k in range(wp.where(dim == 1, 1, 4)):
+        efc_pos[worldid, row + k] = dist
+        efc_margin[worldid, row + k] = margin
+        efc_active[worldid, row + k] = active
     if active == 0:
         return
     b2 = geom_bodyid[con_geom2[slot]]
     b1 = geom_bodyid[con_geom1[slot]]
-    if body_dofmask[b2, dofid] == 0 and body_dofmask[b1, dofid] == 0:
-        return
     p = contact_pos[worldid, slot]
-    jac = wp.vec3(0.0)
-    cd = cdof[worldid, dofid]
-    ang = wp.vec3(cd[0], cd[1], cd[2])
-    lin = wp.vec3(cd[3], cd[4], cd[5])
-    if body_dofmask[b2, dofid] != 0:
-        jac += lin + wp.cross(ang, p - subtree_com[worldid, body_rootid[b2]])
-    if body_dofmask[b1, dofid] != 0:
-        jac -= lin + wp.cross(ang, p - subtree_com[worldid, body_rootid[b1]])
+    r2 = p - subtree_com[worldid, body_rootid[b2]]
+    r1 = p - subtree_com[worldid, body_rootid[b1]]
     frame = contact_frame[worldid, slot]
-    jn = frame[0, 0] * jac[0] + frame[0, 1] * jac[1] + frame[0, 2] * jac[2]
-    if dim == 1:
-        efc_J[worldid, row, dofid] = jn
-        return
-    jt1 = frame[1, 0] * jac[0] + frame[1, 1] * jac[1] + frame[1, 2] * jac[2]
-    jt2 = frame[2, 0] * jac[0] + frame[2, 1] * jac[1] + frame[2, 2] * jac[2]
     mu = con_friction[slot]
-    efc_J[worldid, row, dofid] = jn + mu[0] * jt1
-    efc_J[worldid, row + 1, dofid] = jn - mu[0] * jt1
-    efc_J[worldid, row + 2, dofid] = jn + mu[1] * jt2
-    efc_J[worldid, row + 3, dofid] = jn - mu[1] * jt2
+    adr = efc_dofadr[row]
+    for t in range(efc_dofnum[row]):
+        dofid = efc_dof[adr + t]
+        cd = cdof[worldid, dofid]
+        ang = wp.vec3(cd[0], cd[1], cd[2])
+        lin = wp.vec3(cd[3], cd[4], cd[5])
+        jac = wp.vec3(0.0)
+        if body_dofmask[b2, dofid] != 0:
+            jac += lin + wp.cross(ang, r2)
+        if body_dofmask[b1, dofid] != 0:
+            jac -= lin + wp.cross(ang, r1)
+        jn = frame[0, 0] * jac[0] + frame[0, 1] * jac[1] + frame[0, 2] * jac[2]
+        if dim == 1:
+            efc_J[worldid, row, dofid] = jn
+        else:
+            jt1 = frame[1, 0] * jac[0] + frame[1, 1] * jac[1] + frame[1, 2] * jac[2]
+            jt2 = frame[2, 0] * jac[0] + frame[2, 1] * jac[1] + frame[2, 2] * jac[2]
+            efc_J[worldid, row, dofid] = jn + mu[0] * jt1
+            efc_J[worldid, row + 1, dofid] = jn - mu[0] * jt1
+            efc_J[worldid, row + 2, dofid] = jn + mu[1] * jt2
+            efc_J[worldid, row + 3, dofid] = jn - mu[1] * jt2
 
 
 @wp.kernel
@@ -409,6 +417,47 @@ def _block_sync():
     ...
 
 
+@wp.func
+def _active_list(
+    worldid: int, lane: int, nthread: int, efc_rows: wp.array2d[int], nefc: wp.array[int],
+    efc_state: wp.array2d[int], solver_active: wp.array2d[int], solver_nactive: wp.array[int],
+) -> int:
+    """Lists the world's active rows in row order (``solver_active``, the first ``solver_nactive``) and returns
+    their count to every thread of the block. The block's last thread builds the list between two barriers: the
+    last, so that the CPU's cooperative blocks, which run their threads in order between barriers, would show a
+    missing barrier."""
+    _block_sync()
+    if lane == nthread - 1:
+        n = int(0)
+        for k in range(nefc[worldid]):
+            r = efc_rows[worldid, k]
+            if efc_state[worldid, r] != 0:
+                solver_active[worldid, n] = r
+                n += 1
+        solver_nactive[worldid] = n
+    _block_sync()
+    return solver_nactive[worldid]
+
+
+@wp.func
+def _gradient(
+    worldid: int, lane: int, nthread: int, nv: int, nactive: int, qfrc_smooth: wp.array2d[float],
+    solver_Ma: wp.array2d[f64], solver_active: wp.array2d[int], efc_J: wp.array3d[float], efc_D: wp.array2d[float],
+    efc_Jaref: wp.array2d[f64], solver_grad: wp.array2d[f64],
+) -> f64:
+    """The cost gradient Ma - qfrc_smooth + J' (D Jaref over the active rows) on this thread's dofs; returns the
+    block's squared norm of it."""
+    g2 = f64(0.0)
+    for i in range(lane, nv, nthread):
+        g = solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i])
+        for k in range(nactive):
+            r = solver_active[worldid, k]
+            g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+        solver_grad[worldid, i] = g
+        g2 += g * g
+    return _block_sum(g2)
+
+
 @wp.kernel
 def solver_init(
     # Model:
@@ -433,16 +482,26 @@ def solver_init(
     solver_cost: wp.array[f64],
     solver_niter: wp.array[int],
     solver_done: wp.array[int],
+    efc_Jaref: wp.array2d[f64],
+    efc_Jp: wp.array2d[f64],
+    efc_state: wp.array2d[int],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
+    solver_Ma: wp.array2d[f64],
+    solver_grad: wp.array2d[f64],
 ):
-    """Starts from the warm start (the previous step's qacc) when its cost is lower than qacc_smooth's, as
-    MuJoCo does (done at once when ``iterations`` is 0). The costs: the rows' (:func:`_row_cost`) at both points,
-    and the Gauss term 1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) at the warm start (0 at qacc_smooth).
-    One block per world, its threads sharing rows and dofs. Launch: ``wp.launch_tiled``, dim nworld."""
+    """The solver's starting point: the warm start (the previous step's qacc) when its cost is lower than
+    qacc_smooth's, as MuJoCo does (done at once when ``iterations`` is 0). The costs: the rows' (:func:`_row_cost`)
+    at both points, and the Gauss term 1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) at the warm start (0 at
+    qacc_smooth). Then, at the start: Jaref = J qacc - aref (``efc_Jp`` holds the warm start's meanwhile), the row
+    states (active, quadratic, where Jaref < 0), the active rows' list, Ma = M qacc and the gradient. One block per
+    world, its threads sharing rows and dofs. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     nthread = wp.block_dim()
+    nrow = nefc[worldid]
     cost = f64(0.0)
     warm = f64(0.0)
-    for k in range(lane, nefc[worldid], nthread):
+    for k in range(lane, nrow, nthread):
         row = efc_rows[worldid, k]
         dr = f64(efc_D[worldid, row])
         xs = -f64(efc_aref[worldid, row])
@@ -453,19 +512,35 @@ def solver_init(
             jval = f64(efc_J[worldid, row, i])
             xs += jval * f64(qacc_smooth[worldid, i])
             xw += jval * f64(qacc_warmstart[worldid, i])
+        efc_Jaref[worldid, row] = xs
+        efc_Jp[worldid, row] = xw
         cost += _row_cost(dr, xs)
         warm += _row_cost(dr, xw)
     for i in range(lane, nv, nthread):
         ma = f64(0.0)
         for j in range(nv):
             ma += f64(qM[worldid, i, j]) * f64(qacc_warmstart[worldid, j])
+        solver_Ma[worldid, i] = ma
         warm += f64(0.5) * (ma - f64(qfrc_smooth[worldid, i])) * (
             f64(qacc_warmstart[worldid, i]) - f64(qacc_smooth[worldid, i]))
     cost = _block_sum(cost)
     warm = _block_sum(warm)
     use_warm = warmstart != 0 and warm < cost
+    for k in range(lane, nrow, nthread):
+        row = efc_rows[worldid, k]
+        x = wp.where(use_warm, efc_Jp[worldid, row], efc_Jaref[worldid, row])
+        efc_Jaref[worldid, row] = x
+        efc_state[worldid, row] = wp.where(x < f64(0.0), 1, 0)
     for i in range(lane, nv, nthread):
         solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
+        if not use_warm:
+            ma = f64(0.0)
+            for j in range(nv):
+                ma += f64(qM[worldid, i, j]) * f64(qacc_smooth[worldid, j])
+            solver_Ma[worldid, i] = ma
+    nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
+    _gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J, efc_D, efc_Jaref,
+              solver_grad)
     if lane == 0:
         solver_cost[worldid] = wp.where(use_warm, warm, cost)
         solver_niter[worldid] = 0
@@ -473,125 +548,11 @@ def solver_init(
 
 
 @wp.kernel
-def solver_constraints(
-    # Model:
-    efc_dofadr: wp.array[int],
-    efc_dofnum: wp.array[int],
-    efc_dof: wp.array[int],
-    # Data in:
-    efc_rows: wp.array2d[int],
-    nefc: wp.array[int],
-    solver_qacc: wp.array2d[f64],
-    efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float],
-    efc_aref: wp.array2d[float],
-    solver_done: wp.array[int],
-    final: int,
-    # Data out:
-    efc_Jaref: wp.array2d[f64],
-    efc_state: wp.array2d[int],
-    efc_force: wp.array2d[float],
-):
-    """Jaref = J qacc - aref; a row is active (quadratic) where Jaref < 0, with force -D Jaref. Thread k takes the
-    k-th instantiated row (``efc_rows``), so the busy threads of a world are contiguous. Skips converged worlds
-    unless ``final`` (the pass after the loop), which also zeroes the rows not instantiated. Launch dim:
-    (nworld, njmax)."""
-    worldid, k = wp.tid()
-    if solver_done[worldid] != 0 and final == 0:
-        return
-    if final != 0 and efc_D[worldid, k] == 0.0:
-        efc_Jaref[worldid, k] = f64(0.0)
-        efc_state[worldid, k] = 0
-        efc_force[worldid, k] = 0.0
-    if k >= nefc[worldid]:
-        return
-    row = efc_rows[worldid, k]
-    jaref = _row_dot(-f64(efc_aref[worldid, row]), worldid, row, efc_dofadr, efc_dofnum, efc_dof, efc_J,
-                     solver_qacc)
-    efc_Jaref[worldid, row] = jaref
-    active = jaref < f64(0.0)
-    efc_state[worldid, row] = wp.where(active, 1, 0)
-    efc_force[worldid, row] = wp.where(active, float(-f64(efc_D[worldid, row]) * jaref), 0.0)
-
-
-@wp.kernel
-def solver_gradient(
-    # Model:
-    nv: int,
-    iterations: int,
-    tolerance: float,
-    scale: float,
-    check: int,
-    # Data in:
-    qM: wp.array3d[float],
-    qfrc_smooth: wp.array2d[float],
-    solver_qacc: wp.array2d[f64],
-    efc_rows: wp.array2d[int],
-    nefc: wp.array[int],
-    efc_state: wp.array2d[int],
-    efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float],
-    efc_Jaref: wp.array2d[f64],
-    solver_improvement: wp.array[f64],
-    solver_niter: wp.array[int],
-    # Data in/out:
-    solver_done: wp.array[int],
-    # Data out:
-    solver_active: wp.array2d[int],
-    solver_nactive: wp.array[int],
-    solver_Ma: wp.array2d[f64],
-    solver_grad: wp.array2d[f64],
-    solver_continue: wp.array[int],
-):
-    """The active rows in row order (``solver_active``, the first ``solver_nactive``; listed by the block's last
-    thread, for this kernel and :func:`solver_hessian` to loop over them only, without branches; the last, so
-    that the CPU's cooperative blocks, which run their threads in order between barriers, would show a missing
-    barrier), then Ma = M qacc and the cost gradient Ma - qfrc_smooth + J' (D Jaref over active rows), one block
-    per world, its threads sharing the dofs. With ``check`` (after an iteration), then MuJoCo's convergence test
-    on the new iterate: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the
-    iteration limit; otherwise the loop's flag is raised. Launch: ``wp.launch_tiled``, dim nworld."""
-    worldid, lane = wp.tid()
-    if solver_done[worldid] != 0:
-        return
-    nthread = wp.block_dim()
-    if lane == nthread - 1:
-        n = int(0)
-        for k in range(nefc[worldid]):
-            r = efc_rows[worldid, k]
-            if efc_state[worldid, r] != 0:
-                solver_active[worldid, n] = r
-                n += 1
-        solver_nactive[worldid] = n
-    _block_sync()
-    nactive = solver_nactive[worldid]
-    g2 = f64(0.0)
-    for i in range(lane, nv, nthread):
-        ma = f64(0.0)
-        for j in range(nv):
-            ma += f64(qM[worldid, i, j]) * solver_qacc[worldid, j]
-        g = ma - f64(qfrc_smooth[worldid, i])
-        for k in range(nactive):
-            r = solver_active[worldid, k]
-            g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
-        solver_Ma[worldid, i] = ma
-        solver_grad[worldid, i] = g
-        g2 += g * g
-    if check == 0:
-        return
-    gnorm = f64(scale) * wp.sqrt(_block_sum(g2))
-    if lane == 0:
-        if solver_improvement[worldid] < f64(tolerance) or gnorm < f64(tolerance) or (
-                solver_niter[worldid] >= iterations):
-            solver_done[worldid] = 1
-        else:
-            solver_continue[0] = 1
-
-
-@wp.kernel
 def solver_hessian(
     # Model:
     m_pair_i: wp.array[int],
     m_pair_j: wp.array[int],
+    efc_dofmask: wp.array2d[int],
     # Data in:
     qM: wp.array3d[float],
     solver_active: wp.array2d[int],
@@ -602,10 +563,11 @@ def solver_hessian(
     # Data out:
     solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof), the rows those of
-    ``solver_active``; the other entries stay 0 from allocation. J' D J has no others: a plane is static in
-    MuJoCo, so every contact row spans the dofs of one body's ancestors (a joint limit those of one joint), all
-    pairs of which are the mass matrix's. Launch dim: (nworld, nmpair)."""
+    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof i, ancestor dof j), the rows those
+    of ``solver_active`` that touch dof i (``efc_dofmask``; such a row touches j too); the other entries stay 0 from
+    allocation. J' D J has no others: a plane is static in MuJoCo, so every contact row spans the dofs of one
+    body's ancestors (a joint limit those of one joint), all pairs of which are the mass matrix's. The pairs are
+    ordered by i, so the threads of a warp mostly skip the same rows. Launch dim: (nworld, nmpair)."""
     worldid, pairid = wp.tid()
     if solver_done[worldid] != 0:
         return
@@ -614,74 +576,97 @@ def solver_hessian(
     h = f64(qM[worldid, i, j])
     for k in range(solver_nactive[worldid]):
         r = solver_active[worldid, k]
-        h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
+        if efc_dofmask[r, i] != 0:
+            h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
 
 
-@wp.kernel
-def solver_direction(
-    # Model:
-    nv: int,
-    efc_dofadr: wp.array[int],
-    efc_dofnum: wp.array[int],
-    efc_dof: wp.array[int],
-    # Data in:
-    efc_rows: wp.array2d[int],
-    nefc: wp.array[int],
-    qM: wp.array3d[float],
-    efc_J: wp.array3d[float],
-    solver_search: wp.array2d[f64],
-    solver_done: wp.array[int],
-    # Data out:
-    solver_Mp: wp.array2d[f64],
-    efc_Jp: wp.array2d[f64],
-):
-    """With the Newton direction p = -search (search = H^-1 grad): M p, and J p of the k-th instantiated row.
-    Launch dim: (nworld, max(nv, njmax))."""
-    worldid, k = wp.tid()
-    if solver_done[worldid] != 0:
-        return
-    if k < nv:
-        mp = f64(0.0)
-        for j in range(nv):
-            mp -= f64(qM[worldid, k, j]) * solver_search[worldid, j]
-        solver_Mp[worldid, k] = mp
-    if k < nefc[worldid]:
-        row = efc_rows[worldid, k]
-        efc_Jp[worldid, row] = -_row_dot(f64(0.0), worldid, row, efc_dofadr, efc_dofnum, efc_dof, efc_J,
-                                         solver_search)
+@functools.cache
+def newton_kernel(nv: int) -> wp.Kernel:
+    """The Newton direction for ``nv`` dofs (the tile shape is a compile-time constant, hence a kernel per ``nv``):
+    search = H^-1 grad by a tiled float64 Cholesky of H's lower triangle (cuSolverDx on CUDA), then, with
+    p = -search, M p and J p of the instantiated rows, for the worlds not done. One block per world.
+    Launch: ``wp.launch_tiled``, dim nworld."""
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def solver_newton(
+        # Model:
+        efc_dofadr: wp.array[int],
+        efc_dofnum: wp.array[int],
+        efc_dof: wp.array[int],
+        # Data in:
+        qM: wp.array3d[float],
+        efc_rows: wp.array2d[int],
+        nefc: wp.array[int],
+        efc_J: wp.array3d[float],
+        solver_grad: wp.array2d[f64],
+        solver_done: wp.array[int],
+        solver_H: wp.array3d[f64],
+        # Data out:
+        solver_search: wp.array2d[f64],
+        solver_Mp: wp.array2d[f64],
+        efc_Jp: wp.array2d[f64],
+    ):
+        worldid, lane = wp.tid()
+        if solver_done[worldid] != 0:
+            return
+        nthread = wp.block_dim()
+        h = wp.tile_load(solver_H[worldid], shape=(nv, nv))
+        wp.tile_cholesky_inplace(h)
+        wp.tile_store(solver_search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(solver_grad[worldid], shape=nv)))
+        _block_sync()
+        for i in range(lane, nv, nthread):
+            mp = f64(0.0)
+            for j in range(nv):
+                mp -= f64(qM[worldid, i, j]) * solver_search[worldid, j]
+            solver_Mp[worldid, i] = mp
+        for k in range(lane, nefc[worldid], nthread):
+            row = efc_rows[worldid, k]
+            efc_Jp[worldid, row] = -_row_dot(f64(0.0), worldid, row, efc_dofadr, efc_dofnum, efc_dof, efc_J,
+                                             solver_search)
+
+    return solver_newton
 
 
 @wp.kernel
-def solver_linesearch(
+def solver_update(
     # Model:
     nv: int,
+    iterations: int,
+    tolerance: float,
     scale: float,
     # Data in:
     efc_rows: wp.array2d[int],
     nefc: wp.array[int],
     qfrc_smooth: wp.array2d[float],
     qacc_smooth: wp.array2d[float],
+    efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
-    efc_Jaref: wp.array2d[f64],
     efc_Jp: wp.array2d[f64],
-    solver_Ma: wp.array2d[f64],
     solver_Mp: wp.array2d[f64],
     solver_search: wp.array2d[f64],
     # Data in/out:
+    efc_Jaref: wp.array2d[f64],
+    solver_Ma: wp.array2d[f64],
     solver_qacc: wp.array2d[f64],
     solver_cost: wp.array[f64],
     solver_niter: wp.array[int],
     solver_done: wp.array[int],
     # Data out:
-    solver_improvement: wp.array[f64],
+    efc_state: wp.array2d[int],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
+    solver_grad: wp.array2d[f64],
+    solver_continue: wp.array[int],
 ):
-    """Exact line search along p = -search: the cost is a convex piecewise quadratic in the step alpha, whose
-    derivative is found to vanish by safeguarded Newton iterations in a bracket. Moves qacc, counts the iteration
-    and keeps the new cost and the scaled improvement for the convergence test of :func:`solver_gradient`. The
-    rows visited are the instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads
-    share the dofs and rows, sums are block reductions, so every thread takes the same branches.
-    Launch: ``wp.launch_tiled``, dim nworld."""
+    """One iteration's move, as MuJoCo's Newton solver makes it. Exact line search along p = -search: the cost is
+    a convex piecewise quadratic in the step alpha, whose derivative is found to vanish by safeguarded Newton
+    iterations in a bracket. Then qacc += alpha p, Ma += alpha M p and Jaref += alpha J p (updated, not recomputed,
+    as MuJoCo does), the row states and the active rows' list, the new cost and the gradient. Last MuJoCo's
+    convergence test: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the
+    iteration limit; otherwise the loop's flag is raised. The rows visited are the instantiated ones
+    (``efc_rows``), whose D is positive. One block per world: the threads share the dofs and rows, sums are block
+    reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     if solver_done[worldid] != 0:
         return
@@ -728,43 +713,73 @@ def solver_linesearch(
     cost = zero
     for i in range(lane, nv, nthread):
         a = solver_qacc[worldid, i] - alpha * solver_search[worldid, i]
+        ma = solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i]
         solver_qacc[worldid, i] = a
-        cost += f64(0.5) * (solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i] - f64(qfrc_smooth[worldid, i])) * (
-            a - f64(qacc_smooth[worldid, i]))
+        solver_Ma[worldid, i] = ma
+        cost += f64(0.5) * (ma - f64(qfrc_smooth[worldid, i])) * (a - f64(qacc_smooth[worldid, i]))
     for k in range(lane, nrow, nthread):
         r = efc_rows[worldid, k]
-        cost += _row_cost(f64(efc_D[worldid, r]), efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r])
+        x = efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r]
+        efc_Jaref[worldid, r] = x
+        efc_state[worldid, r] = wp.where(x < zero, 1, 0)
+        cost += _row_cost(f64(efc_D[worldid, r]), x)
     cost = _block_sum(cost)
+    improvement = f64(scale) * (solver_cost[worldid] - cost)
+    niter = solver_niter[worldid] + 1
+    nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
+    gnorm = f64(scale) * wp.sqrt(_gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma,
+                                           solver_active, efc_J, efc_D, efc_Jaref, solver_grad))
     if lane == 0:
-        solver_improvement[worldid] = f64(scale) * (solver_cost[worldid] - cost)
         solver_cost[worldid] = cost
-        solver_niter[worldid] = solver_niter[worldid] + 1
+        solver_niter[worldid] = niter
+        if improvement < f64(tolerance) or gnorm < f64(tolerance) or niter >= iterations:
+            solver_done[worldid] = 1
+        else:
+            solver_continue[0] = 1
 
 
 @wp.kernel
-def constraint_force(
+def solver_finish(
+    # Model:
+    nv: int,
+    njmax: int,
     # Data in:
-    efc_rows: wp.array2d[int],
-    nefc: wp.array[int],
+    efc_D: wp.array2d[float],
     efc_J: wp.array3d[float],
-    efc_force: wp.array2d[float],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
     solver_qacc: wp.array2d[f64],
+    # Data in/out:
+    efc_Jaref: wp.array2d[f64],
+    efc_state: wp.array2d[int],
     # Data out:
+    efc_force: wp.array2d[float],
     qacc: wp.array2d[float],
     qfrc_constraint: wp.array2d[float],
     qacc_warmstart: wp.array2d[float],
 ):
-    """qacc from the solver, qfrc_constraint = J' efc_force; qacc is kept as the next step's warm start.
-    Launch dim: (nworld, nv)."""
-    worldid, i = wp.tid()
-    f = float(0.0)
-    for k in range(nefc[worldid]):
-        r = efc_rows[worldid, k]
-        f += efc_J[worldid, r, i] * efc_force[worldid, r]
-    qfrc_constraint[worldid, i] = f
-    a = float(solver_qacc[worldid, i])
-    qacc[worldid, i] = a
-    qacc_warmstart[worldid, i] = a
+    """The solution: efc_force = -D Jaref on the active rows (0 elsewhere; Jaref and state zeroed on the rows not
+    instantiated), qfrc_constraint = J' efc_force, qacc from the solver, kept as the next step's warm start. One
+    block per world. Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
+    nthread = wp.block_dim()
+    for r in range(lane, njmax, nthread):
+        dr = efc_D[worldid, r]
+        if dr == 0.0:
+            efc_Jaref[worldid, r] = f64(0.0)
+            efc_state[worldid, r] = 0
+        efc_force[worldid, r] = wp.where(efc_state[worldid, r] != 0, float(-f64(dr) * efc_Jaref[worldid, r]), 0.0)
+    _block_sync()
+    nactive = solver_nactive[worldid]
+    for i in range(lane, nv, nthread):
+        f = float(0.0)
+        for k in range(nactive):
+            r = solver_active[worldid, k]
+            f += efc_J[worldid, r, i] * efc_force[worldid, r]
+        qfrc_constraint[worldid, i] = f
+        a = float(solver_qacc[worldid, i])
+        qacc[worldid, i] = a
+        qacc_warmstart[worldid, i] = a
 
 
 @wp.kernel

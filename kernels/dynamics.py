@@ -303,9 +303,7 @@ def cholesky_kernels(nv: int) -> types.SimpleNamespace:
 
     - ``factor_m(dt_damping, dof_damping, qM, qLD)``: the factor L (lower, zeros above) of
       qM + dt_damping diag(dof_damping), float32;
-    - ``solve_m(qLD, b, x)``: x = (L L^T)^-1 b, float32;
-    - ``newton(grad, done, H, search)``: search = H^-1 grad for the worlds not ``done``, float64, with H's lower
-      triangle read (the Newton step of the constraint solver).
+    - ``solve_m(qLD, b, x)``: x = (L L^T)^-1 b, float32.
     """
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -327,21 +325,7 @@ def cholesky_kernels(nv: int) -> types.SimpleNamespace:
         lower = wp.tile_load(qLD[worldid], shape=(nv, nv))
         wp.tile_store(x[worldid], wp.tile_cholesky_solve(lower, wp.tile_load(b[worldid], shape=nv)))
 
-    @wp.kernel(enable_backward=False, module="unique")
-    def newton(
-        grad: wp.array2d[wp.float64],
-        done: wp.array[int],
-        H: wp.array3d[wp.float64],
-        search: wp.array2d[wp.float64],
-    ):
-        worldid = wp.tid()
-        if done[worldid] != 0:
-            return
-        h = wp.tile_load(H[worldid], shape=(nv, nv))
-        wp.tile_cholesky_inplace(h)
-        wp.tile_store(search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(grad[worldid], shape=nv)))
-
-    return types.SimpleNamespace(factor_m=factor_m, solve_m=solve_m, newton=newton)
+    return types.SimpleNamespace(factor_m=factor_m, solve_m=solve_m)
 
 
 @wp.kernel(enable_backward=False)

@@ -39,10 +39,10 @@ def make_constraint(m: Model, d: Data):
                           d.qpos],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     if m.nconmax:
-        wp.launch(_c.contact_rows, dim=(d.nworld, m.nconmax, m.nv),
+        wp.launch(_c.contact_rows, dim=(d.nworld, m.nconmax),
                   inputs=[m.con_geom1, m.con_geom2, m.con_efcadr, m.con_dim, m.con_friction, m.con_includemargin,
-                          m.geom_bodyid, m.body_rootid, m.body_dofmask, d.subtree_com, d.cdof, d.contact_dist,
-                          d.contact_pos, d.contact_frame, d.contact_active],
+                          m.geom_bodyid, m.body_rootid, m.body_dofmask, m.efc_dofadr, m.efc_dofnum, m.efc_dof,
+                          d.subtree_com, d.cdof, d.contact_dist, d.contact_pos, d.contact_frame, d.contact_active],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     wp.launch(_c.efc_params, dim=(d.nworld, m.njmax),
               inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox,
@@ -52,34 +52,17 @@ def make_constraint(m: Model, d: Data):
               device=m.device)
 
 
-def _solver_point(m: Model, d: Data, check: bool):
-    """At the solver's iterate: Jaref and row states, M qacc and the gradient; with ``check``, the convergence
-    test after an iteration."""
-    wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
-              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D,
-                      d.efc_aref, d.solver_done, 0],
-              outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
-    wp.launch_tiled(_c.solver_gradient, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
-                    inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), int(check), d.qM, d.qfrc_smooth,
-                            d.solver_qacc, d.efc_rows, d.nefc, d.efc_state, d.efc_J, d.efc_D, d.efc_Jaref,
-                            d.solver_improvement, d.solver_niter, d.solver_done],
-                    outputs=[d.solver_active, d.solver_nactive, d.solver_Ma, d.solver_grad, d.solver_continue],
-                    device=m.device)
-
-
 def _solver_search(m: Model, d: Data):
-    """The Newton direction of the worlds still running: Hessian, its Cholesky solve, then M p and J p."""
+    """The Newton direction of the worlds still running: the Hessian, then its Cholesky solve with M p and J p."""
     wp.launch(_c.solver_hessian, dim=(d.nworld, m.m_pair_i.shape[0]),
-              inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
+              inputs=[m.m_pair_i, m.m_pair_j, m.efc_dofmask, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
                       d.solver_done],
               outputs=[d.solver_H], device=m.device)
-    wp.launch_tiled(_dyn.cholesky_kernels(m.nv).newton, dim=d.nworld,
-                    inputs=[d.solver_grad, d.solver_done, d.solver_H], outputs=[d.solver_search],
-                    block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
-    wp.launch(_c.solver_direction, dim=(d.nworld, max(m.nv, m.njmax)),
-              inputs=[m.nv, m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.qM, d.efc_J,
-                      d.solver_search, d.solver_done],
-              outputs=[d.solver_Mp, d.efc_Jp], device=m.device)
+    wp.launch_tiled(_c.newton_kernel(m.nv), dim=d.nworld,
+                    inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qM, d.efc_rows, d.nefc, d.efc_J, d.solver_grad,
+                            d.solver_done, d.solver_H],
+                    outputs=[d.solver_search, d.solver_Mp, d.efc_Jp], block_dim=_dyn.TILE_BLOCK_DIM,
+                    device=m.device)
 
 
 def _scale(m: Model) -> float:
@@ -88,15 +71,15 @@ def _scale(m: Model) -> float:
 
 
 def _newton_iteration(m: Model, d: Data):
-    """One iteration in MuJoCo's order: line search and move, the new point's gradient, the convergence test on
-    it, and the next direction for the worlds that go on."""
+    """One iteration in MuJoCo's order: line search and move, the new point's gradient and the convergence test,
+    then the next direction for the worlds that go on."""
     d.solver_continue.zero_()
-    wp.launch_tiled(_c.solver_linesearch, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
-                    inputs=[m.nv, _scale(m), d.efc_rows, d.nefc, d.qfrc_smooth, d.qacc_smooth, d.efc_D,
-                            d.efc_Jaref, d.efc_Jp, d.solver_Ma, d.solver_Mp, d.solver_search, d.solver_qacc,
-                            d.solver_cost, d.solver_niter, d.solver_done],
-                    outputs=[d.solver_improvement], device=m.device)
-    _solver_point(m, d, check=True)
+    wp.launch_tiled(_c.solver_update, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), d.efc_rows, d.nefc, d.qfrc_smooth,
+                            d.qacc_smooth, d.efc_J, d.efc_D, d.efc_Jp, d.solver_Mp, d.solver_search, d.efc_Jaref,
+                            d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done],
+                    outputs=[d.efc_state, d.solver_active, d.solver_nactive, d.solver_grad, d.solver_continue],
+                    device=m.device)
     _solver_search(m, d)
 
 
@@ -111,15 +94,13 @@ def fwd_constraint(m: Model, d: Data):
                     inputs=[m.nv, int(not m.disable_warmstart), m.opt_iterations, m.efc_dofadr, m.efc_dofnum,
                             m.efc_dof, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart, d.efc_rows, d.nefc,
                             d.efc_J, d.efc_D, d.efc_aref],
-                    outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done], device=m.device)
-    _solver_point(m, d, check=False)
+                    outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done, d.efc_Jaref, d.efc_Jp,
+                             d.efc_state, d.solver_active, d.solver_nactive, d.solver_Ma, d.solver_grad],
+                    device=m.device)
     _solver_search(m, d)
     d.solver_continue.fill_(int(m.opt_iterations > 0))
     wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
-    wp.launch(_c.solver_constraints, dim=(d.nworld, m.njmax),
-              inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.efc_rows, d.nefc, d.solver_qacc, d.efc_J, d.efc_D,
-                      d.efc_aref, d.solver_done, 1],
-              outputs=[d.efc_Jaref, d.efc_state, d.efc_force], device=m.device)
-    wp.launch(_c.constraint_force, dim=(d.nworld, m.nv),
-              inputs=[d.efc_rows, d.nefc, d.efc_J, d.efc_force, d.solver_qacc],
-              outputs=[d.qacc, d.qfrc_constraint, d.qacc_warmstart], device=m.device)
+    wp.launch_tiled(_c.solver_finish, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, m.njmax, d.efc_D, d.efc_J, d.solver_active, d.solver_nactive, d.solver_qacc],
+                    outputs=[d.efc_Jaref, d.efc_state, d.efc_force, d.qacc, d.qfrc_constraint, d.qacc_warmstart],
+                    device=m.device)
