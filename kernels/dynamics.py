@@ -303,7 +303,8 @@ def cholesky_kernels(nv: int) -> types.SimpleNamespace:
 
     - ``factor_m(dt_damping, dof_damping, qM, qLD)``: the factor L (lower, zeros above) of
       qM + dt_damping diag(dof_damping), float32;
-    - ``solve_m(qLD, b, x)``: x = (L L^T)^-1 b, float32.
+    - ``solve_m(qLD, b, x)``: x = (L L^T)^-1 b, float32;
+    - ``factor_solve_m(dt_damping, dof_damping, qM, b, qLD, x)``: both in one launch, the factor kept in qLD.
     """
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -325,7 +326,23 @@ def cholesky_kernels(nv: int) -> types.SimpleNamespace:
         lower = wp.tile_load(qLD[worldid], shape=(nv, nv))
         wp.tile_store(x[worldid], wp.tile_cholesky_solve(lower, wp.tile_load(b[worldid], shape=nv)))
 
-    return types.SimpleNamespace(factor_m=factor_m, solve_m=solve_m)
+    @wp.kernel(enable_backward=False, module="unique")
+    def factor_solve_m(
+        dt_damping: float,
+        dof_damping: wp.array[float],
+        qM: wp.array3d[float],
+        b: wp.array2d[float],
+        qLD: wp.array3d[float],
+        x: wp.array2d[float],
+    ):
+        worldid = wp.tid()
+        a = wp.tile_load(qM[worldid], shape=(nv, nv))
+        a = wp.tile_diag_add(a, wp.tile_load(dof_damping, shape=nv) * dt_damping)
+        wp.tile_cholesky_inplace(a)
+        wp.tile_store(qLD[worldid], a)
+        wp.tile_store(x[worldid], wp.tile_cholesky_solve(a, wp.tile_load(b[worldid], shape=nv)))
+
+    return types.SimpleNamespace(factor_m=factor_m, solve_m=solve_m, factor_solve_m=factor_solve_m)
 
 
 @wp.kernel(enable_backward=False)

@@ -40,17 +40,31 @@ def solve_m(m: Model, d: Data, x: wp.array, y: wp.array, factor: wp.array | None
     Under a ``wp.Tape`` its adjoint is recorded: ``adj_y += M^-1 adj_x`` and ``adj_qM -= adj_y x^T``.
     """
     factor = d.qLD if factor is None else factor
-    kernel = _dyn.cholesky_kernels(m.nv).solve_m
-    wp.launch_tiled(kernel, dim=d.nworld, inputs=[factor, y], outputs=[x], block_dim=_dyn.TILE_BLOCK_DIM,
+    wp.launch_tiled(_dyn.cholesky_kernels(m.nv).solve_m, dim=d.nworld, inputs=[factor, y], outputs=[x],
+                    block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
+    _record_solve_adjoint(m, d, x, y, factor)
+
+
+def factor_solve_m(m: Model, d: Data, x: wp.array, y: wp.array, dt_damping: float = 0.0,
+                   factor: wp.array | None = None):
+    """:func:`factor_m` into ``factor`` (``d.qLD``) then :func:`solve_m`, in one launch; the same adjoint."""
+    factor = d.qLD if factor is None else factor
+    wp.launch_tiled(_dyn.cholesky_kernels(m.nv).factor_solve_m, dim=d.nworld,
+                    inputs=[dt_damping, m.dof_damping, d.qM, y], outputs=[factor, x], block_dim=_dyn.TILE_BLOCK_DIM,
                     device=m.device)
+    _record_solve_adjoint(m, d, x, y, factor)
+
+
+def _record_solve_adjoint(m: Model, d: Data, x: wp.array, y: wp.array, factor: wp.array):
+    """On a ``wp.Tape``, the adjoint of x = M^-1 y: ``adj_y += M^-1 adj_x``, ``adj_qM -= adj_y x^T``."""
     tape = _wp_context.runtime.tape
     if tape is None or not (y.requires_grad and x.requires_grad):
         return
 
     def backward():
         adj_y = wp.zeros_like(y, requires_grad=False)
-        wp.launch_tiled(kernel, dim=d.nworld, inputs=[factor, x.grad], outputs=[adj_y],
-                        block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
+        wp.launch_tiled(_dyn.cholesky_kernels(m.nv).solve_m, dim=d.nworld, inputs=[factor, x.grad],
+                        outputs=[adj_y], block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
         y.grad += adj_y
         if d.qM.requires_grad:
             wp.launch(_dyn.solve_m_adjoint, dim=(d.nworld, m.nv, m.nv), inputs=[adj_y, x], outputs=[d.qM.grad],
@@ -102,11 +116,12 @@ def fwd_actuation(m: Model, d: Data):
 
 def fwd_acceleration(m: Model, d: Data):
     """As mj_fwdAcceleration: ``qfrc_smooth`` and ``qacc_smooth = qM^-1 qfrc_smooth`` (into ``qacc`` directly when
-    the model has no constraint rows)."""
+    the model has no constraint rows), factoring qM into ``qLD`` on the way (mj_factorM, which MuJoCo runs after
+    mj_crb: nothing between needs the factor)."""
     wp.launch(_dyn.smooth_force, dim=(d.nworld, m.nv),
               inputs=[d.qfrc_passive, d.qfrc_bias, d.qfrc_applied, d.qfrc_actuator, d.qfrc_xfrc],
               outputs=[d.qfrc_smooth], device=m.device)
-    solve_m(m, d, d.qacc if m.njmax == 0 else d.qacc_smooth, d.qfrc_smooth)
+    factor_solve_m(m, d, d.qacc if m.njmax == 0 else d.qacc_smooth, d.qfrc_smooth)
 
 
 def forward(m: Model, d: Data):
@@ -114,7 +129,6 @@ def forward(m: Model, d: Data):
     kinematics(m, d)
     com_pos(m, d)
     crb(m, d)
-    factor_m(m, d)
     collision(m, d)
     make_constraint(m, d)
     com_vel(m, d)
@@ -131,13 +145,12 @@ def euler(m: Model, d: Data, out: Data | None = None):
     out = d if out is None else out
     qacc = d.qacc
     if m.implicit_damping:
-        factor_m(m, d, m.opt_timestep, out=d.qH)
         rhs = d.qfrc_smooth
         if m.njmax:
             wp.launch(_con.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
                       outputs=[d.qfrc_total], device=m.device)
             rhs = d.qfrc_total
-        solve_m(m, d, d.qacc_euler, rhs, factor=d.qH)
+        factor_solve_m(m, d, d.qacc_euler, rhs, dt_damping=m.opt_timestep, factor=d.qH)
         qacc = d.qacc_euler
     wp.launch(_dyn.integrate_euler, dim=(d.nworld, m.njnt),
               inputs=[m.opt_timestep, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, d.qpos, d.qvel, qacc],
