@@ -552,7 +552,6 @@ def solver_hessian(
     # Model:
     m_pair_i: wp.array[int],
     m_pair_j: wp.array[int],
-    efc_dofmask: wp.array2d[int],
     # Data in:
     qM: wp.array3d[float],
     solver_active: wp.array2d[int],
@@ -563,11 +562,10 @@ def solver_hessian(
     # Data out:
     solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof i, ancestor dof j), the rows those
-    of ``solver_active`` that touch dof i (``efc_dofmask``; such a row touches j too); the other entries stay 0 from
-    allocation. J' D J has no others: a plane is static in MuJoCo, so every contact row spans the dofs of one
-    body's ancestors (a joint limit those of one joint), all pairs of which are the mass matrix's. The pairs are
-    ordered by i, so the threads of a warp mostly skip the same rows. Launch dim: (nworld, nmpair)."""
+    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof), the rows those of
+    ``solver_active``; the other entries stay 0 from allocation. J' D J has no others: a plane is static in
+    MuJoCo, so every contact row spans the dofs of one body's ancestors (a joint limit those of one joint), all
+    pairs of which are the mass matrix's. Launch dim: (nworld, nmpair)."""
     worldid, pairid = wp.tid()
     if solver_done[worldid] != 0:
         return
@@ -576,8 +574,7 @@ def solver_hessian(
     h = f64(qM[worldid, i, j])
     for k in range(solver_nactive[worldid]):
         r = solver_active[worldid, k]
-        if efc_dofmask[r, i] != 0:
-            h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
+        h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
 
 

@@ -55,7 +55,7 @@ def make_constraint(m: Model, d: Data):
 def _solver_search(m: Model, d: Data):
     """The Newton direction of the worlds still running: the Hessian, then its Cholesky solve with M p and J p."""
     wp.launch(_c.solver_hessian, dim=(d.nworld, m.m_pair_i.shape[0]),
-              inputs=[m.m_pair_i, m.m_pair_j, m.efc_dofmask, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
+              inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
                       d.solver_done],
               outputs=[d.solver_H], device=m.device)
     wp.launch_tiled(_c.newton_kernel(m.nv), dim=d.nworld,

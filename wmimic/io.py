@@ -371,9 +371,6 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     efc_dofnum = np.array([len(x) for x in row_dofs], dtype=np.int32)
     efc_dofadr = np.concatenate([[0], np.cumsum(efc_dofnum)[:-1]]).astype(np.int32)
     efc_dof = np.array([i for x in row_dofs for i in x], dtype=np.int32)
-    efc_dofmask = np.zeros((max(1, len(row_dofs)), mjm.nv), dtype=np.int32)
-    for r, dofs in enumerate(row_dofs):
-        efc_dofmask[r, dofs] = 1
     pair_body, pair_anc = [], []
     for b in range(1, mjm.nbody):
         a = b
@@ -513,7 +510,6 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         efc_dofadr=iarr(efc_dofadr),
         efc_dofnum=iarr(efc_dofnum),
         efc_dof=iarr(efc_dof if len(efc_dof) else np.zeros(1, dtype=np.int32)),
-        efc_dofmask=wp.array(efc_dofmask, dtype=int, device=device),
         efc_solimp=arr(np.asarray(rows["solimp"], dtype=np.float64).reshape(-1, 5), vec5),
         efc_k=arr(np.asarray(rows["k"], dtype=np.float64)),
         efc_b=arr(np.asarray(rows["b"], dtype=np.float64)),

@@ -203,8 +203,6 @@ class Model:
     efc_dof: wp.array
     """The dofs of each efc row, row after row, ascending (sum of efc_dofnum,); the row's Jacobian is zero on
     every other dof."""
-    efc_dofmask: wp.array
-    """1 where an efc row's Jacobian can be nonzero, the dofs of ``efc_dof`` as a table (njmax, nv)."""
     efc_solimp: wp.array
     """solimp of each efc row, clamped as MuJoCo does (njmax,) 5-vector."""
     efc_k: wp.array
