@@ -6,6 +6,8 @@ so the step loop can be captured in a CUDA graph.
 
 from __future__ import annotations
 
+import contextlib
+
 import warp as wp
 import warp._src.context as _wp_context
 
@@ -125,17 +127,24 @@ def fwd_acceleration(m: Model, d: Data):
 
 
 def forward(m: Model, d: Data):
-    """As mj_forward: kinematics, collision and constraints through ``qacc``."""
+    """As mj_forward: kinematics, collision and constraints through ``qacc``.
+
+    On CUDA the smooth dynamics (crb through fwd_acceleration) run on the model's ``side_stream``, beside collision
+    and make_constraint, which need none of them; fwd_constraint waits for both. Under graph capture the two become
+    parallel branches of the graph."""
     kinematics(m, d)
     com_pos(m, d)
-    crb(m, d)
+    with wp.ScopedStream(m.side_stream) if m.side_stream is not None else contextlib.nullcontext():
+        crb(m, d)
+        com_vel(m, d)
+        passive(m, d)
+        rne(m, d)
+        fwd_actuation(m, d)
+        fwd_acceleration(m, d)
     collision(m, d)
     make_constraint(m, d)
-    com_vel(m, d)
-    passive(m, d)
-    rne(m, d)
-    fwd_actuation(m, d)
-    fwd_acceleration(m, d)
+    if m.side_stream is not None:
+        wp.wait_stream(m.side_stream)
     fwd_constraint(m, d)
 
 

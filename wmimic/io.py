@@ -421,6 +421,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     }
     return Model(
         device=device,
+        side_stream=wp.Stream(device) if wp.get_device(device).is_cuda else None,
         nq=mjm.nq,
         nv=mjm.nv,
         nbody=mjm.nbody,

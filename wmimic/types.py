@@ -21,6 +21,9 @@ class Model:
 
     device: str
     """Warp device the arrays live on ("cpu", "cuda:0")."""
+    side_stream: wp.Stream | None
+    """A second stream on a CUDA device, for stages that can run beside others (:func:`wmimic.forward`); None on
+    the CPU."""
     nq: int
     """Number of generalized coordinates."""
     nv: int
