@@ -399,8 +399,6 @@ class Data:
     """The solver's iterate, float64 (nworld, nv)."""
     solver_cost: wp.array
     """Primal cost at qacc (nworld,)."""
-    solver_improvement: wp.array
-    """Scaled cost decrease of the last iteration, float64 (nworld,) (solver scratch)."""
     solver_niter: wp.array
     """Newton iterations taken this step (nworld,)."""
     solver_done: wp.array
@@ -481,7 +479,6 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "solver_qacc": ((nworld, m.nv), wp.float64),
         "solver_H": ((nworld, m.nv, m.nv), wp.float64),
         "solver_cost": ((nworld,), wp.float64),
-        "solver_improvement": ((nworld,), wp.float64),
         "solver_niter": ((nworld,), int),
         "solver_done": ((nworld,), int),
         "solver_continue": ((1,), int),
