@@ -28,10 +28,6 @@ GEOM_SPHERE = wp.constant(2)
 GEOM_CAPSULE = wp.constant(3)
 GEOM_BOX = wp.constant(6)
 
-EFC_LIMIT = wp.constant(0)
-EFC_PYRAMIDAL = wp.constant(1)
-EFC_FRICTIONLESS = wp.constant(2)
-
 MINVAL = wp.constant(1.0e-15)
 LS_ITERATIONS = wp.constant(40)
 SOLVER_BLOCK_DIM = 32
