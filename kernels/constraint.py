@@ -17,6 +17,7 @@ strictly convex, so Newton's method with an exact line search reaches MuJoCo's s
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 import warp as wp
 
@@ -401,6 +402,15 @@ def _row_dot(
 
 
 @wp.func
+def _m_row_dot(worldid: int, i: int, nv: int, qM: wp.array3d[float], v: wp.array2d[Any]) -> f64:
+    """Row i of qM times v, in float64 (v float32 or float64)."""
+    x = f64(0.0)
+    for j in range(nv):
+        x += f64(qM[worldid, i, j]) * f64(v[worldid, j])
+    return x
+
+
+@wp.func
 def _block_sum(x: f64) -> f64:
     """Sum over the threads of the block (every thread gets it; on the CPU the block is one thread)."""
     return wp.tile_sum(wp.tile(x))[0]
@@ -513,9 +523,7 @@ def solver_init(
         cost += _row_cost(dr, xs)
         warm += _row_cost(dr, xw)
     for i in range(lane, nv, nthread):
-        ma = f64(0.0)
-        for j in range(nv):
-            ma += f64(qM[worldid, i, j]) * f64(qacc_warmstart[worldid, j])
+        ma = _m_row_dot(worldid, i, nv, qM, qacc_warmstart)
         solver_Ma[worldid, i] = ma
         warm += f64(0.5) * (ma - f64(qfrc_smooth[worldid, i])) * (
             f64(qacc_warmstart[worldid, i]) - f64(qacc_smooth[worldid, i]))
@@ -530,10 +538,7 @@ def solver_init(
     for i in range(lane, nv, nthread):
         solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
         if not use_warm:
-            ma = f64(0.0)
-            for j in range(nv):
-                ma += f64(qM[worldid, i, j]) * f64(qacc_smooth[worldid, j])
-            solver_Ma[worldid, i] = ma
+            solver_Ma[worldid, i] = _m_row_dot(worldid, i, nv, qM, qacc_smooth)
     nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
     _gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J, efc_D, efc_Jaref,
               solver_grad)
@@ -609,10 +614,7 @@ def newton_kernel(nv: int) -> wp.Kernel:
         wp.tile_store(solver_search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(solver_grad[worldid], shape=nv)))
         _block_sync()
         for i in range(lane, nv, nthread):
-            mp = f64(0.0)
-            for j in range(nv):
-                mp -= f64(qM[worldid, i, j]) * solver_search[worldid, j]
-            solver_Mp[worldid, i] = mp
+            solver_Mp[worldid, i] = -_m_row_dot(worldid, i, nv, qM, solver_search)
         for k in range(lane, nefc[worldid], nthread):
             row = efc_rows[worldid, k]
             efc_Jp[worldid, row] = -_row_dot(f64(0.0), worldid, row, efc_dofadr, efc_dofnum, efc_dof, efc_J,
