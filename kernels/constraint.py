@@ -388,6 +388,12 @@ def _row_cost(dr: f64, x: f64) -> f64:
 
 
 @wp.func
+def _gauss_cost(ma: f64, qfrc_smooth: float, qacc: f64, qacc_smooth: float) -> f64:
+    """A dof's Gauss term 1/2 (M qacc - qfrc_smooth)_i (qacc - qacc_smooth)_i, with ma = (M qacc)_i."""
+    return f64(0.5) * (ma - f64(qfrc_smooth)) * (qacc - f64(qacc_smooth))
+
+
+@wp.func
 def _row_dot(
     x0: f64, worldid: int, row: int, efc_dofadr: wp.array[int], efc_dofnum: wp.array[int], efc_dof: wp.array[int],
     efc_J: wp.array3d[float], v: wp.array2d[f64],
@@ -525,8 +531,7 @@ def solver_init(
     for i in range(lane, nv, nthread):
         ma = _m_row_dot(worldid, i, nv, qM, qacc_warmstart)
         solver_Ma[worldid, i] = ma
-        warm += f64(0.5) * (ma - f64(qfrc_smooth[worldid, i])) * (
-            f64(qacc_warmstart[worldid, i]) - f64(qacc_smooth[worldid, i]))
+        warm += _gauss_cost(ma, qfrc_smooth[worldid, i], f64(qacc_warmstart[worldid, i]), qacc_smooth[worldid, i])
     cost = _block_sum(cost)
     warm = _block_sum(warm)
     use_warm = warmstart != 0 and warm < cost
@@ -711,7 +716,7 @@ def solver_update(
         ma = solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i]
         solver_qacc[worldid, i] = a
         solver_Ma[worldid, i] = ma
-        cost += f64(0.5) * (ma - f64(qfrc_smooth[worldid, i])) * (a - f64(qacc_smooth[worldid, i]))
+        cost += _gauss_cost(ma, qfrc_smooth[worldid, i], a, qacc_smooth[worldid, i])
     for k in range(lane, nrow, nthread):
         r = efc_rows[worldid, k]
         x = efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r]
