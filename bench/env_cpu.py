@@ -41,7 +41,7 @@ def _env_rate(physics: str, nworld: int, nstep: int) -> float:
 
 def _learn(residual: bool, iterations: int, out: str) -> tuple[dict, dict]:
     cfg = TrainConfig(env=EnvConfig(num_envs=64, time_limit=2.0, physics="mujoco", residual=residual),
-                      ppo=PPOConfig(num_steps=16, hidden=(256, 128)), iterations=iterations, device="cpu", out=out,
+                      ppo=PPOConfig.cpu(), iterations=iterations, device="cpu", out=out,
                       seed=0)
     train(cfg, progress=False, max_iterations=0)
     shutil.copy(os.path.join(out, "last.pt"), os.path.join(out, "untrained.pt"))

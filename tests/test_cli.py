@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import pathlib
+import signal
 import subprocess
 import sys
+import time
 
+import mujoco
+import pytest
 from conftest import DEEPMIMIC, needs_deepmimic
 
 
@@ -40,3 +45,122 @@ def test_bad_inputs_give_clear_errors(tmp_path):
     bad.write_text('{"Loop": "wrap", "Frames": [[1, 2, 3]]}')
     r = _run("play-motion", "--device", "cpu", "--motion", str(bad))
     assert r.returncode == 2 and "bad.txt: frame 0 has 3 values, expected 44" in r.stderr
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--num-envs", "0"], "argument --num-envs: must be at least 1, got 0"),
+    (["train", "--iterations", "0"], "argument --iterations: must be at least 1, got 0"),
+    (["train", "--iterations", "-5"], "argument --iterations: must be at least 1, got -5"),
+    (["train", "--minutes", "0"], "argument --minutes: must be greater than 0, got 0"),
+    (["train", "--time-limit", "nan"], "argument --time-limit: must be a finite number, got nan"),
+    (["train", "--seed", "-1"], "argument --seed: must be at least 0, got -1"),
+    (["train", "--nproc", "0"], "argument --nproc: must be at least 1, got 0"),
+    (["play", "--checkpoint", "walk", "--usd", "x.usda", "--seconds", "-1"],
+     "argument --seconds: must be greater than 0, got -1"),
+    (["play", "--checkpoint", "walk", "--usd", "x.usda", "--num-envs", "0"],
+     "argument --num-envs: must be at least 1, got 0"),
+    (["play-motion", "--fps", "0"], "argument --fps: must be greater than 0, got 0"),
+    (["eval", "--checkpoint", "walk", "--episodes", "0"], "argument --episodes: must be at least 1, got 0"),
+    (["eval", "--checkpoint", "walk", "--seconds", "inf"], "argument --seconds: must be a finite number, got inf"),
+    (["render", "--usd", "a.usda", "--png", "a.png", "--frame", "-2"], "argument --frame: must be at least 0"),
+    (["train", "--num-envs", "many"], "argument --num-envs: expected an integer, got 'many'"),
+])
+def test_numeric_options_are_checked_at_parse_time(argv, message, capsys, tmp_path, monkeypatch):
+    from wmimic.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [], "a refused command wrote files"
+
+
+def test_version_and_defaults_in_help():
+    r = _run("--version")
+    assert r.returncode == 0 and r.stdout.startswith("wmimic ")
+    train = _run("train", "--help").stdout
+    assert "(default: 20.0)" in train and "(default: 0)" in train  # --time-limit, --seed
+    play = _run("play", "--help").stdout
+    assert "(default: 5.0)" in play and "(default: 1)" in play  # --seconds, --num-envs
+    evaluate = _run("eval", "--help").stdout
+    assert "(default: 16)" in evaluate  # --episodes
+    assert "(default: 30.0)" in _run("play-motion", "--help").stdout  # --fps
+    assert "render" in _run("--help").stdout
+
+
+def test_failed_train_leaves_no_run_folder(tmp_path):
+    r = _run("train", "--device", "cpu", "--motion", "sprint", "--out", str(tmp_path / "run"))
+    assert r.returncode == 2 and "unknown motion 'sprint'" in r.stderr
+    assert not (tmp_path / "run").exists()
+    r = _run("train", "--device", "cpu", "--out", str(tmp_path / "none"), "--resume")
+    assert r.returncode == 2 and "no such file" in r.stderr
+    assert not (tmp_path / "none").exists()
+
+
+def test_bad_clip_messages(tmp_path):
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"hello")
+    r = _run("play-motion", "--device", "cpu", "--motion", str(junk))
+    assert r.returncode == 2 and "junk.npz: not a wmimic clip" in r.stderr and "pickle" not in r.stderr
+    chain = str(pathlib.Path(__file__).parent / "models" / "chain.xml")
+    r = _run("play-motion", "--device", "cpu", "--model", chain, "--seconds", "0.1")
+    assert r.returncode == 2, r.stderr
+    assert "the clip was made for character 'humanoid', with 43 joint coordinates (nq) per frame" in r.stderr
+    mjm = mujoco.MjModel.from_xml_path(chain)
+    assert f"this model has {mjm.nq} in {mjm.njnt} joints" in r.stderr
+
+
+def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path):
+    """SIGINT mid-run: no traceback, exit status 130, a last.pt of a whole iteration that matches metrics.csv, a
+    message naming the resume command, and the resume goes on from there."""
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "wmimic", "train", "--device", "cpu", "--num-envs", "4", "--iterations", "100000",
+           "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        if (out / "metrics.csv").is_file() and len((out / "metrics.csv").read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
+    assert "--resume" in stderr and "holds iteration" in stderr
+    from wmimic.train import load_checkpoint
+
+    saved = load_checkpoint(out / "last.pt")["iteration"]
+    rows = (out / "metrics.csv").read_text().splitlines()[1:]
+    assert saved >= 2 and len(rows) == saved and rows[-1].startswith(f"{saved},")
+    assert list(out.glob(".*tmp*")) == []
+    r = _run("train", "--out", str(out), "--resume", "--iterations", str(saved + 1), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert load_checkpoint(out / "last.pt")["iteration"] == saved + 1
+    r = _run("train", "--out", str(out), "--resume", "--iterations", str(saved))
+    assert r.returncode == 2 and f"is at iteration {saved + 1} already" in r.stderr
+
+
+def test_plot_of_two_runs(tmp_path):
+    """A 2-iteration training, resumed to 3, and a second run: one figure with both, whose run folder is read back."""
+    from PIL import Image
+
+    for name, iterations in (("a", "2"), ("b", "1")):
+        r = _run("train", "--device", "cpu", "--num-envs", "2", "--iterations", iterations, "--out",
+                 str(tmp_path / name), "--no-progress")
+        assert r.returncode == 0, r.stderr
+    r = _run("train", "--out", str(tmp_path / "a"), "--resume", "--iterations", "3", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    rows = (tmp_path / "a" / "metrics.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    wall = [float(row.split(",")[header.index("wall_s")]) for row in rows[1:]]
+    assert len(wall) == 3 and wall[0] > 0 and wall[0] < wall[1] < wall[2], "wall_s must grow over the resume"
+    out = tmp_path / "curves.png"
+    r = _run("plot", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "a (3 iterations), " in r.stdout and "b (1 iterations)" in r.stdout
+    width, height = Image.open(out).size
+    assert width > 600 and height > 600
+    r = _run("plot", str(tmp_path / "nothing"))
+    assert r.returncode == 2 and "metrics.csv: no such file" in r.stderr

@@ -14,7 +14,7 @@ def test_training_raises_the_imitation_reward(tmp_path):
     then the untrained and the trained policy are evaluated deterministically on the same 32 start states, 2 s
     each. Normalized return is the imitation reward per step, 0 after a fall (1 would be perfect tracking)."""
     cfg = TrainConfig(env=EnvConfig(num_envs=64, time_limit=2.0, physics="mujoco", residual=True),
-                      ppo=PPOConfig(num_steps=16, hidden=(256, 128)), iterations=60, device="cpu",
+                      ppo=PPOConfig.cpu(), iterations=60, device="cpu",
                       out=str(tmp_path), seed=0)
     train(cfg, progress=False, max_iterations=0)  # the untrained policy's checkpoint
     shutil.copy(tmp_path / "last.pt", tmp_path / "untrained.pt")

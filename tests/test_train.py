@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -35,7 +36,9 @@ def test_resume_continues_exactly(tmp_path):
     rows_a = (tmp_path / "a" / "metrics.csv").read_text().splitlines()
     rows_b = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
     assert len(rows_a) == len(rows_b) == 4
-    strip = lambda r: [x for i, x in enumerate(r.split(",")) if i != 2]  # noqa: E731 - steps_per_s is timing
+    header = rows_a[0].split(",")
+    timing = {header.index("steps_per_s"), header.index("wall_s")}
+    strip = lambda r: [x for i, x in enumerate(r.split(",")) if i not in timing]  # noqa: E731
     assert [strip(r) for r in rows_a] == [strip(r) for r in rows_b]
     assert load_checkpoint(tmp_path / "b" / "last.pt")["iteration"] == 3
     assert json.loads((tmp_path / "b" / "config.json").read_text())["iterations"] == 3
@@ -112,6 +115,13 @@ def test_cli_train_and_eval(tmp_path, capsys):
     assert (out / "last.pt").is_file() and (out / "best.pt").is_file()
     assert main(["train", "--iterations", "2", "--out", str(out), "--resume", "--no-progress"]) == 0
     assert load_checkpoint(out / "last.pt")["iteration"] == 2
+    moved = tmp_path / "moved"  # a run folder copied elsewhere resumes there, leaving the original alone
+    shutil.copytree(out, moved)
+    assert main(["train", "--iterations", "3", "--out", str(moved), "--resume", "--no-progress"]) == 0
+    assert load_checkpoint(moved / "last.pt")["iteration"] == 3 and load_checkpoint(out / "last.pt")["iteration"] == 2
+    assert len((moved / "metrics.csv").read_text().splitlines()) == 4
+    assert main(["train", "--minutes", "0.001", "--out", str(moved), "--resume", "--no-progress"]) == 0
+    assert load_checkpoint(moved / "last.pt")["iteration"] == 4, "--minutes on resume trains past the old limit"
     assert main(["eval", "--checkpoint", str(out / "best.pt"), "--episodes", "2", "--seconds", "0.2"]) == 0
     printed = capsys.readouterr().out
     assert "normalized_return" in printed and (out / "best.eval.json").is_file()
@@ -145,17 +155,17 @@ def test_ppo_learns_a_known_optimum():
 
     def rollout():
         obs = torch.randn(512, 4)
-        action, logp, value = model.act(obs)
+        action, logp, value, mean = model.act(obs)
         reward = -((action - obs @ w.T) ** 2).sum(-1)
-        return obs, action, logp, value, reward
+        return obs, action, logp, value, mean, reward
 
     first = float(rollout()[-1].mean())
     for _ in range(60):
-        obs, action, logp, value, reward = rollout()
+        obs, action, logp, value, mean, reward = rollout()
         ones = torch.ones(1, 512)
         adv, ret = gae(reward[None], value[None], ones, 0 * ones, 0 * ones, torch.zeros(512), 0.95, 0.95)
         ppo_update(model, opt, {"obs": obs, "actions": action, "log_probs": logp, "advantages": adv[0],
-                                "returns": ret[0]}, cfg, gen)
+                                "returns": ret[0], "means": mean, "std": model.log_std.detach().exp()}, cfg, gen)
         model.normalizer.update(obs)
     with torch.no_grad():
         obs = torch.randn(2048, 4)
@@ -173,3 +183,65 @@ def test_nan_check_names_the_world_of_rollout_buffers():
         _nan_check(9, "obs", obs, world_axis=1)
     with pytest.raises(TrainingError, match=r"iteration 9: non-finite loss \(index"):
         _nan_check(9, "loss", torch.tensor(float("inf")))
+
+
+def test_gaussian_kl_and_explained_variance_against_independent_formulas():
+    from wmimic.ppo import explained_variance, gaussian_kl
+
+    g = torch.Generator().manual_seed(3)
+    m0, m1 = torch.randn(50, 6, generator=g), torch.randn(50, 6, generator=g)
+    s0, s1 = torch.rand(6, generator=g) + 0.1, torch.rand(6, generator=g) + 0.1
+    expected = torch.distributions.kl_divergence(torch.distributions.Normal(m0, s0.expand_as(m0)),
+                                                 torch.distributions.Normal(m1, s1.expand_as(m1))).sum(-1)
+    torch.testing.assert_close(gaussian_kl(m0, s0, m1, s1), expected)
+    assert float(gaussian_kl(m0, s0, m0, s0).abs().max()) < 1e-6
+    # hand values: returns (1, 2, 3, 4), values off by (0, 0, 0, 1): 1 - Var(0,0,0,1) / Var(1,2,3,4), population
+    # variances 0.1875 and 1.25, so 0.85
+    ret, val = torch.tensor([1.0, 2.0, 3.0, 4.0]), torch.tensor([1.0, 2.0, 3.0, 3.0])
+    assert explained_variance(val, ret) == pytest.approx(0.85, abs=1e-6)
+    assert explained_variance(ret, ret) == pytest.approx(1.0)
+
+
+def test_fall_rate_is_the_fraction_of_worlds_that_fell(tmp_path, monkeypatch):
+    """Falls injected by hand: worlds 0 (twice) and 2 fall during the 4 steps of the iteration's rollout, so 2 of
+    the 4 worlds fell (fall_rate 0.5), and every episode that finished was a fall (episode_fall_fraction 1)."""
+    from wmimic import env as env_mod
+
+    step = env_mod.ImitationEnv.step
+    calls = {"n": 0}
+    inject = {1: [0], 2: [2], 3: [0]}
+
+    def falling(self, actions):
+        obs, reward, done, info = step(self, actions)
+        calls["n"] += 1
+        fall = torch.zeros_like(done)
+        fall[inject.get(calls["n"], [])] = True
+        return obs, reward, fall, {**info, "fall": fall, "timeout": torch.zeros_like(done)}
+
+    monkeypatch.setattr(env_mod.ImitationEnv, "step", falling)
+    metrics = train(_cfg(tmp_path, 1), progress=False)
+    assert metrics["fall_rate"] == 0.5
+    assert metrics["episode_fall_fraction"] == 1.0
+    for k in ("kl", "clip_fraction", "entropy", "action_std", "explained_variance", "lr"):
+        assert np.isfinite(metrics[k]), k
+    header = (tmp_path / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"fall_rate", "episode_fall_fraction", "kl", "clip_fraction", "entropy", "action_std"} <= set(header)
+
+
+def test_policy_export_plays_like_its_checkpoint_and_cannot_resume(tmp_path):
+    from wmimic.train import _load_policy, export_policy
+
+    train(_cfg(tmp_path / "run", 2), progress=False)
+    res = export_policy(tmp_path / "run" / "last.pt", tmp_path / "policy.pt")
+    assert res["iteration"] == 2 and res["bytes"] < (tmp_path / "run" / "last.pt").stat().st_size
+    doc = load_checkpoint(tmp_path / "policy.pt")
+    assert doc["kind"] == "policy" and not any(k.startswith("critic.") for k in doc["model"])
+    with pytest.raises(TrainingError, match="a policy export .* cannot resume"):
+        load_checkpoint(tmp_path / "policy.pt", resumable=True)
+    _, env, full = _load_policy(tmp_path / "run" / "last.pt", DEVICE)
+    _, _, exported = _load_policy(tmp_path / "policy.pt", DEVICE)
+    obs = env.reset()
+    torch.testing.assert_close(exported.act(obs, deterministic=True)[0], full.act(obs, deterministic=True)[0])
+    a = evaluate(tmp_path / "run" / "last.pt", episodes=2, seconds=0.3)
+    b = evaluate(tmp_path / "policy.pt", episodes=2, seconds=0.3)
+    assert a["normalized_return"] == pytest.approx(b["normalized_return"], abs=1e-6)

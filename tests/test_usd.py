@@ -1,4 +1,5 @@
-"""USD export: stage metadata, time samples, unit quaternions, body positions against the simulated xpos, and
+"""USD export: stage metadata, time samples, unit quaternions, body positions per frame against MuJoCo's
+mj_kinematics of the same qpos (clip frames, or the states a rollout went through), motion over time, and
 UsdUtils.ComplianceChecker."""
 
 from __future__ import annotations
@@ -15,19 +16,59 @@ pxr = pytest.importorskip("pxr")
 from pxr import Usd, UsdGeom, UsdUtils  # noqa: E402
 
 
-def _walk_frames(nworld=2, nframe=12, fps=30.0):
-    mjm = wmimic.load_mjcf(wmimic.character_path("humanoid"))
-    m = wmimic.put_model(mjm, device=DEVICE)
-    motion = wmimic.load_motion("walk", m)
-    d = wmimic.make_data(m, nworld)
+POS_TOL = 1e-4
+"""USD body positions against MuJoCo's float64 kinematics [m] (wmimic computes in float32)."""
+
+
+def _clip_qpos(name="walk"):
+    """The shipped clip's frames (nframe, nq) and times, read with numpy alone."""
+    import importlib.resources
+
+    with np.load(importlib.resources.files("wmimic.motions") / f"{name}.npz") as doc:
+        return np.array(doc["qpos"]), np.array(doc["frame_times"])
+
+
+def _mj_kinematics(mjm, qpos):
+    """MuJoCo's xpos (T, nbody, 3) and xquat (T, nbody, 4) of each configuration in ``qpos`` (T, nq)."""
+    mjd = mujoco.MjData(mjm)
     pos, quat = [], []
+    for q in qpos:
+        mjd.qpos[:] = q
+        mujoco.mj_kinematics(mjm, mjd)
+        pos.append(mjd.xpos.copy())
+        quat.append(mjd.xquat.copy())
+    return np.stack(pos), np.stack(quat)
+
+
+def _walk_frames(nworld=2, nframe=12):
+    """Body poses (nframe, nworld, nbody, ...) of the shipped walk's first frames, world w starting w frames later,
+    from MuJoCo's kinematics."""
+    mjm = wmimic.load_mjcf(wmimic.character_path("humanoid"))
+    qpos, _ = _clip_qpos()
+    per_world = [_mj_kinematics(mjm, qpos[w : w + nframe]) for w in range(nworld)]
+    return mjm, np.stack([p for p, _ in per_world], 1), np.stack([q for _, q in per_world], 1)
+
+
+def _usd_positions(path, mjm, layer="sim", world=0):
+    """World positions (T, nbody, 3) of the bodies of ``layer`` in ``world``, read back from the USD file (the world
+    body, index 0, is left at zero), with the world's grid offset removed."""
+    stage = Usd.Stage.Open(str(path))
+    nframe = int(stage.GetEndTimeCode()) + 1
+    offset = grid_offsets(world + 1)[world] if world else np.zeros(3)
+    out = np.zeros((nframe, mjm.nbody, 3))
     for k in range(nframe):
-        d.time.assign(np.arange(nworld) * 0.3 + k / fps)
-        wmimic.reference_state(m, d, motion)
-        wmimic.kinematics(m, d)
-        pos.append(d.xpos.numpy())
-        quat.append(d.xquat.numpy())
-    return mjm, np.stack(pos), np.stack(quat)
+        cache = UsdGeom.XformCache(float(k))
+        for b in range(1, mjm.nbody):
+            prim = stage.GetPrimAtPath(f"/World/env_{world}/{layer}/{mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b)}")
+            out[k, b] = np.array(cache.GetLocalToWorldTransform(prim).ExtractTranslation()) - offset
+    return out
+
+
+def _assert_moves(xpos, what):
+    """The root body's track over the frames: it must move, frame to frame, not only between the ends."""
+    step = np.linalg.norm(np.diff(xpos[:, 1], axis=0), axis=-1)
+    assert step.max() > 1e-3 and np.count_nonzero(step > 1e-6) >= len(step) // 2, (
+        f"{what}: the root barely moves between frames (largest step {step.max():.2e} m)")
 
 
 def _check(path, mjm, xpos, xquat, fps, ghost):
@@ -95,14 +136,49 @@ def test_write_rollout_with_ghost(tmp_path, ext):
 
 
 def test_play_motion_cli_writes_usd(tmp_path, capsys):
+    """Each frame of the file holds the clip's pose at that time: at 30 fps from phase 0 frame k is the clip's frame
+    k, whose body positions MuJoCo computes from the clip's qpos."""
     from wmimic.cli import main
 
     path = tmp_path / "walk.usda"
-    assert main(["play-motion", "--seconds", "0.5", "--num-envs", "1", "--usd", str(path), "--device", DEVICE]) == 0
+    assert main(["play-motion", "--seconds", "0.9", "--num-envs", "1", "--usd", str(path), "--device", DEVICE]) == 0
     assert "wrote" in capsys.readouterr().out
     stage = Usd.Stage.Open(str(path))
-    assert stage.GetEndTimeCode() == 15
+    assert stage.GetEndTimeCode() == 27
     assert not stage.GetPrimAtPath("/World/env_0/ref").IsValid()
+    mjm = wmimic.load_mjcf(wmimic.character_path("humanoid"))
+    qpos, times = _clip_qpos()
+    np.testing.assert_allclose(times[:28], np.arange(28) / 30.0, atol=1e-9)
+    expected, _ = _mj_kinematics(mjm, qpos[:28])
+    got = _usd_positions(path, mjm)
+    _assert_moves(got, str(path))
+    for k in range(28):
+        np.testing.assert_allclose(got[k, 1:], expected[k, 1:], atol=POS_TOL, err_msg=f"frame {k}")
+
+
+def test_play_rollout_usd_follows_the_simulated_states(tmp_path, capsys):
+    """A policy rollout on the CPU: the written body transforms change over time, the simulated character's match
+    MuJoCo's kinematics of the qpos the rollout passed through, and the ghost's those of the reference's qpos."""
+    from wmimic.cli import main
+    from wmimic.env import EnvConfig
+    from wmimic.ppo import PPOConfig
+    from wmimic.train import TrainConfig, rollout, train
+
+    run = tmp_path / "run"
+    train(TrainConfig(env=EnvConfig(num_envs=2, time_limit=1.0), iterations=1, device="cpu", out=str(run),
+                      ppo=PPOConfig(num_steps=4, num_minibatches=1, num_epochs=1, hidden=(32, 32))), progress=False)
+    path = tmp_path / "play.usda"
+    assert main(["play", "--checkpoint", str(run / "last.pt"), "--usd", str(path), "--seconds", "0.6",
+                 "--device", "cpu"]) == 0
+    assert "19 frames" in capsys.readouterr().out
+    res = rollout(run / "last.pt", seconds=0.6, device="cpu")  # the same deterministic rollout, for its qpos
+    mjm = res["mjm"]
+    for layer, key in (("sim", "qpos"), ("ref", "ref_qpos")):
+        got = _usd_positions(path, mjm, layer)
+        expected, _ = _mj_kinematics(mjm, res[key][:, 0])
+        _assert_moves(got, f"{path} {layer}")
+        for k in range(got.shape[0]):
+            np.testing.assert_allclose(got[k, 1:], expected[k, 1:], atol=POS_TOL, err_msg=f"{layer}, frame {k}")
 
 
 def test_bad_extension_is_named(tmp_path):
@@ -111,20 +187,95 @@ def test_bad_extension_is_named(tmp_path):
         write_usd(tmp_path / "x.obj", mjm, 30.0, xpos, xquat)
 
 
+def _renderer_or_skip():
+    from wmimic.render import RenderError, offscreen_platform
+
+    try:
+        return offscreen_platform()
+    except RenderError as e:
+        pytest.skip(str(e))
+
+
+def test_no_offscreen_platform_is_a_clear_error(monkeypatch):
+    from wmimic.render import RenderError, offscreen_platform
+
+    monkeypatch.setenv("MUJOCO_GL", "nosuchgl")
+    with pytest.raises(RenderError, match=r"no offscreen OpenGL .*MUJOCO_GL=nosuchgl: .*libegl-mesa0.*libosmesa6"):
+        offscreen_platform()
+
+
 def test_render_a_frame_to_png(tmp_path):
-    import subprocess
-    import sys
+    from PIL import Image
 
     from wmimic.cli import main
 
     usd = tmp_path / "walk.usda"
     assert main(["play-motion", "--seconds", "0.3", "--num-envs", "1", "--usd", str(usd), "--device", DEVICE]) == 0
+    _renderer_or_skip()
     png = tmp_path / "walk.png"
-    probe = subprocess.run([sys.executable, "-c", "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string("
-                            "'<mujoco/>'), 8, 8)"], capture_output=True, text=True,
-                           env={**__import__("os").environ, "MUJOCO_GL": "egl"})
-    if probe.returncode != 0:
-        pytest.skip(f"no offscreen OpenGL (MUJOCO_GL=egl) on this machine: {probe.stderr.strip()[-200:]}")
     assert main(["render", "--usd", str(usd), "--png", str(png), "--frame", "5"]) == 0
     data = png.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n" and int.from_bytes(data[16:20], "big") == 640
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and Image.open(png).size == (640, 480)
+    first = tmp_path / "first.png"
+    assert main(["render", "--usd", str(usd), "--png", str(first), "--frame", "0"]) == 0
+    a, b = (np.asarray(Image.open(p).convert("RGB"), dtype=float) for p in (first, png))
+    assert np.abs(a - b).mean() > 0.1, "frames 0 and 5 of a walk render to the same picture"
+    assert main(["render", "--usd", str(usd), "--png", str(png), "--frame", "99"]) == 2
+
+
+def test_render_a_rollout_to_mp4_and_gif(tmp_path):
+    """Every frame of a play-motion file with two worlds, at its frame rate: the video's frame count, size and rate,
+    a character that moves on screen, and the ghost of a rollout drawn translucent (the ref layer changes pixels)."""
+    import imageio.v3 as iio
+
+    from wmimic.cli import main
+
+    usd = tmp_path / "walk.usda"
+    assert main(["play-motion", "--seconds", "0.5", "--num-envs", "2", "--usd", str(usd), "--device", DEVICE]) == 0
+    _renderer_or_skip()
+    mp4 = tmp_path / "walk.mp4"
+    assert main(["render", "--usd", str(usd), "--mp4", str(mp4), "--width", "320", "--height", "240",
+                 "--no-progress"]) == 0
+    frames = np.stack(list(iio.imiter(mp4)))
+    assert frames.shape == (16, 240, 320, 3)
+    assert iio.immeta(mp4)["fps"] == pytest.approx(30.0)
+    assert np.abs(frames[0].astype(float) - frames[-1]).mean() > 0.5, "the video does not move"
+    gif = tmp_path / "grid.gif"
+    assert main(["render", "--usd", str(usd), "--gif", str(gif), "--world", "all", "--camera", "fixed", "--width",
+                 "160", "--height", "120", "--no-progress"]) == 0
+    assert np.stack(list(iio.imiter(gif))).shape[:3] == (16, 120, 160)
+    assert main(["render", "--usd", str(usd), "--gif", str(gif), "--world", "5"]) == 2
+
+
+def test_shipped_walk_policy_walks_in_the_usd_file(tmp_path, capsys):
+    """The README's first command on a fresh install: the shipped GPU-trained policy, replayed on the CPU (MuJoCo C
+    physics), walks 4 s without falling, and the file shows it: the root covers more than 2 m and stays upright."""
+    from wmimic.cli import main
+    from wmimic.train import load_checkpoint
+
+    assert load_checkpoint("walk")["kind"] == "policy"
+    path = tmp_path / "walk.usda"
+    assert main(["play", "--checkpoint", "walk", "--usd", str(path), "--seconds", "4", "--device", "cpu"]) == 0
+    assert "(0 fell)" in capsys.readouterr().out
+    mjm = wmimic.load_mjcf(wmimic.character_path("humanoid"))
+    xpos = _usd_positions(path, mjm)
+    _assert_moves(xpos, str(path))
+    root = xpos[:, 1]
+    assert np.linalg.norm(root[-1, :2] - root[0, :2]) > 2.0
+    assert root[:, 2].min() > 0.6, "the root dropped: the character fell"
+
+
+def test_play_writes_a_video_in_one_command(tmp_path):
+    """From a checkpoint to a video with one command: wmimic play --mp4, no USD file asked for."""
+    import imageio.v3 as iio
+
+    from wmimic.cli import main
+
+    _renderer_or_skip()
+    mp4 = tmp_path / "walk.mp4"
+    assert main(["play", "--checkpoint", "walk", "--mp4", str(mp4), "--seconds", "0.5", "--device", "cpu",
+                 "--width", "160", "--height", "120", "--no-progress"]) == 0
+    frames = np.stack(list(iio.imiter(mp4)))
+    assert frames.shape == (16, 120, 160, 3)
+    assert list(tmp_path.iterdir()) == [mp4]
+    assert main(["play", "--checkpoint", "walk", "--seconds", "0.5"]) == 2

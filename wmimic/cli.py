@@ -3,9 +3,49 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import pathlib
 import sys
+import tempfile
+
+
+def _number(kind, low: float, inclusive: bool = True):
+    """An argparse type: a finite ``kind`` (int or float) at least ``low`` (above it when not ``inclusive``)."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}")
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+        if value < low or (value == low and not inclusive):
+            bound = f"at least {low:g}" if inclusive else f"greater than {low:g}"
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+COUNT = _number(int, 1)
+"""At least 1 (worlds, iterations, episodes)."""
+INDEX = _number(int, 0)
+"""At least 0 (seeds, frame and world indices)."""
+POSITIVE = _number(float, 0.0, inclusive=False)
+"""A finite number above 0 (seconds, minutes, rates)."""
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Appends an option's default to its help, unless the help already speaks of it or there is none to show."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        hidden = action.default is None or action.default is False or action.default is argparse.SUPPRESS
+        if "default" in text or hidden or not action.option_strings:
+            return text
+        return f"{text} (default: %(default)s)"
 
 
 def _lowest_point(geom_type, geom_size, geom_xpos, geom_xmat):
@@ -56,9 +96,9 @@ def play_motion(args: argparse.Namespace) -> int:
         low = min(low, float(z.min()))
         if root0 is None:
             root0 = d.xpos.numpy()[:, 1].copy()
-        if args.usd:
-            frames_pos.append(d.xpos.numpy())
-            frames_quat.append(d.xquat.numpy())
+        if args.usd:  # copies: on Warp's CPU device numpy() is a view that the next frame overwrites
+            frames_pos.append(d.xpos.numpy().copy())
+            frames_quat.append(d.xquat.numpy().copy())
     travelled = np.linalg.norm((d.xpos.numpy()[:, 1] - root0)[:, :2], axis=1)
     print(f"motion {motion.name}: {motion.nframe} frames, {motion.duration:.3f} s per cycle, loop {motion.loop}")
     print(f"  source: {motion.source}")
@@ -82,12 +122,28 @@ def play_cmd(args: argparse.Namespace) -> int:
     from wmimic.train import rollout
     from wmimic.usd import write_usd
 
+    if args.device:
+        from wmimic.train import _device_check
+
+        _device_check(args.device)
+    if not (args.usd or args.mp4 or args.gif):
+        raise ValueError("give --usd, --mp4 or --gif: where the rollout goes")
     res = rollout(args.checkpoint, num_envs=args.num_envs, seconds=args.seconds, device=args.device)
-    out = write_usd(args.usd, res["mjm"], res["fps"], res["xpos"], res["xquat"], res["ref_xpos"], res["ref_xquat"],
-                    ground=res["ground"])
     print(f"played {args.checkpoint} for {args.seconds:g} s in {args.num_envs} worlds ({res['falls']} fell)")
-    print(f"wrote {out['path']}: {out['frames']} frames at {res['fps']:g} fps, {out['worlds']} worlds of "
-          f"{out['bodies']} bodies, with the reference as a translucent ghost")
+    with tempfile.TemporaryDirectory() as tmp:
+        usd = args.usd or str(pathlib.Path(tmp) / "rollout.usdc")
+        out = write_usd(usd, res["mjm"], res["fps"], res["xpos"], res["xquat"], res["ref_xpos"], res["ref_xquat"],
+                        ground=res["ground"])
+        if args.usd:
+            print(f"wrote {out['path']}: {out['frames']} frames at {res['fps']:g} fps, {out['worlds']} worlds of "
+                  f"{out['bodies']} bodies, with the reference as a translucent ghost")
+        for kind in ("mp4", "gif"):
+            if getattr(args, kind):
+                rc = _render(usd, kind, getattr(args, kind), world="all" if args.num_envs > 1 else 0,
+                             camera="fixed" if args.num_envs > 1 else "follow", width=args.width,
+                             height=args.height, progress=not args.no_progress)
+                if rc:
+                    return rc
     return 0
 
 
@@ -117,15 +173,20 @@ def train_cmd(args: argparse.Namespace) -> int:
     cuda = device.startswith("cuda")
     out = args.out or f"runs/{pathlib.Path(str(args.motion)).stem}"
     if args.resume:
-        ckpt = load_checkpoint(pathlib.Path(out) / "last.pt")
+        ckpt = load_checkpoint(pathlib.Path(out) / "last.pt", resumable=True)
         cfg = TrainConfig.from_dict(ckpt["config"])
-        cfg = dataclasses.replace(cfg, iterations=args.iterations if args.iterations is not None else cfg.iterations,
+        cfg = dataclasses.replace(cfg, out=out,  # where last.pt is now, also for a run folder moved since
+                                  iterations=args.iterations if args.iterations is not None else
+                                  0 if args.minutes is not None else cfg.iterations,
                                   minutes=args.minutes if args.minutes is not None else 0.0)
+        if args.minutes is None and cfg.iterations <= ckpt["iteration"]:
+            raise ValueError(f"{out}/last.pt is at iteration {ckpt['iteration']} already; give --iterations above "
+                             f"it (or --minutes) to train on")
     else:
         num_envs = args.num_envs or (4096 if cuda else 64)
         env = EnvConfig(motion=args.motion, num_envs=num_envs, time_limit=args.time_limit, physics=args.physics,
                         residual=not args.absolute_targets)
-        ppo = PPOConfig() if cuda else PPOConfig(num_steps=16, hidden=(256, 128))
+        ppo = PPOConfig() if cuda else PPOConfig.cpu()
         iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
         cfg = TrainConfig(env=env, ppo=ppo, iterations=iterations, minutes=args.minutes or 0.0, seed=args.seed,
                           device=device, out=out)
@@ -141,6 +202,11 @@ def train_cmd(args: argparse.Namespace) -> int:
         return 0
     print(json.dumps({k: (float(f"{v:.4g}") if isinstance(v, float) else v) for k, v in metrics.items()}))
     print(f"checkpoints: {cfg.out}/last.pt, {cfg.out}/best.pt")
+    if metrics.get("stopped") == "interrupted":
+        saved = load_checkpoint(pathlib.Path(cfg.out) / "last.pt")["iteration"]
+        print(f"wmimic train: interrupted; {cfg.out}/last.pt holds iteration {saved}. Continue with:\n"
+              f"  wmimic train --out {cfg.out} --resume --iterations N   (or --minutes M)", file=sys.stderr)
+        return 130
     return 0
 
 
@@ -168,13 +234,69 @@ def _torchrun(nproc: int, argv: list[str]) -> int:
     return subprocess.call(cmd, env={**os.environ, **NCCL_ENV})
 
 
-def render_cmd(args: argparse.Namespace) -> int:
+def _render(usd: str, kind: str, out: str, frame: int = 0, world="0", camera: str = "follow", width: int = 640,
+            height: int = 480, progress: bool = True) -> int:
+    """Renders a written USD file (wmimic.render) in a fresh process, with the offscreen OpenGL that works here."""
+    import json
     import subprocess
 
-    # MuJoCo picks its OpenGL platform when first imported, and this process has imported it already: render in a
-    # fresh one with an offscreen platform (MUJOCO_GL=egl unless set, e.g. to osmesa).
-    cmd = [sys.executable, "-m", "wmimic.render", str(args.usd), str(args.png), str(args.frame), str(args.world)]
-    return subprocess.call(cmd, env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+    from wmimic.render import offscreen_platform
+
+    if not pathlib.Path(usd).is_file():
+        raise FileNotFoundError(f"{usd}: no such USD file")
+    platform = offscreen_platform()
+    print(f"wmimic render: MuJoCo's offscreen renderer, OpenGL through MUJOCO_GL={platform}", file=sys.stderr)
+    kwargs = {"usd_path": str(usd), "out": str(out), "kind": kind, "frame": frame,
+              "world": None if world == "all" else int(world), "camera": camera, "width": width, "height": height,
+              "progress": kind != "png" and progress}
+    # MuJoCo picks its OpenGL platform when first imported, and this process may have imported it: a fresh one
+    r = subprocess.run([sys.executable, "-m", "wmimic.render", json.dumps(kwargs)], stdout=subprocess.PIPE, text=True,
+                       check=False, env={**os.environ, "MUJOCO_GL": platform, "PYOPENGL_PLATFORM": platform})
+    if r.returncode != 0:
+        return r.returncode
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    what = f"frame {frame}" if kind == "png" else f"{res['frames']} frames at {res['fps']:g} fps"
+    print(f"wrote {res['path']}: {what}, {res['size'][0]}x{res['size'][1]}")
+    return 0
+
+
+def render_cmd(args: argparse.Namespace) -> int:
+    kind, out = next((k, getattr(args, k)) for k in ("png", "mp4", "gif") if getattr(args, k))
+    return _render(args.usd, kind, out, frame=args.frame, world=args.world, camera=args.camera, width=args.width,
+                   height=args.height, progress=not args.no_progress)
+
+
+def _world(text: str):
+    if text == "all":
+        return text
+    return INDEX(text)
+
+
+def export_cmd(args: argparse.Namespace) -> int:
+    from wmimic.train import export_policy
+
+    res = export_policy(args.checkpoint, args.out)
+    print(f"wrote {res['path']}: the policy of iteration {res['iteration']} ({res['env_steps']:,} samples), "
+          f"{res['bytes'] / 1e6:.1f} MB; play it with wmimic play --checkpoint {res['path']} --usd OUT.usda")
+    return 0
+
+
+def plot_cmd(args: argparse.Namespace) -> int:
+    from wmimic.plot import plot_runs
+
+    res = plot_runs(args.run_dirs, args.out, smooth=args.smooth)
+    runs = ", ".join(f"{k} ({n} iterations)" for k, n in res["iterations"].items())
+    print(f"wrote {res['path']}: {', '.join(res['panels'])} of {runs}, against samples and wall-clock")
+    return 0
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("wmimic")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def eval_cmd(args: argparse.Namespace) -> int:
@@ -200,72 +322,107 @@ def eval_cmd(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="wmimic", description="DeepMimic on NVIDIA Warp.")
+    parser.add_argument("--version", action="version", version=f"wmimic {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("play-motion", help="play a motion clip through the batched kinematics and report on it")
+    def command(name, help):
+        return sub.add_parser(name, help=help, description=help, formatter_class=_HelpFormatter)
+
+    checkpoint_help = "RUN_DIR/best.pt or last.pt, an exported policy, or a shipped policy's name (walk)"
+
+    p = command("play-motion", "play a motion clip through the batched kinematics and report on it")
     p.add_argument("--motion", default="walk", help="shipped clip name (walk, stand) or a .npz / DeepMimic file")
     p.add_argument("--model", default=None, help="MJCF file (default: the shipped humanoid)")
-    p.add_argument("--seconds", type=float, default=3.0, help="how long to play [s]")
-    p.add_argument("--fps", type=float, default=30.0, help="frames per second")
-    p.add_argument("--num-envs", type=int, default=4, help="worlds, each starting at a different clip phase")
+    p.add_argument("--seconds", type=POSITIVE, default=3.0, help="how long to play [s]")
+    p.add_argument("--fps", type=POSITIVE, default=30.0, help="frames per second")
+    p.add_argument("--num-envs", type=COUNT, default=4, help="worlds, each starting at a different clip phase")
     p.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); Warp's default if omitted")
     p.add_argument("--usd", default=None, help="also write the playback to this .usda / .usdc file")
     p.set_defaults(func=play_motion)
 
-    p = sub.add_parser("play", help="roll out a trained policy and write it to USD, with the reference as a ghost")
-    p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")
-    p.add_argument("--usd", required=True, help="output .usda or .usdc file")
-    p.add_argument("--num-envs", type=int, default=1, help="worlds, laid out on a grid")
-    p.add_argument("--seconds", type=float, default=5.0, help="how long to play [s]")
-    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: the run's)")
+    p = command("play", "roll out a trained policy and write it to USD, with the reference as a ghost")
+    p.add_argument("--checkpoint", required=True, help=checkpoint_help)
+    p.add_argument("--usd", default=None, help="output .usda or .usdc file")
+    p.add_argument("--mp4", default=None, help="also (or instead) a video of the rollout, as wmimic render makes")
+    p.add_argument("--gif", default=None, help="the same as a GIF")
+    p.add_argument("--num-envs", type=COUNT, default=1, help="worlds, laid out on a grid")
+    p.add_argument("--seconds", type=POSITIVE, default=5.0, help="how long to play [s]")
+    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: the run's, the CPU when it has no GPU)")
+    p.add_argument("--width", type=COUNT, default=640, help="video width [pixels]")
+    p.add_argument("--height", type=COUNT, default=480, help="video height [pixels]")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar while rendering")
     p.set_defaults(func=play_cmd)
 
-    p = sub.add_parser("train", help="train a policy to imitate a clip with PPO")
+    p = command("train", "train a policy to imitate a clip with PPO")
     p.add_argument("--motion", default="walk", help="shipped clip name or a clip file (default: the shipped walk)")
-    p.add_argument("--num-envs", type=int, default=None, help="worlds (default: 64 on CPU, 4096 on CUDA)")
+    p.add_argument("--num-envs", type=COUNT, default=None, help="worlds (default: 64 on CPU, 4096 on CUDA)")
     p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda when present)")
     p.add_argument("--physics", choices=("auto", "warp", "mujoco"), default="auto",
                    help="who steps the physics: wmimic's Warp kernels or MuJoCo C (CPU only); auto: mujoco on CPU")
     p.add_argument("--absolute-targets", action="store_true",
                    help="DeepMimic's absolute PD targets instead of targets relative to the reference pose")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--iterations", type=int, default=None, help="PPO iterations to reach (default 40)")
-    g.add_argument("--minutes", type=float, default=None, help="wall-clock budget instead of iterations")
-    p.add_argument("--time-limit", type=float, default=20.0, help="longest episode [s]")
-    p.add_argument("--seed", type=int, default=0)
+    g.add_argument("--iterations", type=COUNT, default=None,
+                   help="PPO iterations to reach, counted from the run's start (default 40)")
+    g.add_argument("--minutes", type=POSITIVE, default=None, help="wall-clock budget instead of iterations")
+    p.add_argument("--time-limit", type=POSITIVE, default=20.0, help="longest episode [s]")
+    p.add_argument("--seed", type=INDEX, default=0, help="random seed of the policy, the worlds and the updates")
     p.add_argument("--out", default=None, help="run directory (default runs/MOTION)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--nproc", type=int, default=None,
+    p.add_argument("--nproc", type=COUNT, default=None,
                    help="processes (GPUs) for data-parallel training, launched through torchrun")
     p.set_defaults(func=train_cmd)
 
-    p = sub.add_parser("render", help="render one frame of a written USD file to PNG (MuJoCo's offscreen renderer)")
+    p = command("render", "render a USD file written by play or play-motion: a frame to PNG, or a video (MP4, GIF)")
     p.add_argument("--usd", required=True, help="a file written by play or play-motion")
-    p.add_argument("--png", required=True, help="output PNG")
-    p.add_argument("--frame", type=int, default=0, help="time code")
-    p.add_argument("--world", type=int, default=0, help="which world of the grid")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--png", help="one frame (--frame) to this PNG file")
+    g.add_argument("--mp4", help="every frame, at the file's frame rate, to this MP4 (H.264) file")
+    g.add_argument("--gif", help="every frame, at the file's frame rate, to this GIF file")
+    p.add_argument("--frame", type=INDEX, default=0, help="time code, with --png")
+    p.add_argument("--world", type=_world, default=0, help="which world of the grid, or all")
+    p.add_argument("--camera", choices=("follow", "fixed"), default="follow",
+                   help="follow the character, or look at its whole track from one place")
+    p.add_argument("--width", type=COUNT, default=640, help="image width [pixels]")
+    p.add_argument("--height", type=COUNT, default=480, help="image height [pixels]")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=render_cmd)
 
-    p = sub.add_parser("eval", help="evaluate a checkpoint deterministically and write the metrics as JSON")
-    p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")
-    p.add_argument("--episodes", type=int, default=16, help="episodes (one per world)")
-    p.add_argument("--seconds", type=float, default=None, help="episode length [s] (default: the run's limit)")
-    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: the run's)")
+    p = command("eval", "evaluate a checkpoint deterministically and write the metrics as JSON")
+    p.add_argument("--checkpoint", required=True, help=checkpoint_help)
+    p.add_argument("--episodes", type=COUNT, default=16, help="episodes (one per world)")
+    p.add_argument("--seconds", type=POSITIVE, default=None, help="episode length [s] (default: the run's limit)")
+    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: the run's, the CPU when it has no GPU)")
     p.add_argument("--json", default=None, help="output file (default: CHECKPOINT.eval.json)")
     p.add_argument("--physics", choices=("auto", "warp", "mujoco"), default=None,
                    help="who steps the physics (default: the run's; auto is MuJoCo C on the CPU)")
     p.set_defaults(func=eval_cmd)
 
+    p = command("plot", "plot the learning curves of one or more run directories (their metrics.csv)")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories of wmimic train")
+    p.add_argument("--out", default="curves.png", help="output image (.png, .svg or .pdf)")
+    p.add_argument("--smooth", type=COUNT, default=1, help="average each curve over this many iterations")
+    p.set_defaults(func=plot_cmd)
+
+    p = command("export", "write a run's policy alone (actor and normalizer, a few MB) for play and eval")
+    p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")
+    p.add_argument("--out", required=True, help="output .pt file")
+    p.set_defaults(func=export_cmd)
+
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
+    from wmimic.render import RenderError
     from wmimic.train import TrainingError
 
     try:
         return args.func(args)
-    except (FileNotFoundError, ValueError, TrainingError) as e:
+    except (FileNotFoundError, ValueError, TrainingError, RenderError) as e:
         print(f"wmimic {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"wmimic {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -204,8 +204,13 @@ def _finish(motion: Motion, m: Model, where: str, quat_tol: float = QUAT_TOL) ->
         raise MotionError(f"{where}: field 'loop' is {motion.loop!r}, expected one of {LOOP_MODES}")
     if motion.nframe == 0:
         raise MotionError(f"{where}: the clip has no frames")
-    if motion.qpos.ndim != 2 or motion.qpos.shape[1] != m.nq:
+    if motion.qpos.ndim != 2:
         raise MotionError(f"{where}: field 'qpos' has shape {motion.qpos.shape}, expected (nframe, {m.nq})")
+    if motion.qpos.shape[1] != m.nq:
+        made_for = f"character {motion.character!r}" if motion.character else "another character"
+        raise MotionError(
+            f"{where}: the clip was made for {made_for}, with {motion.qpos.shape[1]} joint coordinates (nq) per "
+            f"frame; this model has {m.nq} in {m.njnt} joints")
     if not np.all(np.isfinite(motion.qpos)):
         f = int(np.flatnonzero(~np.all(np.isfinite(motion.qpos), axis=1))[0])
         raise MotionError(f"{where}: frame {f}: qpos is not finite")
@@ -299,6 +304,11 @@ def _npz_field(doc, key: str, where: str):
 def load_npz(path: str | os.PathLike, m: Model) -> Motion:
     """Loads a clip in the wmimic format (see the module docstring)."""
     where = os.fspath(path)
+    with open(where, "rb") as f:
+        magic = f.read(4)
+    if magic != b"PK\x03\x04":  # every .npz is a zip archive
+        raise MotionError(f"{where}: not a wmimic clip: a {FORMAT} .npz file is a zip archive, and this file does "
+                          f"not start like one (first bytes {magic!r})")
     try:
         doc = np.load(where, allow_pickle=False)
     except (OSError, ValueError) as e:

@@ -30,7 +30,10 @@ class PPOConfig:
     desired_kl: float = 0.01
     """Adaptive learning rate (as rsl_rl): after each minibatch the rate is divided by 1.5 when the KL divergence
     from the rollout policy exceeds twice this, multiplied by 1.5 below half of it (within [1e-5, 1e-2]); 0 keeps
-    ``lr`` fixed."""
+    ``lr`` fixed. The KL that drives it is the minibatch's sample estimate, mean(log p_rollout - log p); the
+    analytic KL (:func:`gaussian_kl`) is logged beside it. Both sit above twice the target most of the time, so the
+    rate is mostly at its floor; driving the rate by the analytic KL, or fixing it at 3e-4, learned less on the CPU
+    (1000 iterations: 10.7 s and 11.7 s mean episodes in eval against 19.7 s; bench/RESULTS.md)."""
     value_coef: float = 1.0
     """Weight of the value loss."""
     max_grad_norm: float = 1.0
@@ -43,6 +46,11 @@ class PPOConfig:
     """Hidden ReLU layers of the policy and of the value network (DeepMimic 1024, 512)."""
     obs_clip: float = 5.0
     """Normalized observations are clipped to +-obs_clip."""
+
+    @staticmethod
+    def cpu() -> PPOConfig:
+        """The CPU default of ``wmimic train`` (64 worlds): 16 steps per iteration and 256-128 networks."""
+        return PPOConfig(num_steps=16, hidden=(256, 128))
 
 
 class Normalizer(nn.Module):
@@ -113,10 +121,23 @@ class ActorCritic(nn.Module):
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False):
-        """Actions, their log-probabilities and the values of ``obs``."""
+        """Actions, their log-probabilities, the values of ``obs`` and the policy's means (the rollout keeps them
+        for the analytic KL of the update)."""
         dist = self.distribution(obs)
         action = dist.mean if deterministic else dist.sample()
-        return action, dist.log_prob(action).sum(-1), self.value(obs)
+        return action, dist.log_prob(action).sum(-1), self.value(obs), dist.mean
+
+
+def gaussian_kl(mean0: torch.Tensor, std0: torch.Tensor, mean1: torch.Tensor, std1: torch.Tensor) -> torch.Tensor:
+    """KL(N0 || N1) of diagonal Gaussians, summed over the last axis:
+    sum log(s1 / s0) + (s0^2 + (m0 - m1)^2) / (2 s1^2) - 1/2."""
+    return (torch.log(std1 / std0) + (std0.square() + (mean0 - mean1).square()) / (2.0 * std1.square()) - 0.5).sum(-1)
+
+
+def explained_variance(values: torch.Tensor, returns: torch.Tensor) -> float:
+    """1 - Var(returns - values) / Var(returns): 1 for a perfect value function, 0 for a constant one."""
+    var = float(returns.var())
+    return float("nan") if var == 0.0 else 1.0 - float((returns - values).var()) / var
 
 
 def gae(rewards, values, dones, timeouts, final_values, last_value, gamma: float, lam: float):
@@ -137,15 +158,18 @@ def gae(rewards, values, dones, timeouts, final_values, last_value, gamma: float
 
 def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor], cfg: PPOConfig,
                generator: torch.Generator, check=None, after_backward=None, reduce_mean=None) -> dict[str, float]:
-    """Clipped-surrogate PPO epochs over a flattened rollout ``batch`` (obs, actions, log_probs, advantages,
-    returns). ``check(name, tensor)`` is called on each loss (the NaN guard), ``after_backward(model)`` after each
-    backward pass (distributed gradient averaging), ``reduce_mean(tensor)`` averages the KL estimate over ranks so
-that the adaptive learning rate stays the same everywhere. Returns mean losses."""
+    """Clipped-surrogate PPO epochs over a flattened rollout ``batch``: obs, actions, log_probs, advantages,
+    returns, and the rollout policy's ``means`` (n, action_dim) and ``std`` (action_dim,). ``check(name, tensor)``
+    is called on each loss (the NaN guard), ``after_backward(model)`` after each backward pass (distributed gradient
+    averaging), ``reduce_mean(tensor)`` averages the KL over ranks so that the adaptive learning rate stays the same
+    everywhere. Returns the mean losses, the sampled (``approx_kl``, which drives the adaptive rate) and analytic
+    (``kl``) KL from the rollout policy, the fraction of samples whose ratio was clipped, the policy's entropy and
+    mean standard deviation, and the learning rate."""
     n = batch["obs"].shape[0]
     adv = batch["advantages"]
     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
     size = max(1, n // cfg.num_minibatches)
-    stats = {"policy_loss": 0.0, "value_loss": 0.0, "approx_kl": 0.0}
+    stats = dict.fromkeys(("policy_loss", "value_loss", "approx_kl", "kl", "clip_fraction", "entropy"), 0.0)
     count = 0
     for _ in range(cfg.num_epochs):
         perm = torch.randperm(n, generator=generator, device="cpu").to(adv.device)
@@ -160,20 +184,24 @@ that the adaptive learning rate stays the same everywhere. Returns mean losses."
             loss = policy_loss + cfg.value_coef * value_loss
             if check is not None:
                 check("loss", loss)
+            with torch.no_grad():  # the policy this minibatch's step starts from, against the rollout's
+                kl_t = torch.stack([(batch["log_probs"][idx] - logp).mean(),
+                                    gaussian_kl(batch["means"][idx], batch["std"], dist.mean, dist.stddev).mean()])
+                if reduce_mean is not None:
+                    kl_t = reduce_mean(kl_t)
+                kl = float(kl_t[0])
+                stats["approx_kl"] += kl
+                stats["kl"] += float(kl_t[1])
+                stats["clip_fraction"] += float(((ratio - 1.0).abs() > cfg.clip).float().mean())
+                stats["entropy"] += float(dist.entropy().sum(-1).mean())
+                stats["policy_loss"] += float(policy_loss)
+                stats["value_loss"] += float(value_loss)
             optimizer.zero_grad()
             loss.backward()
             if after_backward is not None:
                 after_backward(model)
             nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
             optimizer.step()
-            with torch.no_grad():
-                kl_t = (batch["log_probs"][idx] - logp).mean().reshape(1)
-                if reduce_mean is not None:
-                    kl_t = reduce_mean(kl_t)
-                kl = float(kl_t)
-                stats["policy_loss"] += float(policy_loss)
-                stats["value_loss"] += float(value_loss)
-                stats["approx_kl"] += kl
             if cfg.desired_kl > 0:
                 for group in optimizer.param_groups:
                     if kl > 2 * cfg.desired_kl:
@@ -182,5 +210,6 @@ that the adaptive learning rate stays the same everywhere. Returns mean losses."
                         group["lr"] = min(1e-2, group["lr"] * 1.5)
             count += 1
     stats = {k: v / max(count, 1) for k, v in stats.items()}
+    stats["action_std"] = float(model.log_std.detach().exp().mean())
     stats["lr"] = optimizer.param_groups[0]["lr"]
     return stats

@@ -1,87 +1,260 @@
-"""A still picture of a written USD rollout: one frame rendered with MuJoCo's offscreen renderer.
+"""Pictures and videos of written USD rollouts (``wmimic render``), drawn by MuJoCo's offscreen renderer.
 
-The body transforms are read back from the USD file (so the picture shows what the file holds), the geoms placed
-from them with the MJCF's geom poses, and MuJoCo renders the scene (``MUJOCO_GL=egl`` or ``osmesa`` without a
-display; the function sets egl when MUJOCO_GL is unset).
+What is drawn is what the file holds: the body transforms are read back from the USD stage per time code, and each
+body's geoms (from the character's MJCF) are added to a MuJoCo scene at those poses, the simulated character opaque
+and the reference ghost (``ref/``, when the file has one) translucent. The scene itself is a floor, a sky and two
+lights. MuJoCo picks its OpenGL platform when first imported, so rendering runs in a fresh process
+(``python -m wmimic.render``) with ``MUJOCO_GL`` set to the first offscreen platform that works here: the variable's
+own value when set, else ``egl`` (a GPU's EGL, or Mesa's software EGL on a CPU-only machine), then ``osmesa``.
+
+Videos are encoded by imageio: MP4 (H.264) through its ffmpeg plugin (``imageio-ffmpeg``, which carries an ffmpeg
+binary), GIF through Pillow.
 """
 
 from __future__ import annotations
 
+import json
 import os
-import struct
-import zlib
+import subprocess
+import sys
+import tempfile
 
 import numpy as np
 
-
-def write_png(path: str | os.PathLike, rgb: np.ndarray):
-    """Writes an (H, W, 3) uint8 image as a PNG file (zlib, no extra dependency)."""
-    h, w, _ = rgb.shape
-    raw = b"".join(b"\x00" + rgb[y].tobytes() for y in range(h))
-
-    def chunk(tag, data):
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
-
-    png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-    png += chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b"")
-    with open(path, "wb") as f:
-        f.write(png)
+PLATFORMS = ("egl", "osmesa")
+"""Offscreen OpenGL platforms of MuJoCo (``MUJOCO_GL``), tried in this order."""
+SIM_RGBA = (0.9, 0.55, 0.3, 1.0)
+REF_RGBA = (0.35, 0.55, 0.95, 0.3)
+FLOOR_RGBA = (0.55, 0.6, 0.65, 1.0)
 
 
-def render_usd_frame(usd_path: str | os.PathLike, png_path: str | os.PathLike, frame: int = 0, world: int = 0,
-                     width: int = 640, height: int = 480, character: str | None = None) -> dict:
-    """Renders ``frame`` of world ``world`` of a stage written by :func:`wmimic.usd.write_usd` to ``png_path``."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
+class RenderError(RuntimeError):
+    """No offscreen OpenGL, or a file that cannot be rendered; the message says which and what is missing."""
+
+
+def offscreen_platform() -> str:
+    """The first of ``MUJOCO_GL`` (when set) or :data:`PLATFORMS` under which MuJoCo renders a picture here.
+
+    Raises:
+      RenderError: naming each platform tried and why it failed, with the packages that provide them.
+    """
+    tried = [os.environ["MUJOCO_GL"]] if os.environ.get("MUJOCO_GL") else list(PLATFORMS)
+    probe = "import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8); r.render()"
+    failures = []
+    for platform in tried:
+        with tempfile.TemporaryDirectory() as cwd:  # where a failing MuJoCo leaves its MUJOCO_LOG.TXT
+            r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, cwd=cwd,
+                               check=False, env={**os.environ, "MUJOCO_GL": platform, "PYOPENGL_PLATFORM": platform})
+        if r.returncode == 0:
+            return platform
+        last = (r.stderr.strip().splitlines() or ["no message"])[-1]
+        failures.append(f"MUJOCO_GL={platform}: {last}")
+    raise RenderError("no offscreen OpenGL for MuJoCo's renderer here (" + "; ".join(failures) + "). Install EGL "
+                      "(Debian: libegl1 with libegl-mesa0, Mesa's software EGL, on a machine without a GPU) or "
+                      "OSMesa (libosmesa6), or set MUJOCO_GL to a platform that works")
+
+
+def _scene_xml(width: int, height: int, ground: float) -> str:
+    r, g, b, a = FLOOR_RGBA
+    return f"""<mujoco>
+  <visual><global offwidth="{width}" offheight="{height}"/><quality shadowsize="2048"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="{r} {g} {b}" rgb2="{r * 0.85} {g * 0.85} {b * 0.85}"
+             width="256" height="256"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.8 0.87 0.95" rgb2="0.55 0.65 0.8" width="64"
+             height="64"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 6" dir="0 0 -1" directional="true" castshadow="true"/>
+    <geom type="plane" size="0 0 0.05" pos="0 0 {ground}" material="grid" rgba="{r} {g} {b} {a}"/>
+  </worldbody>
+</mujoco>"""
+
+
+def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
+    """The body poses a stage written by :func:`wmimic.usd.write_usd` holds: ``sim`` and (when present) ``ref``
+    world positions (T, nworld, nbody, 3) and rotation matrices (T, nworld, nbody, 3, 3) with the grid offsets
+    included, the offsets (nworld, 3), the frame rate and the ground height."""
     import mujoco
     from pxr import Usd, UsdGeom
 
     import wmimic
 
-    mjm = mujoco.MjModel.from_xml_path(character or wmimic.character_path("humanoid"))
-    for g in range(mjm.ngeom):
-        floor = mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
-        mjm.geom_rgba[g] = (0.55, 0.6, 0.65, 1.0) if floor else (0.9, 0.55, 0.3, 1.0)
-    mjm.vis.headlight.ambient[:] = 0.35
-    mjm.vis.headlight.diffuse[:] = 0.6
-    stage = Usd.Stage.Open(str(usd_path))
+    stage = Usd.Stage.Open(os.fspath(usd_path))
     if not stage:
         raise FileNotFoundError(f"{usd_path}: cannot open as a USD stage")
-    cache = UsdGeom.XformCache(float(frame))
-    env = stage.GetPrimAtPath(f"/World/env_{world}")
-    if not env.IsValid():
-        raise ValueError(f"{usd_path}: no world {world} (/World/env_{world})")
-    offset = np.array(cache.GetLocalToWorldTransform(env).ExtractTranslation())
-    d = mujoco.MjData(mjm)
-    mujoco.mj_forward(mjm, d)
-    for layer in ("sim", "ref"):
-        if layer == "ref" and not stage.GetPrimAtPath(f"/World/env_{world}/ref").IsValid():
+    mjm = mujoco.MjModel.from_xml_path(character or wmimic.character_path("humanoid"))
+    nworld = 0
+    while stage.GetPrimAtPath(f"/World/env_{nworld}").IsValid():
+        nworld += 1
+    if nworld == 0:
+        raise ValueError(f"{usd_path}: no /World/env_0: not a file written by wmimic play or play-motion")
+    nframe = round(stage.GetEndTimeCode() - stage.GetStartTimeCode()) + 1
+    names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(mjm.nbody)]
+    layers = ["sim"] + (["ref"] if stage.GetPrimAtPath("/World/env_0/ref").IsValid() else [])
+    out = {"fps": stage.GetTimeCodesPerSecond(), "mjm": mjm, "nframe": nframe, "nworld": nworld}
+    ground = stage.GetPrimAtPath("/World/Ground")
+    out["ground"] = float(UsdGeom.Mesh(ground).GetPointsAttr().Get()[0][2]) if ground.IsValid() else 0.0
+    cache = UsdGeom.XformCache(0.0)
+    out["offsets"] = np.array([cache.GetLocalToWorldTransform(stage.GetPrimAtPath(f"/World/env_{w}"))
+                               .ExtractTranslation() for w in range(nworld)])
+    for layer in layers:
+        prims = []
+        for w in range(nworld):
+            row = []
+            for b in range(1, mjm.nbody):
+                prim = stage.GetPrimAtPath(f"/World/env_{w}/{layer}/{names[b]}")
+                if not prim.IsValid():
+                    raise ValueError(f"{usd_path}: no body {names[b]!r} under /World/env_{w}/{layer}: the file was "
+                                     f"written for another character than {character or 'the shipped humanoid'}")
+                row.append(prim)
+            prims.append(row)
+        pos = np.zeros((nframe, nworld, mjm.nbody, 3))
+        mat = np.tile(np.eye(3), (nframe, nworld, mjm.nbody, 1, 1))
+        for k in range(nframe):
+            cache.SetTime(stage.GetStartTimeCode() + k)
+            for w in range(nworld):
+                for b, prim in enumerate(prims[w], start=1):
+                    m4 = np.array(cache.GetLocalToWorldTransform(prim)).T  # USD row vectors -> column convention
+                    pos[k, w, b], mat[k, w, b] = m4[:3, 3], m4[:3, :3]
+        out[layer] = {"pos": pos, "mat": mat}
+    return out
+
+
+def _add_character(scene, mjm, pos, mat, rgba):
+    """Appends the geoms of every body (pos (nbody, 3), mat (nbody, 3, 3)) to an MjvScene."""
+    import mujoco
+
+    rgba = np.asarray(rgba, dtype=np.float32)
+    for g in range(mjm.ngeom):
+        b = mjm.geom_bodyid[g]
+        if b == 0 or mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
             continue
-        for b in range(1, mjm.nbody):
-            name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b)
-            prim = stage.GetPrimAtPath(f"/World/env_{world}/{layer}/{name}")
-            m4 = np.array(cache.GetLocalToWorldTransform(prim)).T  # USD row vectors -> column convention
-            rot, pos = m4[:3, :3], m4[:3, 3] - offset
-            if layer == "sim":
-                d.xpos[b], d.xmat[b] = pos, rot.reshape(9)
-                for g in np.flatnonzero(mjm.geom_bodyid == b):
-                    gm = np.zeros(9)
-                    mujoco.mju_quat2Mat(gm, mjm.geom_quat[g])
-                    d.geom_xpos[g] = pos + rot @ mjm.geom_pos[g]
-                    d.geom_xmat[g] = (rot @ gm.reshape(3, 3)).reshape(9)
-    root = d.xpos[1].copy()
+        if scene.ngeom >= scene.maxgeom:
+            raise RenderError(f"the scene holds at most {scene.maxgeom} geoms; render fewer worlds (--world N)")
+        local = np.zeros(9)
+        mujoco.mju_quat2Mat(local, mjm.geom_quat[g])
+        gmat = mat[b] @ local.reshape(3, 3)
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, int(mjm.geom_type[g]), mjm.geom_size[g].astype(np.float64),
+                            pos[b] + mat[b] @ mjm.geom_pos[g], gmat.reshape(9), rgba)
+        scene.ngeom += 1
+
+
+def render_frames(usd_path: str | os.PathLike, frames: list[int] | None = None, world: int | None = 0,
+                  camera: str = "follow", width: int = 640, height: int = 480, character: str | None = None,
+                  progress: bool = False):
+    """Yields (frame index, (height, width, 3) uint8 image) for ``frames`` (all when None) of a written stage.
+
+    Args:
+      world: which world of the grid; None draws every world.
+      camera: ``follow`` keeps the character (the mean root of the drawn worlds) in view frame by frame; ``fixed``
+        looks from one place at the whole track.
+    """
+    import mujoco
+
+    data = read_usd(usd_path, character)
+    mjm, nworld = data["mjm"], data["nworld"]
+    if world is not None and not 0 <= world < nworld:
+        raise ValueError(f"{usd_path}: no world {world}; the file holds worlds 0 to {nworld - 1}")
+    if camera not in ("follow", "fixed"):
+        raise ValueError(f"camera {camera!r}: expected follow or fixed")
+    worlds = list(range(nworld)) if world is None else [world]
+    frames = list(range(data["nframe"])) if frames is None else frames
+    bad = [k for k in frames if not 0 <= k < data["nframe"]]
+    if bad:
+        raise ValueError(f"{usd_path}: no frame {bad[0]}; the file holds frames 0 to {data['nframe'] - 1}")
+    shift = np.zeros(3) if world is None else data["offsets"][world]  # one world is drawn at the origin
+    roots = data["sim"]["pos"][:, worlds, 1] - shift  # (T, nw, 3)
+    track = roots.mean(1)
+    span = float(np.ptp(roots[..., :2].reshape(-1, 2), axis=0).max()) if camera == "fixed" or world is None else 0.0
+    scene_model = mujoco.MjModel.from_xml_string(_scene_xml(width, height, data["ground"]))
+    scene_data = mujoco.MjData(scene_model)
+    mujoco.mj_forward(scene_model, scene_data)
     cam = mujoco.MjvCamera()
-    cam.lookat[:] = [root[0], root[1], 0.9]
-    cam.distance, cam.azimuth, cam.elevation = 3.2, 120.0, -15.0
-    with mujoco.Renderer(mjm, height, width) as renderer:
-        renderer.update_scene(d, camera=cam)
-        img = renderer.render()
-    write_png(png_path, img)
-    return {"png": str(png_path), "frame": frame, "world": world, "size": (width, height)}
+    cam.distance, cam.azimuth, cam.elevation = 3.2 + 0.8 * span, 120.0, -15.0
+    center = 0.5 * (roots[..., :2].reshape(-1, 2).min(0) + roots[..., :2].reshape(-1, 2).max(0))
+    ngeom = mjm.ngeom * len(worlds) * (2 if "ref" in data else 1) + 16
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(frames), unit="frame", dynamic_ncols=True, desc="render")
+    with mujoco.Renderer(scene_model, height, width, max_geom=ngeom) as renderer:
+        for k in frames:
+            cam.lookat[:] = (center[0], center[1], 0.9) if camera == "fixed" else (track[k, 0], track[k, 1], 0.9)
+            renderer.update_scene(scene_data, camera=cam)
+            for w in worlds:
+                for layer, rgba in (("ref", REF_RGBA), ("sim", SIM_RGBA)):
+                    if layer in data:
+                        _add_character(renderer.scene, mjm, data[layer]["pos"][k, w] - shift,
+                                       data[layer]["mat"][k, w], rgba)
+            yield k, renderer.render().copy()
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+
+
+def write_png(path: str | os.PathLike, rgb: np.ndarray):
+    """Writes an (H, W, 3) uint8 image as a PNG file (Pillow, which imageio uses for GIFs too)."""
+    from PIL import Image
+
+    Image.fromarray(rgb).save(os.fspath(path))
+
+
+def read_usd_fps(usd_path) -> float:
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(os.fspath(usd_path))
+    if not stage:
+        raise FileNotFoundError(f"{usd_path}: cannot open as a USD stage")
+    return float(stage.GetTimeCodesPerSecond())
+
+
+def render(usd_path, out, kind: str, frame: int = 0, world: int | None = 0, camera: str = "follow",
+           width: int = 640, height: int = 480, progress: bool = False) -> dict:
+    """Renders a stage to ``out``: one ``frame`` as ``png``, or every frame as ``mp4`` or ``gif`` at the stage's
+    frame rate. Returns what was written."""
+    fps = read_usd_fps(usd_path)
+    if kind == "png":
+        (_, img), = render_frames(usd_path, [frame], world, camera, width, height)
+        write_png(out, img)
+        return {"path": os.fspath(out), "frames": 1, "size": [width, height], "fps": fps}
+    import imageio.v2 as imageio
+
+    if kind == "mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401 - imageio's ffmpeg plugin needs it
+        except ImportError as e:
+            raise RenderError("MP4 needs the imageio-ffmpeg package (pip install imageio-ffmpeg)") from e
+        writer = imageio.get_writer(os.fspath(out), format="FFMPEG", fps=fps, codec="libx264", quality=7,
+                                    macro_block_size=8, ffmpeg_log_level="error")
+    elif kind == "gif":
+        writer = imageio.get_writer(os.fspath(out), format="GIF", duration=1000.0 / fps, loop=0)
+    else:
+        raise ValueError(f"output kind {kind!r}: expected png, mp4 or gif")
+    n = 0
+    with writer:
+        for _, img in render_frames(usd_path, None, world, camera, width, height, progress=progress):
+            writer.append_data(img)
+            n += 1
+    return {"path": os.fspath(out), "frames": n, "size": [width, height], "fps": fps}
+
+
+def main(argv: list[str]) -> int:
+    """``python -m wmimic.render JSON``: the keyword arguments of :func:`render` (run by ``wmimic render``)."""
+    kwargs = json.loads(argv[0])
+    try:
+        res = render(**kwargs)
+    except (FileNotFoundError, ValueError, RenderError) as e:
+        print(f"wmimic render: error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(res))
+    return 0
 
 
 if __name__ == "__main__":
-    import sys
-
-    usd, png, frame, world = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-    res = render_usd_frame(usd, png, frame=frame, world=world)
-    print(f"rendered frame {res['frame']} of world {res['world']} of {usd} to {res['png']}")
+    sys.exit(main(sys.argv[1:]))

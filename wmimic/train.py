@@ -5,16 +5,35 @@ Run directory: ``config.json`` (the resolved configuration), ``metrics.csv`` and
 scalar set per iteration), ``last.pt`` (every iteration) and ``best.pt`` (the best mean episode return so far),
 both written atomically (a temporary file in the same folder, then ``os.replace``). A checkpoint holds the policy
 with its observation normalizer, the optimizer, every random generator, the iteration count and the environment's
-state, so ``--resume`` continues exactly where the run stopped.
+state, so ``--resume`` continues exactly where the run stopped. Ctrl-C lets the running iteration finish and its
+checkpoint be written; a second Ctrl-C stops at once and discards the unfinished iteration (``last.pt`` keeps the
+one before).
+
+Columns of ``metrics.csv`` (and TensorBoard scalars), one row per iteration: ``env_steps`` (samples so far),
+``steps_per_s``, ``wall_s`` (training time so far [s], summed over resumes), ``reward`` and ``reward_<term>`` (mean
+per control step; 1 is the most), ``episode_length`` [control steps] and ``episode_return`` of the episodes that
+ended in the iteration, ``fall_rate`` (the fraction of worlds that fell at least once during the iteration's
+rollout), ``episode_fall_fraction`` (of the episodes that ended, the fraction that ended in a fall rather than at
+the time limit), the PPO losses, ``approx_kl`` (the sampled KL estimate that drives the adaptive learning rate) and
+``kl`` (the analytic KL of the two Gaussians), both of the updated policy from the rollout's, ``clip_fraction``,
+``entropy``, ``action_std``, ``lr`` and ``explained_variance`` of the value function.
+
+A policy export (:func:`export_policy`, ``wmimic export``) keeps only what playing a policy needs: the actor, its
+observation normalizer and the run's configuration. wmimic ships one, ``policies/walk.pt`` (trained by wmimic on the
+shipped walk; bench/RESULTS.md says how), which ``--checkpoint walk`` names.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib.resources
 import json
 import os
 import pathlib
+import signal
+import sys
+import threading
 import time
 
 import numpy as np
@@ -22,12 +41,15 @@ import torch
 import warp as wp
 
 from wmimic.env import EnvConfig, ImitationEnv
-from wmimic.ppo import ActorCritic, PPOConfig, gae, ppo_update
+from wmimic.ppo import ActorCritic, PPOConfig, explained_variance, gae, ppo_update
 from wmimic.reward import REWARD_TERMS
 from wmimic.reward import pose_metrics
 
 CHECKPOINT_FORMAT = "wmimic.checkpoint"
 CHECKPOINT_VERSION = 1
+KIND_RUN, KIND_POLICY = "run", "policy"
+"""Checkpoint kinds: a run's ``last.pt`` / ``best.pt`` (everything, resumable) or a policy export (actor and
+normalizer only)."""
 
 
 class TrainingError(RuntimeError):
@@ -52,6 +74,17 @@ class TrainConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def validate(self):
+        """Raises ValueError naming the field of a setting out of range."""
+        if self.iterations < 0 or self.minutes < 0:
+            raise ValueError(f"iterations {self.iterations} and minutes {self.minutes} must not be negative")
+        if self.iterations == 0 and self.minutes == 0:
+            raise ValueError("either iterations or minutes must be positive (both are 0: the run would not end)")
+        if self.env.num_envs < 1:
+            raise ValueError(f"env.num_envs must be at least 1, got {self.env.num_envs}")
+        if not self.env.time_limit > 0:
+            raise ValueError(f"env.time_limit must be positive, got {self.env.time_limit}")
+
     @staticmethod
     def from_dict(doc: dict) -> TrainConfig:
         env = EnvConfig(**{**doc["env"], "allowed_contacts": tuple(doc["env"]["allowed_contacts"])})
@@ -61,17 +94,25 @@ class TrainConfig:
 
 
 def atomic_save(obj, path: pathlib.Path):
-    """torch.save to a temporary file beside ``path``, then rename over it: a reader never sees half a file."""
+    """torch.save to a temporary file beside ``path``, then rename over it: a reader never sees half a file, and an
+    interrupted save leaves the previous file as it was."""
+    path = pathlib.Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _env_state(env: ImitationEnv) -> dict:
     d = env.d
-    return {"qpos": d.qpos.numpy(), "qvel": d.qvel.numpy(), "qacc_warmstart": d.qacc_warmstart.numpy(),
-            "time": d.time.numpy(), "t0": env._t0.cpu(), "episode_time": env._episode_time.cpu(),
-            "steps": env._steps.cpu(), "generator": env._gen.get_state()}
+    # copies: on the CPU, numpy() and cpu() return views of memory that the next step overwrites
+    return {"qpos": d.qpos.numpy().copy(), "qvel": d.qvel.numpy().copy(),
+            "qacc_warmstart": d.qacc_warmstart.numpy().copy(), "time": d.time.numpy().copy(),
+            "t0": env._t0.cpu().clone(), "episode_time": env._episode_time.cpu().clone(),
+            "steps": env._steps.cpu().clone(), "generator": env._gen.get_state()}
 
 
 def _set_env_state(env: ImitationEnv, s: dict):
@@ -88,9 +129,25 @@ def _set_env_state(env: ImitationEnv, s: dict):
     env._observe("obs")
 
 
-def load_checkpoint(path: str | os.PathLike) -> dict:
-    """Reads a checkpoint, with errors that name the file and what was expected."""
-    path = pathlib.Path(path)
+def shipped_policies() -> list[str]:
+    """Names of the policies shipped in ``policies/``."""
+    return sorted(p.name[:-3] for p in importlib.resources.files("wmimic.policies").iterdir() if p.name.endswith(".pt"))
+
+
+def checkpoint_path(path_or_name: str | os.PathLike) -> pathlib.Path:
+    """A checkpoint file, or a shipped policy's name (``walk``) resolved to its file."""
+    s = os.fspath(path_or_name)
+    if os.path.exists(s) or os.sep in s or s.endswith(".pt"):
+        return pathlib.Path(s)
+    if s in shipped_policies():
+        return pathlib.Path(str(importlib.resources.files("wmimic.policies") / f"{s}.pt"))
+    raise FileNotFoundError(f"checkpoint {s}: no such file, and not a shipped policy (those are {shipped_policies()})")
+
+
+def load_checkpoint(path: str | os.PathLike, resumable: bool = False) -> dict:
+    """Reads a checkpoint (a file or a shipped policy's name), with errors that name the file and what was expected;
+    ``resumable`` refuses a policy export."""
+    path = checkpoint_path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path}: no such file")
     try:
@@ -101,7 +158,26 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise TrainingError(f"checkpoint {path}: not a wmimic checkpoint (field 'format' != {CHECKPOINT_FORMAT!r})")
     if ckpt.get("version") != CHECKPOINT_VERSION:
         raise TrainingError(f"checkpoint {path}: version {ckpt.get('version')}, expected {CHECKPOINT_VERSION}")
+    if resumable and ckpt.get("kind", KIND_RUN) != KIND_RUN:
+        raise TrainingError(f"checkpoint {path}: a policy export (field 'kind' is {ckpt['kind']!r}: actor and "
+                            f"normalizer only), which plays and evaluates but cannot resume training")
     return ckpt
+
+
+def export_policy(checkpoint: str | os.PathLike, out: str | os.PathLike) -> dict:
+    """Writes the policy of a run's checkpoint alone (actor, log-std and observation normalizer, float32, with the
+    run's configuration), for ``play`` and ``eval``. Returns what was written."""
+    ckpt = load_checkpoint(checkpoint, resumable=True)
+    keep = {k: (v.float() if v.is_floating_point() and not k.startswith("normalizer.") else v).cpu()
+            for k, v in ckpt["model"].items() if not k.startswith("critic.")}
+    doc = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": KIND_POLICY, "model": keep,
+           **{k: ckpt[k] for k in ("iteration", "env_steps", "config", "obs_dim", "action_dim", "character")},
+           "source": f"exported from {os.fspath(checkpoint)} (iteration {ckpt['iteration']})"}
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_save(doc, out)
+    return {"path": str(out), "iteration": ckpt["iteration"], "env_steps": ckpt["env_steps"],
+            "bytes": out.stat().st_size}
 
 
 def _check_compatible(ckpt: dict, env: ImitationEnv, path):
@@ -160,11 +236,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
           distributed=None) -> dict:
     """Runs PPO as ``cfg`` says; returns the last iteration's metrics. ``distributed`` (wmimic.distributed) merges
     gradients and normalizer statistics across ranks; only rank 0 writes files."""
+    cfg.validate()
     rank0 = distributed is None or distributed.rank == 0
     rank = 0 if distributed is None else distributed.rank
     out = pathlib.Path(cfg.out)
-    if rank0:
-        out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed + rank)
     np.random.seed(cfg.seed + rank)
     device = cfg.device if distributed is None else distributed.device
@@ -175,17 +250,17 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
         distributed.broadcast_parameters(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.ppo.lr)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
-    iteration, best, env_steps = 0, -float("inf"), 0
+    iteration, best, env_steps, wall = 0, -float("inf"), 0, 0.0
     obs = env.reset()
     last_path, best_path = out / "last.pt", out / "best.pt"
     if resume:
-        ckpt = load_checkpoint(last_path)
+        ckpt = load_checkpoint(last_path, resumable=True)
         _check_compatible(ckpt, env, last_path)
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         gen.set_state(ckpt["rng"]["ppo"])
         torch.set_rng_state(ckpt["rng"]["torch"])
-        iteration, best, env_steps = ckpt["iteration"], ckpt["best"], ckpt["env_steps"]
+        iteration, best, env_steps, wall = ckpt["iteration"], ckpt["best"], ckpt["env_steps"], ckpt.get("wall_s", 0.0)
         if distributed is None:
             _set_env_state(env, ckpt["env_state"])
         else:
@@ -193,7 +268,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
             _set_env_state(env, mine["env_state"])
             torch.set_rng_state(mine["torch"])
         obs = env._obs.clone()
-    if rank0:
+    if rank0:  # the run folder is made once the environment and the policy exist: a bad setting leaves none
+        out.mkdir(parents=True, exist_ok=True)
         with open(out / "config.json", "w") as f:
             json.dump(cfg.to_dict(), f, indent=2)
     logger = _Logger(out, resume) if rank0 else None
@@ -208,6 +284,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
     ep_return = torch.zeros(N, device=td)
     metrics = {}
     ran = 0
+    stop = _StopRequest(install=distributed is None)
 
     def checkpoint(path, it):
         if distributed is not None:  # every rank's own worlds, for --resume
@@ -215,14 +292,16 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                         out / f"env_state.rank{rank}.pt")
             if not rank0:
                 return
-        atomic_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": model.state_dict(),
+        atomic_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": KIND_RUN,
+                     "model": model.state_dict(),
                      "optimizer": optimizer.state_dict(), "rng": {"ppo": gen.get_state(), "torch": torch.get_rng_state()},
-                     "iteration": it, "best": best, "env_steps": env_steps, "config": cfg.to_dict(),
+                     "iteration": it, "best": best, "env_steps": env_steps, "wall_s": wall, "config": cfg.to_dict(),
                      "obs_dim": env.obs_dim, "action_dim": env.action_dim, "character": env.m.body_names,
                      "env_state": _env_state(env)}, path)
 
     if not resume:
         checkpoint(last_path, iteration)  # the untrained policy: a checkpoint exists from the start
+    stopped = None
     try:
         while True:
             if stop_at and iteration >= stop_at:
@@ -231,20 +310,26 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                 break
             if max_iterations is not None and ran >= max_iterations:
                 break
+            if stop.requested:
+                stopped = "interrupted"
+                break
             t_start = time.time()
             buf = {k: torch.zeros(T, N, device=td) for k in
                    ("rewards", "values", "dones", "timeouts", "final_values", "log_probs")}
             buf["obs"] = torch.zeros(T, N, env.obs_dim, device=td)
             buf["actions"] = torch.zeros(T, N, env.action_dim, device=td)
+            buf["means"] = torch.zeros(T, N, env.action_dim, device=td)
             terms = {k: torch.zeros((), device=td) for k in REWARD_TERMS}
             finished = torch.zeros((), device=td)
             falls = torch.zeros((), device=td)
+            fell = torch.zeros(N, dtype=torch.bool, device=td)
             length_sum = torch.zeros((), device=td)
             return_sum = torch.zeros((), device=td)
             for t in range(T):
-                action, logp, value = model.act(obs)
+                action, logp, value, mean = model.act(obs)
                 nobs, reward, done, info = env.step(action)
                 buf["obs"][t], buf["actions"][t], buf["log_probs"][t], buf["values"][t] = obs, action, logp, value
+                buf["means"][t] = mean
                 buf["rewards"][t] = reward
                 buf["dones"][t] = done.float()
                 buf["timeouts"][t] = info["timeout"].float()
@@ -255,6 +340,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                 ep_return += reward
                 finished += done.sum()
                 falls += info["fall"].sum()
+                fell |= info["fall"]
                 length_sum += (info["episode_length"] * done).sum()
                 return_sum += (ep_return * done).sum()
                 ep_return = torch.where(done, torch.zeros_like(ep_return), ep_return)
@@ -267,7 +353,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                            last_value, cfg.ppo.gamma, cfg.ppo.lam)
             flat = {"obs": buf["obs"].reshape(T * N, -1), "actions": buf["actions"].reshape(T * N, -1),
                     "log_probs": buf["log_probs"].reshape(-1), "advantages": adv.reshape(-1),
-                    "returns": ret.reshape(-1)}
+                    "returns": ret.reshape(-1), "means": buf["means"].reshape(T * N, -1),
+                    "std": model.log_std.detach().exp().clone()}
+            value_ev = explained_variance(buf["values"].reshape(-1), ret.reshape(-1))
             losses = ppo_update(model, optimizer, flat, cfg.ppo, gen,
                                 check=lambda name, x: _nan_check(iteration, name, x),
                                 after_backward=None if distributed is None else distributed.average_gradients,
@@ -287,13 +375,17 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                 "iteration": iteration,
                 "env_steps": env_steps,
                 "steps_per_s": batch / (time.time() - t_start),
+                "wall_s": wall + (time.time() - t_start),
                 "reward": float(buf["rewards"].mean()),
                 **{f"reward_{k}": float(v) / T for k, v in terms.items()},
                 "episode_length": float(length_sum) / n_fin if n_fin else float("nan"),
                 "episode_return": float(return_sum) / n_fin if n_fin else float("nan"),
-                "fall_rate": float(falls) / n_fin if n_fin else 0.0,
+                "fall_rate": float(fell.float().mean()),
+                "episode_fall_fraction": float(falls) / n_fin if n_fin else float("nan"),
                 **losses,
+                "explained_variance": value_ev,
             }
+            wall = metrics["wall_s"]
             score = metrics["episode_return"] if n_fin else metrics["reward"] * T
             if distributed is not None:  # rank 0's score decides, for every rank alike
                 score_t = torch.tensor([score], dtype=torch.float64, device=env.torch_device)
@@ -313,13 +405,42 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
                         f"{metrics['steps_per_s']:,.0f} steps/s reward {metrics['reward']:.3f} "
                         + " ".join(f"{k} {metrics['reward_' + k]:.2f}" for k in REWARD_TERMS)
                         + f" ep_len {metrics['episode_length']:.1f} falls {metrics['fall_rate']:.2f}")
+    except KeyboardInterrupt:  # a second Ctrl-C (or one in a distributed run): the unfinished iteration is dropped
+        stopped = "interrupted"
     finally:
+        stop.restore()
         if bar is not None:
             bar.close()
         if logger is not None:
             logger.close()
     metrics["run_dir"] = str(out)
+    metrics["iteration"] = iteration
+    if stopped:
+        metrics["stopped"] = stopped
     return metrics
+
+
+class _StopRequest:
+    """SIGINT while training: the first asks the loop to stop after the running iteration, the second interrupts at
+    once. Installed only in the main thread of a single-process run (torchrun's ranks keep the default)."""
+
+    def __init__(self, install: bool):
+        self.requested = False
+        self._previous = None
+        if install and threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nwmimic train: Ctrl-C: stopping after this iteration and its checkpoint (Ctrl-C again to stop now)",
+              file=sys.stderr, flush=True)
+
+    def restore(self):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | None = None,
@@ -350,7 +471,7 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
     sums = dict.fromkeys([*fields, "joint_rot_err"], 0.0)
     samples = 0
     for _ in range(max_steps):
-        action, _, _ = model.act(obs, deterministic=deterministic)
+        action = model.act(obs, deterministic=deterministic)[0]
         obs, reward, done, info = env.step(action)
         a = alive.cpu().numpy()
         pm = pose_metrics(env.m, env.d, env.d_ref)  # the restarted worlds are excluded through ``alive``
@@ -388,11 +509,20 @@ def _load_policy(checkpoint: str | os.PathLike, device: str | None, seed: int = 
     cfg = TrainConfig.from_dict(ckpt["config"])
     if device:
         _device_check(device)
+    elif cfg.device.startswith("cuda") and not wp.is_cuda_available():
+        device = "cpu"  # a GPU-trained policy on a machine without one: the CPU, with MuJoCo C physics by default
+        print(f"wmimic: {checkpoint} was trained on {cfg.device}; no CUDA device here, so it runs on the CPU",
+              file=sys.stderr)
     env = ImitationEnv(dataclasses.replace(cfg.env, **env_overrides), device=device or cfg.device,
                        seed=cfg.seed + seed)
     _check_compatible(ckpt, env, checkpoint)
     model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
-    model.load_state_dict(ckpt["model"])
+    state = {k: v.to(model.state_dict()[k].dtype) if k in model.state_dict() else v for k, v in ckpt["model"].items()}
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    allowed = [k for k in missing if ckpt.get("kind", KIND_RUN) == KIND_POLICY and k.startswith("critic.")]
+    if unexpected or len(allowed) != len(missing):
+        raise TrainingError(f"checkpoint {checkpoint}: field 'model' does not fit the policy of its configuration "
+                            f"(missing {sorted(set(missing) - set(allowed))}, unexpected {sorted(unexpected)})")
     return cfg, env, model
 
 
@@ -409,19 +539,19 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
     simulated and reference body poses at the control rate, for USD export."""
     _, env, model = _load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=1e9)
     obs = env.reset()
-    frames = {"xpos": [env.d.xpos.numpy()], "xquat": [env.d.xquat.numpy()], "ref_xpos": [env.d_ref.xpos.numpy()],
-              "ref_xquat": [env.d_ref.xquat.numpy()]}
+    sources = {"qpos": env.d.qpos, "xpos": env.d.xpos, "xquat": env.d.xquat, "ref_qpos": env.d_ref.qpos,
+               "ref_xpos": env.d_ref.xpos, "ref_xquat": env.d_ref.xquat}
+    # copies: on Warp's CPU device numpy() is a view of the array, which the next step overwrites
+    frames = {k: [a.numpy().copy()] for k, a in sources.items()}
     fell = np.zeros(num_envs, dtype=bool)
     fall_bodies = env._fall.numpy().astype(bool)
     env._fall.zero_()  # keep playing after a fall: nothing ends an episode
     for _ in range(int(round(seconds / env.dt))):
-        action, _, _ = model.act(obs, deterministic=True)
+        action = model.act(obs, deterministic=True)[0]
         obs, _, _, _ = env.step(action)
         fell |= (env.d.body_contact.numpy().astype(bool) & fall_bodies).any(1)
-        frames["xpos"].append(env.d.xpos.numpy())
-        frames["xquat"].append(env.d.xquat.numpy())
-        frames["ref_xpos"].append(env.d_ref.xpos.numpy())
-        frames["ref_xquat"].append(env.d_ref.xquat.numpy())
+        for k, a in sources.items():
+            frames[k].append(a.numpy().copy())
     out = {k: np.stack(v) for k, v in frames.items()}
     out.update(mjm=env.mjm, fps=1.0 / env.dt, ground=env.m.ground_height, falls=int(fell.sum()))
     return out
