@@ -245,3 +245,18 @@ def test_policy_export_plays_like_its_checkpoint_and_cannot_resume(tmp_path):
     a = evaluate(tmp_path / "run" / "last.pt", episodes=2, seconds=0.3)
     b = evaluate(tmp_path / "policy.pt", episodes=2, seconds=0.3)
     assert a["normalized_return"] == pytest.approx(b["normalized_return"], abs=1e-6)
+
+
+@pytest.mark.skipif(__import__("warp").is_cuda_available(), reason="checks the fallback of a machine without CUDA")
+def test_gpu_trained_policy_plays_on_a_machine_without_cuda(tmp_path, capsys):
+    """A checkpoint whose run was on CUDA plays and evaluates here on the CPU, saying so, with MuJoCo C physics."""
+    from wmimic.train import _load_policy
+
+    train(_cfg(tmp_path / "run", 1), progress=False)
+    ckpt = load_checkpoint(tmp_path / "run" / "last.pt")
+    ckpt["config"]["device"] = "cuda"
+    torch.save(ckpt, tmp_path / "gpu.pt")
+    _, env, _ = _load_policy(tmp_path / "gpu.pt", None)
+    assert str(env.device) == "cpu" and env.physics == "mujoco"
+    assert "trained on cuda; no CUDA device here, so it runs on the CPU" in capsys.readouterr().err
+    assert evaluate(tmp_path / "gpu.pt", episodes=2, seconds=0.2)["episodes"] == 2
