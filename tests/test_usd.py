@@ -55,11 +55,12 @@ def _usd_positions(path, mjm, layer="sim", world=0):
     stage = Usd.Stage.Open(str(path))
     nframe = int(stage.GetEndTimeCode()) + 1
     offset = grid_offsets(world + 1)[world] if world else np.zeros(3)
+    names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(mjm.nbody)]
+    prims = [stage.GetPrimAtPath(f"/World/env_{world}/{layer}/{names[b]}") for b in range(1, mjm.nbody)]
     out = np.zeros((nframe, mjm.nbody, 3))
     for k in range(nframe):
         cache = UsdGeom.XformCache(float(k))
-        for b in range(1, mjm.nbody):
-            prim = stage.GetPrimAtPath(f"/World/env_{world}/{layer}/{mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b)}")
+        for b, prim in enumerate(prims, start=1):
             out[k, b] = np.array(cache.GetLocalToWorldTransform(prim).ExtractTranslation()) - offset
     return out
 

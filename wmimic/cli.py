@@ -115,17 +115,12 @@ def play_motion(args: argparse.Namespace) -> int:
 
 
 def play_cmd(args: argparse.Namespace) -> int:
-    import numpy as np
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
     from wmimic.train import rollout
     from wmimic.usd import write_usd
 
-    if args.device:
-        from wmimic.train import _device_check
-
-        _device_check(args.device)
     if not (args.usd or args.mp4 or args.gif):
         raise ValueError("give --usd, --mp4 or --gif: where the rollout goes")
     res = rollout(args.checkpoint, num_envs=args.num_envs, seconds=args.seconds, device=args.device)
@@ -234,7 +229,7 @@ def _torchrun(nproc: int, argv: list[str]) -> int:
     return subprocess.call(cmd, env={**os.environ, **NCCL_ENV})
 
 
-def _render(usd: str, kind: str, out: str, frame: int = 0, world="0", camera: str = "follow", width: int = 640,
+def _render(usd: str, kind: str, out: str, frame: int = 0, world=0, camera: str = "follow", width: int = 640,
             height: int = 480, progress: bool = True) -> int:
     """Renders a written USD file (wmimic.render) in a fresh process, with the offscreen OpenGL that works here."""
     import json
@@ -305,10 +300,8 @@ def eval_cmd(args: argparse.Namespace) -> int:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    from wmimic.train import _device_check, evaluate
+    from wmimic.train import evaluate
 
-    if args.device:
-        _device_check(args.device)
     res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds,
                    physics=args.physics)
     out = args.json or str(pathlib.Path(args.checkpoint).with_suffix(".eval.json"))

@@ -2,8 +2,8 @@
 
 What is drawn is what the file holds: the body transforms are read back from the USD stage per time code, and each
 body's geoms (from the character's MJCF) are added to a MuJoCo scene at those poses, the simulated character opaque
-and the reference ghost (``ref/``, when the file has one) translucent. The scene itself is a floor, a sky and two
-lights. MuJoCo picks its OpenGL platform when first imported, so rendering runs in a fresh process
+and the reference ghost (``ref/``, when the file has one) translucent. The scene itself is a floor, a sky, the headlight
+and one light. MuJoCo picks its OpenGL platform when first imported, so rendering runs in a fresh process
 (``python -m wmimic.render``) with ``MUJOCO_GL`` set to the first offscreen platform that works here: the variable's
 own value when set, else ``egl`` (a GPU's EGL, or Mesa's software EGL on a CPU-only machine), then ``osmesa``.
 
@@ -94,7 +94,8 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
     nframe = round(stage.GetEndTimeCode() - stage.GetStartTimeCode()) + 1
     names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(mjm.nbody)]
     layers = ["sim"] + (["ref"] if stage.GetPrimAtPath("/World/env_0/ref").IsValid() else [])
-    out = {"fps": stage.GetTimeCodesPerSecond(), "mjm": mjm, "nframe": nframe, "nworld": nworld}
+    out = {"path": os.fspath(usd_path), "fps": float(stage.GetTimeCodesPerSecond()), "mjm": mjm, "nframe": nframe,
+           "nworld": nworld}
     ground = stage.GetPrimAtPath("/World/Ground")
     out["ground"] = float(UsdGeom.Mesh(ground).GetPointsAttr().Get()[0][2]) if ground.IsValid() else 0.0
     cache = UsdGeom.XformCache(0.0)
@@ -123,30 +124,39 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
     return out
 
 
-def _add_character(scene, mjm, pos, mat, rgba):
-    """Appends the geoms of every body (pos (nbody, 3), mat (nbody, 3, 3)) to an MjvScene."""
+def _body_geoms(mjm) -> list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]]:
+    """(type, body, size, position in the body, rotation (3, 3) in the body) of each geom drawn: all but the world
+    body's and planes."""
+    import mujoco
+
+    geoms = []
+    for g in range(mjm.ngeom):
+        if mjm.geom_bodyid[g] == 0 or mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+            continue
+        local = np.zeros(9)
+        mujoco.mju_quat2Mat(local, mjm.geom_quat[g])
+        geoms.append((int(mjm.geom_type[g]), int(mjm.geom_bodyid[g]), mjm.geom_size[g].astype(np.float64),
+                      mjm.geom_pos[g].copy(), local.reshape(3, 3)))
+    return geoms
+
+
+def _add_character(scene, geoms, pos, mat, rgba):
+    """Appends ``geoms`` (:func:`_body_geoms`) at the body poses pos (nbody, 3), mat (nbody, 3, 3) to an MjvScene."""
     import mujoco
 
     rgba = np.asarray(rgba, dtype=np.float32)
-    for g in range(mjm.ngeom):
-        b = mjm.geom_bodyid[g]
-        if b == 0 or mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
-            continue
+    for gtype, b, size, gpos, gmat in geoms:
         if scene.ngeom >= scene.maxgeom:
             raise RenderError(f"the scene holds at most {scene.maxgeom} geoms; render fewer worlds (--world N)")
-        local = np.zeros(9)
-        mujoco.mju_quat2Mat(local, mjm.geom_quat[g])
-        gmat = mat[b] @ local.reshape(3, 3)
-        geom = scene.geoms[scene.ngeom]
-        mujoco.mjv_initGeom(geom, int(mjm.geom_type[g]), mjm.geom_size[g].astype(np.float64),
-                            pos[b] + mat[b] @ mjm.geom_pos[g], gmat.reshape(9), rgba)
+        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], gtype, size, pos[b] + mat[b] @ gpos, (mat[b] @ gmat).reshape(9),
+                            rgba)
         scene.ngeom += 1
 
 
-def render_frames(usd_path: str | os.PathLike, frames: list[int] | None = None, world: int | None = 0,
-                  camera: str = "follow", width: int = 640, height: int = 480, character: str | None = None,
-                  progress: bool = False):
-    """Yields (frame index, (height, width, 3) uint8 image) for ``frames`` (all when None) of a written stage.
+def render_frames(data: dict, frames: list[int] | None = None, world: int | None = 0, camera: str = "follow",
+                  width: int = 640, height: int = 480, progress: bool = False):
+    """Yields (frame index, (height, width, 3) uint8 image) for ``frames`` (all when None) of a stage read by
+    :func:`read_usd`.
 
     Args:
       world: which world of the grid; None draws every world.
@@ -155,8 +165,7 @@ def render_frames(usd_path: str | os.PathLike, frames: list[int] | None = None, 
     """
     import mujoco
 
-    data = read_usd(usd_path, character)
-    mjm, nworld = data["mjm"], data["nworld"]
+    usd_path, mjm, nworld = data["path"], data["mjm"], data["nworld"]
     if world is not None and not 0 <= world < nworld:
         raise ValueError(f"{usd_path}: no world {world}; the file holds worlds 0 to {nworld - 1}")
     if camera not in ("follow", "fixed"):
@@ -169,14 +178,16 @@ def render_frames(usd_path: str | os.PathLike, frames: list[int] | None = None, 
     shift = np.zeros(3) if world is None else data["offsets"][world]  # one world is drawn at the origin
     roots = data["sim"]["pos"][:, worlds, 1] - shift  # (T, nw, 3)
     track = roots.mean(1)
-    span = float(np.ptp(roots[..., :2].reshape(-1, 2), axis=0).max()) if camera == "fixed" or world is None else 0.0
+    xy = roots[..., :2].reshape(-1, 2)
+    span = float(np.ptp(xy, axis=0).max()) if camera == "fixed" or world is None else 0.0
     scene_model = mujoco.MjModel.from_xml_string(_scene_xml(width, height, data["ground"]))
     scene_data = mujoco.MjData(scene_model)
     mujoco.mj_forward(scene_model, scene_data)
     cam = mujoco.MjvCamera()
     cam.distance, cam.azimuth, cam.elevation = 3.2 + 0.8 * span, 120.0, -15.0
-    center = 0.5 * (roots[..., :2].reshape(-1, 2).min(0) + roots[..., :2].reshape(-1, 2).max(0))
-    ngeom = mjm.ngeom * len(worlds) * (2 if "ref" in data else 1) + 16
+    center = 0.5 * (xy.min(0) + xy.max(0))
+    geoms = _body_geoms(mjm)
+    ngeom = len(geoms) * len(worlds) * (2 if "ref" in data else 1) + 16
     bar = None
     if progress:
         from tqdm import tqdm
@@ -189,7 +200,7 @@ def render_frames(usd_path: str | os.PathLike, frames: list[int] | None = None, 
             for w in worlds:
                 for layer, rgba in (("ref", REF_RGBA), ("sim", SIM_RGBA)):
                     if layer in data:
-                        _add_character(renderer.scene, mjm, data[layer]["pos"][k, w] - shift,
+                        _add_character(renderer.scene, geoms, data[layer]["pos"][k, w] - shift,
                                        data[layer]["mat"][k, w], rgba)
             yield k, renderer.render().copy()
             if bar is not None:
@@ -205,22 +216,16 @@ def write_png(path: str | os.PathLike, rgb: np.ndarray):
     Image.fromarray(rgb).save(os.fspath(path))
 
 
-def read_usd_fps(usd_path) -> float:
-    from pxr import Usd
-
-    stage = Usd.Stage.Open(os.fspath(usd_path))
-    if not stage:
-        raise FileNotFoundError(f"{usd_path}: cannot open as a USD stage")
-    return float(stage.GetTimeCodesPerSecond())
-
-
 def render(usd_path, out, kind: str, frame: int = 0, world: int | None = 0, camera: str = "follow",
            width: int = 640, height: int = 480, progress: bool = False) -> dict:
     """Renders a stage to ``out``: one ``frame`` as ``png``, or every frame as ``mp4`` or ``gif`` at the stage's
     frame rate. Returns what was written."""
-    fps = read_usd_fps(usd_path)
+    if kind not in ("png", "mp4", "gif"):
+        raise ValueError(f"output kind {kind!r}: expected png, mp4 or gif")
+    data = read_usd(usd_path)
+    fps = data["fps"]
     if kind == "png":
-        (_, img), = render_frames(usd_path, [frame], world, camera, width, height)
+        (_, img), = render_frames(data, [frame], world, camera, width, height)
         write_png(out, img)
         return {"path": os.fspath(out), "frames": 1, "size": [width, height], "fps": fps}
     import imageio.v2 as imageio
@@ -232,13 +237,11 @@ def render(usd_path, out, kind: str, frame: int = 0, world: int | None = 0, came
             raise RenderError("MP4 needs the imageio-ffmpeg package (pip install imageio-ffmpeg)") from e
         writer = imageio.get_writer(os.fspath(out), format="FFMPEG", fps=fps, codec="libx264", quality=7,
                                     macro_block_size=8, ffmpeg_log_level="error")
-    elif kind == "gif":
-        writer = imageio.get_writer(os.fspath(out), format="GIF", duration=1000.0 / fps, loop=0)
     else:
-        raise ValueError(f"output kind {kind!r}: expected png, mp4 or gif")
+        writer = imageio.get_writer(os.fspath(out), format="GIF", duration=1000.0 / fps, loop=0)
     n = 0
     with writer:
-        for _, img in render_frames(usd_path, None, world, camera, width, height, progress=progress):
+        for _, img in render_frames(data, None, world, camera, width, height, progress=progress):
             writer.append_data(img)
             n += 1
     return {"path": os.fspath(out), "frames": n, "size": [width, height], "fps": fps}

@@ -165,11 +165,10 @@ def load_checkpoint(path: str | os.PathLike, resumable: bool = False) -> dict:
 
 
 def export_policy(checkpoint: str | os.PathLike, out: str | os.PathLike) -> dict:
-    """Writes the policy of a run's checkpoint alone (actor, log-std and observation normalizer, float32, with the
-    run's configuration), for ``play`` and ``eval``. Returns what was written."""
+    """Writes the policy of a run's checkpoint alone (actor, log-std and observation normalizer, on the CPU, with
+    the run's configuration), for ``play`` and ``eval``. Returns what was written."""
     ckpt = load_checkpoint(checkpoint, resumable=True)
-    keep = {k: (v.float() if v.is_floating_point() and not k.startswith("normalizer.") else v).cpu()
-            for k, v in ckpt["model"].items() if not k.startswith("critic.")}
+    keep = {k: v.cpu() for k, v in ckpt["model"].items() if not k.startswith("critic.")}
     doc = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": KIND_POLICY, "model": keep,
            **{k: ckpt[k] for k in ("iteration", "env_steps", "config", "obs_dim", "action_dim", "character")},
            "source": f"exported from {os.fspath(checkpoint)} (iteration {ckpt['iteration']})"}
@@ -517,8 +516,7 @@ def _load_policy(checkpoint: str | os.PathLike, device: str | None, seed: int = 
                        seed=cfg.seed + seed)
     _check_compatible(ckpt, env, checkpoint)
     model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
-    state = {k: v.to(model.state_dict()[k].dtype) if k in model.state_dict() else v for k, v in ckpt["model"].items()}
-    missing, unexpected = model.load_state_dict(state, strict=False)
+    missing, unexpected = model.load_state_dict(ckpt["model"], strict=False)
     allowed = [k for k in missing if ckpt.get("kind", KIND_RUN) == KIND_POLICY and k.startswith("critic.")]
     if unexpected or len(allowed) != len(missing):
         raise TrainingError(f"checkpoint {checkpoint}: field 'model' does not fit the policy of its configuration "
