@@ -267,8 +267,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, max_ite
             _set_env_state(env, mine["env_state"])
             torch.set_rng_state(mine["torch"])
         obs = env._obs.clone()
-    if rank0:  # the run folder is made once the environment and the policy exist: a bad setting leaves none
-        out.mkdir(parents=True, exist_ok=True)
+    # the run folder is made once the environment and the policy exist, so a bad setting leaves none; by every rank,
+    # since each writes its own env_state.rank<N>.pt there
+    out.mkdir(parents=True, exist_ok=True)
+    if rank0:
         with open(out / "config.json", "w") as f:
             json.dump(cfg.to_dict(), f, indent=2)
     logger = _Logger(out, resume) if rank0 else None
