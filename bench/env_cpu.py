@@ -24,7 +24,9 @@ import warp as wp
 from step import record
 from wmimic.env import EnvConfig, ImitationEnv
 from wmimic.ppo import PPOConfig
-from wmimic.train import TrainConfig, evaluate, train
+from wmimic.config import TrainConfig
+from wmimic.evaluation import evaluate
+from wmimic.train import train
 
 
 def _env_rate(physics: str, nworld: int, nstep: int) -> float:

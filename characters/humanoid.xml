@@ -20,7 +20,10 @@
 
   Character data. Each body's `user` holds five numbers, read by wmimic.character:
     kp [N m/rad], kd [N m s/rad], diff_weight (DeepMimic's DiffWeight), end_effector (0/1),
-    fall_contact (DeepMimic's EnableFallContact, 0/1).
+    fall_contact (0/1: the body's ground contact ends an episode as a fall; DeepMimic's humanoid3d training
+    arguments, fall_contact_bodies, list every body but the feet, which is what is set here, whereas the
+    character file's own EnableFallContact flags only root, chest and neck). A clip may name its own set
+    (wmimic/motion.py, Termination).
   PD control. kp is applied by wmimic's PD kernel through the motors (wmimic/control.py); kd is also each joint's
   `damping`, so that the Euler integrator of wmimic and of MuJoCo treats it implicitly (stable at 600 Hz).
   Torque limits are the actuators' forceranges: one motor per hinge and three per ball joint (gear along the
@@ -52,33 +55,33 @@
           <joint damping="10" name="neck" type="ball" range="0 1"/>
           <geom name="neck" type="sphere" size="0.1025" pos="0 0 0.175" mass="2"/>
         </body>
-        <body name="right_shoulder" pos="-0.02405 -0.18311 0.2435" user="400 40 0.3 0 0">
+        <body name="right_shoulder" pos="-0.02405 -0.18311 0.2435" user="400 40 0.3 0 1">
           <joint damping="40" name="right_shoulder" type="ball" range="0 3.14"/>
           <geom name="right_shoulder" type="capsule" size="0.045 0.09" pos="0 0 -0.14" mass="1.5"/>
-          <body name="right_elbow" pos="0 0 -0.274788" user="300 30 0.2 0 0">
+          <body name="right_elbow" pos="0 0 -0.274788" user="300 30 0.2 0 1">
             <joint damping="30" name="right_elbow" type="hinge" axis="0 -1 0" range="0 3.14"/>
             <geom name="right_elbow" type="capsule" size="0.04 0.0675" pos="0 0 -0.12" mass="1"/>
-            <body name="right_wrist" pos="0 0 -0.258947" user="0 0 0 1 0">
+            <body name="right_wrist" pos="0 0 -0.258947" user="0 0 0 1 1">
               <geom name="right_wrist" type="sphere" size="0.04" mass="0.5"/>
             </body>
           </body>
         </body>
-        <body name="left_shoulder" pos="-0.02405 0.18311 0.2435" user="400 40 0.3 0 0">
+        <body name="left_shoulder" pos="-0.02405 0.18311 0.2435" user="400 40 0.3 0 1">
           <joint damping="40" name="left_shoulder" type="ball" range="0 3.14"/>
           <geom name="left_shoulder" type="capsule" size="0.045 0.09" pos="0 0 -0.14" mass="1.5"/>
-          <body name="left_elbow" pos="0 0 -0.274788" user="300 30 0.2 0 0">
+          <body name="left_elbow" pos="0 0 -0.274788" user="300 30 0.2 0 1">
             <joint damping="30" name="left_elbow" type="hinge" axis="0 -1 0" range="0 3.14"/>
             <geom name="left_elbow" type="capsule" size="0.04 0.0675" pos="0 0 -0.12" mass="1"/>
-            <body name="left_wrist" pos="0 0 -0.258947" user="0 0 0 1 0">
+            <body name="left_wrist" pos="0 0 -0.258947" user="0 0 0 1 1">
               <geom name="left_wrist" type="sphere" size="0.04" mass="0.5"/>
             </body>
           </body>
         </body>
       </body>
-      <body name="right_hip" pos="0 -0.084887 0" user="500 50 0.5 0 0">
+      <body name="right_hip" pos="0 -0.084887 0" user="500 50 0.5 0 1">
         <joint damping="50" name="right_hip" type="ball" range="0 2.57"/>
         <geom name="right_hip" type="capsule" size="0.055 0.15" pos="0 0 -0.21" mass="4.5"/>
-        <body name="right_knee" pos="0 0 -0.421546" user="500 50 0.3 0 0">
+        <body name="right_knee" pos="0 0 -0.421546" user="500 50 0.3 0 1">
           <joint damping="50" name="right_knee" type="hinge" axis="0 -1 0" range="-3.14 0"/>
           <geom name="right_knee" type="capsule" size="0.05 0.155" pos="0 0 -0.2" mass="3"/>
           <body name="right_ankle" pos="0 0 -0.40987" user="400 40 0.2 1 0">
@@ -87,10 +90,10 @@
           </body>
         </body>
       </body>
-      <body name="left_hip" pos="0 0.084887 0" user="500 50 0.5 0 0">
+      <body name="left_hip" pos="0 0.084887 0" user="500 50 0.5 0 1">
         <joint damping="50" name="left_hip" type="ball" range="0 2.57"/>
         <geom name="left_hip" type="capsule" size="0.055 0.15" pos="0 0 -0.21" mass="4.5"/>
-        <body name="left_knee" pos="0 0 -0.421546" user="500 50 0.3 0 0">
+        <body name="left_knee" pos="0 0 -0.421546" user="500 50 0.3 0 1">
           <joint damping="50" name="left_knee" type="hinge" axis="0 -1 0" range="-3.14 0"/>
           <geom name="left_knee" type="capsule" size="0.05 0.155" pos="0 0 -0.2" mass="3"/>
           <body name="left_ankle" pos="0 0 -0.40987" user="400 40 0.2 1 0">

@@ -1,10 +1,13 @@
-"""Kernels of the imitation environment: DeepMimic's observation, termination and resets of finished worlds."""
+"""Kernels of the imitation environment: DeepMimic's observation, the tracking observation of future reference
+frames, termination and resets of finished worlds."""
 
 from __future__ import annotations
 
 import warp as wp
 
-from .math import JNT_BALL, heading_quat_inv, qpos_quat, quat_from_wxyz, quat_log, quat_normalize
+from .math import (
+    JNT_BALL, heading_quat_inv, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, quat_log, quat_normalize,
+)
 
 
 @wp.kernel
@@ -51,25 +54,80 @@ def observation(
             obs[worldid, base + 12 + k] = w[k]
 
 
+@wp.func
+def _tan_norm(q: wp.quat, obs: wp.array2d[float], worldid: int, col: int):
+    """Writes a rotation as its frame's x and z axes (6 values) from column ``col``."""
+    tan = wp.quat_rotate(q, wp.vec3(1.0, 0.0, 0.0))
+    nrm = wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
+    for k in range(3):
+        obs[worldid, col + k] = tan[k]
+        obs[worldid, col + 3 + k] = nrm[k]
+
+
+@wp.kernel
+def target_observation(
+    # Model:
+    nbody: int,
+    root: int,
+    col0: int,
+    # Data in:
+    xpos: wp.array2d[wp.vec3],
+    xquat: wp.array2d[wp.vec4],
+    ref_xpos: wp.array2d[wp.vec3],
+    ref_xquat: wp.array2d[wp.vec4],
+    # Data out:
+    obs: wp.array2d[float],
+):
+    """One future reference frame as a target, from column ``col0``: the reference root's position relative to the
+    simulated root and its rotation (6, tangent-normal), both in the simulated root's heading frame, so that the
+    policy sees how far and in which direction the clip has drifted from it; then for each body 1..nbody-1 the
+    reference body's position relative to the reference root and its rotation, in the reference root's heading
+    frame (9 per body). 9 nbody values in all. Launch dim: nworld."""
+    worldid = wp.tid()
+    hinv = heading_quat_inv(quat_from_wxyz(xquat[worldid, root]))
+    r0 = xpos[worldid, root]
+    rq = quat_from_wxyz(ref_xquat[worldid, root])
+    rp = ref_xpos[worldid, root]
+    p = wp.quat_rotate(hinv, rp - r0)
+    for k in range(3):
+        obs[worldid, col0 + k] = p[k]
+    _tan_norm(wp.mul(hinv, rq), obs, worldid, col0 + 3)
+    rinv = heading_quat_inv(rq)
+    for b in range(1, nbody):
+        col = col0 + 9 * b
+        pb = wp.quat_rotate(rinv, ref_xpos[worldid, b] - rp)
+        for k in range(3):
+            obs[worldid, col + k] = pb[k]
+        _tan_norm(wp.mul(rinv, quat_from_wxyz(ref_xquat[worldid, b])), obs, worldid, col + 3)
+
+
 @wp.kernel
 def termination(
     # Model:
     nbody: int,
     nq: int,
+    root: int,
     time_limit: float,
     clip_end: float,
+    root_rot_fail: int,
     body_fall: wp.array[int],
     # Data in:
     body_contact: wp.array2d[int],
     qpos: wp.array2d[float],
+    xquat: wp.array2d[wp.vec4],
+    ref_xquat: wp.array2d[wp.vec4],
     episode_time: wp.array[float],
     clip_time: wp.array[float],
     # Data out:
     fall: wp.array[int],
     timeout: wp.array[int],
+    clip_done: wp.array[int],
 ):
-    """A world falls when a body flagged in ``body_fall`` touches the ground or its state is not finite; it times
-    out at ``time_limit`` or, for clips that do not loop, at the clip's end (``clip_end`` > 0). Launch dim: nworld."""
+    """A world falls when a body flagged in ``body_fall`` touches the ground, when (``root_rot_fail``) its root's
+    rotation is more than pi/2 from the reference root's (DeepMimic's CheckRootRotFail), or when its state is not
+    finite. Otherwise it times out at ``time_limit`` (the learner bootstraps it), or, for clips that do not loop
+    (``clip_end`` > 0), it ends at the clip's end (``clip_done``: a terminal state, as in DeepMimic, where nothing
+    follows). Launch dim: nworld."""
     worldid = wp.tid()
     f = int(0)
     for b in range(nbody):
@@ -78,13 +136,20 @@ def termination(
     for i in range(nq):
         if not wp.isfinite(qpos[worldid, i]):
             f = 1
+    if root_rot_fail != 0:
+        q0 = quat_from_wxyz(xquat[worldid, root])
+        q1 = quat_from_wxyz(ref_xquat[worldid, root])
+        if quat_angle(quat_diff(q0, q1)) > 0.5 * wp.pi:
+            f = 1
     fall[worldid] = f
+    e = int(0)
+    if clip_end > 0.0 and clip_time[worldid] >= clip_end - 1.0e-6:
+        e = 1
     t = int(0)
     if episode_time[worldid] >= time_limit - 1.0e-6:
         t = 1
-    if clip_end > 0.0 and clip_time[worldid] >= clip_end - 1.0e-6:
-        t = 1
-    timeout[worldid] = wp.where(f != 0, 0, t)
+    clip_done[worldid] = wp.where(f != 0, 0, e)
+    timeout[worldid] = wp.where(f != 0 or e != 0, 0, t)
 
 
 @wp.kernel

@@ -129,7 +129,7 @@ def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path):
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
     assert "--resume" in stderr and "holds iteration" in stderr
-    from wmimic.train import load_checkpoint
+    from wmimic.checkpoint import load_checkpoint
 
     saved = load_checkpoint(out / "last.pt")["iteration"]
     rows = (out / "metrics.csv").read_text().splitlines()[1:]

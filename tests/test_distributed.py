@@ -13,7 +13,7 @@ import torch.distributed as dist
 import torch.multiprocessing as mp
 
 from wmimic.ppo import Normalizer
-from wmimic.train import load_checkpoint
+from wmimic.checkpoint import load_checkpoint
 
 
 def _free_port():

@@ -6,7 +6,9 @@ import shutil
 
 from wmimic.env import EnvConfig
 from wmimic.ppo import PPOConfig
-from wmimic.train import TrainConfig, evaluate, train
+from wmimic.config import TrainConfig
+from wmimic.evaluation import evaluate
+from wmimic.train import train
 
 
 def test_training_raises_the_imitation_reward(tmp_path):

@@ -13,7 +13,10 @@ from conftest import DEVICE
 
 from wmimic.env import EnvConfig
 from wmimic.ppo import Normalizer, PPOConfig
-from wmimic.train import TrainConfig, TrainingError, evaluate, load_checkpoint, train
+from wmimic.checkpoint import TrainingError, load_checkpoint
+from wmimic.config import TrainConfig
+from wmimic.evaluation import evaluate
+from wmimic.train import train
 
 
 def _cfg(out, iterations=2, **env):
@@ -37,9 +40,14 @@ def test_resume_continues_exactly(tmp_path):
     rows_b = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
     assert len(rows_a) == len(rows_b) == 4
     header = rows_a[0].split(",")
-    timing = {header.index("steps_per_s"), header.index("wall_s")}
-    strip = lambda r: [x for i, x in enumerate(r.split(",")) if i not in timing]  # noqa: E731
+    # timing differs, and run b also evaluated at the end of its first call (iteration 2)
+    skip = {header.index("steps_per_s"), header.index("wall_s")} | {
+        i for i, k in enumerate(header) if k.startswith("eval_")}
+    strip = lambda r: [x for i, x in enumerate(r.split(",")) if i not in skip]  # noqa: E731
     assert [strip(r) for r in rows_a] == [strip(r) for r in rows_b]
+    evals = [k for k in header if k.startswith("eval_")]
+    last_a, last_b = (dict(zip(header, rows[-1].split(","))) for rows in (rows_a, rows_b))
+    assert [last_a[k] for k in evals] == [last_b[k] for k in evals] and last_a["eval_fall_rate"] != ""
     assert load_checkpoint(tmp_path / "b" / "last.pt")["iteration"] == 3
     assert json.loads((tmp_path / "b" / "config.json").read_text())["iterations"] == 3
     assert list((tmp_path / "b").glob(".*tmp*")) == [], "no temporary checkpoint files left behind"
@@ -144,13 +152,13 @@ def test_dataclass_roundtrip():
 def test_ppo_learns_a_known_optimum():
     """The learner alone on a contextual bandit (reward -|a - W o|^2, one-step episodes): PPO must approach the
     optimal linear policy. Checks the signs and plumbing of the surrogate, GAE and the normalizer."""
-    from wmimic.ppo import ActorCritic, gae, ppo_update
+    from wmimic.ppo import PPO, ActorCritic
+    from wmimic.storage import gae
 
     torch.manual_seed(0)
-    gen = torch.Generator().manual_seed(0)
     cfg = PPOConfig(hidden=(64, 64), init_std=0.5, lr=3e-3, desired_kl=0.0, num_epochs=5, num_minibatches=4)
     model = ActorCritic(4, 2, cfg)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    ppo = PPO(model, cfg, seed=0)
     w = torch.tensor([[1.0, -0.5, 0.0, 0.3], [0.0, 0.4, -1.0, 0.2]])
 
     def rollout():
@@ -164,8 +172,8 @@ def test_ppo_learns_a_known_optimum():
         obs, action, logp, value, mean, reward = rollout()
         ones = torch.ones(1, 512)
         adv, ret = gae(reward[None], value[None], ones, 0 * ones, 0 * ones, torch.zeros(512), 0.95, 0.95)
-        ppo_update(model, opt, {"obs": obs, "actions": action, "log_probs": logp, "advantages": adv[0],
-                                "returns": ret[0], "means": mean, "std": model.log_std.detach().exp()}, cfg, gen)
+        ppo.update({"obs": obs, "actions": action, "log_probs": logp, "advantages": adv[0], "returns": ret[0],
+                    "means": mean, "std": model.log_std.detach().exp()})
         model.normalizer.update(obs)
     with torch.no_grad():
         obs = torch.randn(2048, 4)
@@ -229,7 +237,8 @@ def test_fall_rate_is_the_fraction_of_worlds_that_fell(tmp_path, monkeypatch):
 
 
 def test_policy_export_plays_like_its_checkpoint_and_cannot_resume(tmp_path):
-    from wmimic.train import _load_policy, export_policy
+    from wmimic.checkpoint import export_policy
+    from wmimic.evaluation import load_policy
 
     train(_cfg(tmp_path / "run", 2), progress=False)
     res = export_policy(tmp_path / "run" / "last.pt", tmp_path / "policy.pt")
@@ -238,8 +247,8 @@ def test_policy_export_plays_like_its_checkpoint_and_cannot_resume(tmp_path):
     assert doc["kind"] == "policy" and not any(k.startswith("critic.") for k in doc["model"])
     with pytest.raises(TrainingError, match="a policy export .* cannot resume"):
         load_checkpoint(tmp_path / "policy.pt", resumable=True)
-    _, env, full = _load_policy(tmp_path / "run" / "last.pt", DEVICE)
-    _, _, exported = _load_policy(tmp_path / "policy.pt", DEVICE)
+    _, env, full = load_policy(tmp_path / "run" / "last.pt", DEVICE)
+    _, _, exported = load_policy(tmp_path / "policy.pt", DEVICE)
     obs = env.reset()
     torch.testing.assert_close(exported.act(obs, deterministic=True)[0], full.act(obs, deterministic=True)[0])
     a = evaluate(tmp_path / "run" / "last.pt", episodes=2, seconds=0.3)
@@ -250,13 +259,108 @@ def test_policy_export_plays_like_its_checkpoint_and_cannot_resume(tmp_path):
 @pytest.mark.skipif(__import__("warp").is_cuda_available(), reason="checks the fallback of a machine without CUDA")
 def test_gpu_trained_policy_plays_on_a_machine_without_cuda(tmp_path, capsys):
     """A checkpoint whose run was on CUDA plays and evaluates here on the CPU, saying so, with MuJoCo C physics."""
-    from wmimic.train import _load_policy
+    from wmimic.evaluation import load_policy
 
     train(_cfg(tmp_path / "run", 1), progress=False)
     ckpt = load_checkpoint(tmp_path / "run" / "last.pt")
     ckpt["config"]["device"] = "cuda"
     torch.save(ckpt, tmp_path / "gpu.pt")
-    _, env, _ = _load_policy(tmp_path / "gpu.pt", None)
+    _, env, _ = load_policy(tmp_path / "gpu.pt", None)
     assert str(env.device) == "cpu" and env.physics == "mujoco"
     assert "trained on cuda; no CUDA device here, so it runs on the CPU" in capsys.readouterr().err
     assert evaluate(tmp_path / "gpu.pt", episodes=2, seconds=0.2)["episodes"] == 2
+
+
+def test_adaptive_rate_follows_the_analytic_kl():
+    """One minibatch step whose rollout means sit 0.1 from the policy's in each of 3 dimensions (std 0.5): the
+    analytic KL is 3 * 0.1^2 / (2 * 0.5^2) = 0.06 by hand, while the stored log-probabilities equal the policy's,
+    so the sampled estimate is 0. With a target of 0.01 the analytic KL (above twice the target) must divide the
+    rate by 1.5; the sampled one would have multiplied it."""
+    from wmimic.ppo import PPO, ActorCritic
+
+    torch.manual_seed(0)
+    cfg = PPOConfig(hidden=(8,), init_std=0.5, lr=1e-3, desired_kl=0.01, num_epochs=1, num_minibatches=1)
+    model = ActorCritic(4, 3, cfg)
+    obs = torch.randn(64, 4)
+    with torch.no_grad():
+        dist = model.distribution(obs)
+        action = dist.sample()
+        logp = dist.log_prob(action).sum(-1)
+    batch = {"obs": obs, "actions": action, "log_probs": logp, "advantages": torch.randn(64),
+             "returns": torch.zeros(64), "means": dist.mean + 0.1, "std": torch.full((3,), 0.5)}
+    stats = PPO(model, cfg, seed=0).update(batch)
+    assert stats["kl"] == pytest.approx(0.06, rel=1e-4) and abs(stats["approx_kl"]) < 1e-6
+    assert stats["lr"] == pytest.approx(1e-3 / 1.5)
+
+
+def test_evaluations_pick_best_without_changing_training(tmp_path):
+    """A run that evaluates every iteration trains exactly as one that never does (the evaluation worlds draw
+    nothing from training's generators); its best.pt is the iteration with the best eval_normalized_return in
+    metrics.csv, and the evaluation's metrics are in the checkpoint."""
+    import csv
+
+    cfg = _cfg(tmp_path / "a", 3)
+    train(dataclasses.replace(cfg, eval_every=1, eval_envs=3, eval_seconds=0.3), progress=False)
+    train(dataclasses.replace(cfg, out=str(tmp_path / "b"), eval_every=0), progress=False)
+    a, b = _params(tmp_path / "a" / "last.pt"), _params(tmp_path / "b" / "last.pt")
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=f"parameter {k} differs with evaluations")
+    assert not (tmp_path / "b" / "best.pt").exists(), "no evaluations, no best.pt"
+    with open(tmp_path / "a" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    scores = [float(r["eval_normalized_return"]) for r in rows]
+    best = load_checkpoint(tmp_path / "a" / "best.pt")
+    assert best["iteration"] == 1 + int(np.argmax(scores))
+    assert best["eval"]["normalized_return"] == pytest.approx(max(scores))
+    assert all(0.0 <= float(r["eval_fall_rate"]) <= 1.0 for r in rows)
+
+
+def test_normalized_return_is_the_return_over_the_most_an_episode_can_get(tmp_path):
+    """The normalized return of an evaluation, recomputed by stepping a second environment with the same start
+    times and the policy's mean actions: each world's summed reward until its episode ends, over the number of
+    control steps the episode could last (a looping clip: seconds over the control step), averaged."""
+    from wmimic.evaluation import load_policy, run_episodes, start_times
+
+    train(_cfg(tmp_path / "run", 1), progress=False)
+    _, env, model = load_policy(tmp_path / "run" / "last.pt", DEVICE, num_envs=3, time_limit=0.5)
+    res = run_episodes(env, model)
+    _, env2, _ = load_policy(tmp_path / "run" / "last.pt", DEVICE, num_envs=3, time_limit=0.5)
+    t0 = start_times(env2)
+    np.testing.assert_allclose(t0.numpy(), np.arange(3) * env2.motion.duration / 3, rtol=1e-6)
+    obs = env2.reset(t0)
+    total, over = np.zeros(3), np.zeros(3, dtype=bool)
+    for _ in range(15):  # 0.5 s at 30 Hz
+        obs, reward, done, _ = env2.step(model.act(obs, deterministic=True)[0])
+        total += np.where(over, 0.0, reward.numpy())
+        over |= done.numpy()
+    assert res["normalized_return"] == pytest.approx(float(np.mean(total / 15)), abs=1e-6)
+    assert 0.0 < res["normalized_return"] < 1.0
+
+
+def test_episode_steps_of_a_clip_that_does_not_loop(tmp_path):
+    """A 0.5 s clip that does not loop, at 30 Hz: 15 steps from its start, 3 from 0.4 s (hand values); the time
+    limit caps them; evaluations start it at 0."""
+    from test_env import _clip
+
+    from wmimic.env import ImitationEnv
+    from wmimic.evaluation import episode_steps, start_times
+
+    env = ImitationEnv(EnvConfig(motion=_clip(tmp_path, loop="none", seconds=0.5), num_envs=3, time_limit=20.0),
+                       device=DEVICE)
+    assert episode_steps(env, torch.tensor([0.0, 0.4, 0.0])).tolist() == [15, 3, 15]
+    assert start_times(env).tolist() == [0.0, 0.0, 0.0]
+    env.cfg.time_limit = 0.2
+    assert episode_steps(env, torch.tensor([0.0, 0.4, 0.0])).tolist() == [6, 3, 6]
+
+
+def test_configuration_of_an_earlier_version_still_loads():
+    """A version-1 configuration (DeepMimic's observation implied, allowed_contacts the feet) loads as today's
+    with obs deepmimic and the character's fall set; one with another allowed set is refused, naming the field."""
+    doc = TrainConfig().to_dict()
+    env = {k: v for k, v in doc["env"].items() if k not in ("obs", "fall_contacts", "root_rot_fail")}
+    old = {**doc, "env": {**env, "allowed_contacts": ["right_ankle", "left_ankle"]}}
+    cfg = TrainConfig.from_dict(old)
+    assert cfg.env.obs == "deepmimic" and cfg.env.fall_contacts is None
+    with pytest.raises(ValueError, match="env.allowed_contacts"):
+        TrainConfig.from_dict({**old, "env": {**old["env"], "allowed_contacts": ["right_wrist"]}})
+    assert evaluate("walk", episodes=2, seconds=0.2)["obs"] == "deepmimic"  # the shipped version-1 policy

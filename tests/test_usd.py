@@ -163,7 +163,9 @@ def test_play_rollout_usd_follows_the_simulated_states(tmp_path, capsys):
     from wmimic.cli import main
     from wmimic.env import EnvConfig
     from wmimic.ppo import PPOConfig
-    from wmimic.train import TrainConfig, rollout, train
+    from wmimic.config import TrainConfig
+    from wmimic.evaluation import rollout
+    from wmimic.train import train
 
     run = tmp_path / "run"
     train(TrainConfig(env=EnvConfig(num_envs=2, time_limit=1.0), iterations=1, device="cpu", out=str(run),
@@ -252,7 +254,7 @@ def test_shipped_walk_policy_walks_in_the_usd_file(tmp_path, capsys):
     """The README's first command on a fresh install: the shipped GPU-trained policy, replayed on the CPU (MuJoCo C
     physics), walks 4 s without falling, and the file shows it: the root covers more than 2 m and stays upright."""
     from wmimic.cli import main
-    from wmimic.train import load_checkpoint
+    from wmimic.checkpoint import load_checkpoint
 
     assert load_checkpoint("walk")["kind"] == "policy"
     path = tmp_path / "walk.usda"

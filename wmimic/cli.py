@@ -118,7 +118,7 @@ def play_cmd(args: argparse.Namespace) -> int:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    from wmimic.train import rollout
+    from wmimic.evaluation import rollout
     from wmimic.usd import write_usd
 
     if not (args.usd or args.mp4 or args.gif):
@@ -142,6 +142,22 @@ def play_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def _body_list(text: str) -> tuple[str, ...]:
+    """``root,chest,neck`` (or ``none``) as a tuple of body names."""
+    if text.strip().lower() == "none":
+        return ()
+    names = tuple(b.strip() for b in text.split(",") if b.strip())
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected body names separated by commas, or none; got {text!r}")
+    return names
+
+
+def _on_off(text: str) -> bool:
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
+    return text == "on"
+
+
 def _default_device() -> str:
     import warp as wp
 
@@ -157,14 +173,17 @@ def train_cmd(args: argparse.Namespace) -> int:
     wp.config.log_level = wp.LOG_WARNING
     from wmimic.env import EnvConfig
     from wmimic.ppo import PPOConfig
-    from wmimic.train import TrainConfig, _device_check, load_checkpoint, train
+    from wmimic.checkpoint import load_checkpoint
+    from wmimic.config import TrainConfig
+    from wmimic.evaluation import device_check
+    from wmimic.train import train
 
     from wmimic import distributed as dist_mod
 
     if args.nproc and args.nproc > 1 and not dist_mod.launched():
         return _torchrun(args.nproc, args.argv)
     device = args.device or _default_device()
-    _device_check(device)
+    device_check(device)
     cuda = device.startswith("cuda")
     out = args.out or f"runs/{pathlib.Path(str(args.motion)).stem}"
     if args.resume:
@@ -180,11 +199,13 @@ def train_cmd(args: argparse.Namespace) -> int:
     else:
         num_envs = args.num_envs or (4096 if cuda else 64)
         env = EnvConfig(motion=args.motion, num_envs=num_envs, time_limit=args.time_limit, physics=args.physics,
-                        residual=not args.absolute_targets)
+                        residual=not args.absolute_targets, obs=args.obs, fall_contacts=args.fall_contacts,
+                        root_rot_fail=args.root_rot_fail)
         ppo = PPOConfig() if cuda else PPOConfig.cpu()
         iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
         cfg = TrainConfig(env=env, ppo=ppo, iterations=iterations, minutes=args.minutes or 0.0, seed=args.seed,
-                          device=device, out=out)
+                          device=device, out=out, eval_every=args.eval_every, eval_envs=args.eval_envs,
+                          eval_seconds=args.eval_seconds)
     print(f"wmimic train: motion {cfg.env.motion}, {cfg.env.num_envs} worlds on {cfg.device}, "
           f"{'until iteration ' + str(cfg.iterations) if cfg.iterations else f'{cfg.minutes:g} min'}, run {cfg.out}")
     group = dist_mod.Distributed(cfg.device) if dist_mod.launched() else None
@@ -196,7 +217,8 @@ def train_cmd(args: argparse.Namespace) -> int:
     if group is not None and group.rank != 0:
         return 0
     print(json.dumps({k: (float(f"{v:.4g}") if isinstance(v, float) else v) for k, v in metrics.items()}))
-    print(f"checkpoints: {cfg.out}/last.pt, {cfg.out}/best.pt")
+    best = f", {cfg.out}/best.pt (the best evaluation)" if cfg.eval_every else ""
+    print(f"checkpoints: {cfg.out}/last.pt{best}")
     if metrics.get("stopped") == "interrupted":
         saved = load_checkpoint(pathlib.Path(cfg.out) / "last.pt")["iteration"]
         print(f"wmimic train: interrupted; {cfg.out}/last.pt holds iteration {saved}. Continue with:\n"
@@ -268,7 +290,7 @@ def _world(text: str):
 
 
 def export_cmd(args: argparse.Namespace) -> int:
-    from wmimic.train import export_policy
+    from wmimic.checkpoint import export_policy
 
     res = export_policy(args.checkpoint, args.out)
     print(f"wrote {res['path']}: the policy of iteration {res['iteration']} ({res['env_steps']:,} samples), "
@@ -300,7 +322,7 @@ def eval_cmd(args: argparse.Namespace) -> int:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    from wmimic.train import evaluate
+    from wmimic.evaluation import evaluate
 
     res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds,
                    physics=args.physics)
@@ -359,6 +381,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="PPO iterations to reach, counted from the run's start (default 40)")
     g.add_argument("--minutes", type=POSITIVE, default=None, help="wall-clock budget instead of iterations")
     p.add_argument("--time-limit", type=POSITIVE, default=20.0, help="longest episode [s]")
+    p.add_argument("--obs", choices=("tracking", "deepmimic"), default="tracking",
+                   help="observation: DeepMimic's plus future reference frames as targets, or DeepMimic's alone")
+    p.add_argument("--fall-contacts", type=_body_list, default=None, metavar="BODY,BODY,...",
+                   help="bodies whose ground contact ends an episode as a fall, or none (default: the clip's; "
+                        "DeepMimic clips get DeepMimic's per-skill set, others every body but the feet)")
+    p.add_argument("--root-rot-fail", type=_on_off, default=None, metavar="{on,off}",
+                   help="a fall when the root turns more than 90 degrees from the reference's (default: the clip's)")
+    p.add_argument("--eval-every", type=INDEX, default=50,
+                   help="iterations between the evaluations that pick best.pt (and after the last); 0: none")
+    p.add_argument("--eval-envs", type=COUNT, default=16, help="episodes of each evaluation, from fixed phases")
+    p.add_argument("--eval-seconds", type=POSITIVE, default=10.0, help="length of the evaluation episodes [s]")
     p.add_argument("--seed", type=INDEX, default=0, help="random seed of the policy, the worlds and the updates")
     p.add_argument("--out", default=None, help="run directory (default runs/MOTION)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")

@@ -8,11 +8,18 @@ Interface (``VecEnv`` style, torch tensors on the env's device, ``N = num_envs``
   restart at once, so ``obs`` is their new first observation; ``info["final_obs"]`` (N, obs_dim) holds the last
   observation before any restart (to bootstrap timeouts), ``info["fall"]`` and ``info["timeout"]`` (N,) bool tell
   why a world finished, ``info["episode_length"]`` (N,) its length in steps, ``info["terms"]`` the reward terms
-  (N,) each (pose, vel, end_eff, root, com).
+  (N,) each (pose, vel, end_eff, root, com); ``info["clip_done"]`` (N,) bool marks worlds that reached the end of a
+  clip that does not loop (a terminal state: no bootstrap, no fall).
+- ``state_dict()`` / ``load_state_dict(state)``: everything a run needs to continue exactly (physics state, episode
+  clocks, the random generator); ``obs`` the current observations.
 
-Observation (obs_dim = 2 + 15 (nbody - 1), 227 for the humanoid): the clip phase in [0, 1), the root height, then
-per body (in body order, world body excluded) its position relative to the root, its rotation as two axes (x and z
-of its frame) and its linear and angular velocities, all in the root's heading frame (kernels/env.py).
+Observation (``EnvConfig.obs``). ``deepmimic`` (obs_dim = 2 + 15 (nbody - 1), 227 for the humanoid): the clip
+phase in [0, 1), the root height, then per body (in body order, world body excluded) its position relative to the
+root, its rotation as two axes (x and z of its frame) and its linear and angular velocities, all in the root's
+heading frame. ``tracking`` appends, for each of ``EnvConfig.target_steps`` (control steps ahead, 1 and 10 by
+default), the reference at that time as a target (9 nbody values, 144 for the humanoid): the reference root's
+position and rotation relative to the simulated root in its heading frame, which shows the policy how far the clip
+has drifted from it, and the reference pose relative to its own root (kernels/env.py). 515 values in all.
 
 Action (action_dim = m.nact, 28 for the humanoid): PD targets (a rotation vector per ball joint, an angle per hinge,
 in joint order) in normalized units: by default (``residual``) the reference pose at the step's start plus
@@ -24,9 +31,13 @@ reference wmimic's step matches, tests/test_contact.py), which steps all worlds 
 reference motion, reward, observation and resets stay Warp kernels. Both run the same MJCF, PD torques and 600 Hz
 substeps; the ground-contact flag for termination comes from the state at the end of the control step.
 
-Episodes start at a clip time drawn uniformly (RSI) and end on a fall (a body other than the allowed ones, the feet
-by default, touches the ground; or a non-finite state), at the time limit, or at the end of a clip that does not
-loop; falls and timeouts are told apart so that the learner bootstraps timeouts. On CUDA the substep loop is one
+Episodes start at a clip time drawn uniformly (RSI; ``reset(start_times)`` gives fixed ones, for evaluation) and end
+on a fall, at the time limit, or at the end of a clip that does not loop. A fall is a ground contact of a body in
+the fall set, a root rotation more than 90 degrees from the reference root's (DeepMimic's root-rotation failure), or
+a non-finite state; the fall set and the root-rotation failure come from the clip (wmimic.motion.Termination:
+DeepMimic's per-skill settings) unless EnvConfig overrides them, and a clip that names no set uses the bodies the
+character flags with ``fall_contact`` (the humanoid's: every body but the feet). Falls and timeouts are told apart
+so that the learner bootstraps timeouts. On CUDA the substep loop is one
 captured graph and a step never synchronizes with the host.
 """
 
@@ -45,7 +56,7 @@ from wmimic.constraint import collision
 from wmimic.control import control_step, pd_control
 from wmimic.io import character_path, load_mjcf, make_data, put_model
 from wmimic.kernels import env as _env
-from wmimic.motion import load_motion
+from wmimic.motion import Termination, load_motion
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
@@ -67,8 +78,15 @@ class EnvConfig:
     """Longest episode [s] (DeepMimic anneals from 0.5 s to 20 s; the learner may change it between iterations)."""
     reward_preset: str = "deepmimic"
     """Imitation reward preset: deepmimic or paper (wmimic.reward)."""
-    allowed_contacts: tuple[str, ...] = ("right_ankle", "left_ankle")
-    """Bodies that may touch the ground without ending the episode (override per clip, e.g. hands for a roll)."""
+    fall_contacts: tuple[str, ...] | None = None
+    """Bodies whose ground contact is a fall, overriding the clip's setting (``()``: contact never ends an episode);
+    None: the clip's (wmimic.motion.Termination)."""
+    root_rot_fail: bool | None = None
+    """DeepMimic's root-rotation failure, overriding the clip's setting; None: the clip's."""
+    obs: str = "tracking"
+    """Observation: ``tracking`` (DeepMimic's plus future reference frames as targets) or ``deepmimic``."""
+    target_steps: tuple[int, ...] = (1, 10)
+    """Control steps ahead of each target frame of the ``tracking`` observation."""
     action_scale: float = 1.0
     """PD target [rad] per unit of normalized action."""
     residual: bool = True
@@ -100,14 +118,22 @@ class ImitationEnv:
         self.dt = self.nsubstep * m.opt_timestep
         self.d = make_data(m, n)
         self.d_ref = make_data(m, n)
-        self.obs_dim = 2 + 15 * (m.nbody - 1)
+        if cfg.obs not in ("tracking", "deepmimic"):
+            raise ValueError(f"obs: {cfg.obs!r}, expected tracking or deepmimic")
+        if cfg.obs == "tracking" and (not cfg.target_steps or min(cfg.target_steps) < 1):
+            raise ValueError(f"target_steps: {cfg.target_steps}, expected one or more positive step counts")
+        targets = cfg.target_steps if cfg.obs == "tracking" else ()
+        self._base_dim = 2 + 15 * (m.nbody - 1)
+        self.obs_dim = self._base_dim + 9 * m.nbody * len(targets)
         self.action_dim = m.nact
+        self.d_target = [make_data(m, n) for _ in targets]
+        self._target_steps = tuple(targets)
+        self.termination = self._termination(cfg, m)
         names = m.body_names
-        unknown = [b for b in cfg.allowed_contacts if b not in names]
-        if unknown:
-            raise ValueError(f"allowed_contacts: no bodies {unknown} in the character; it has {names[1:]}")
-        self._fall = wp.array([int(b > 0 and names[b] not in cfg.allowed_contacts) for b in range(m.nbody)],
-                              dtype=int, device=m.device)
+        falls = self.termination.fall_contacts
+        self.fall_bodies = np.array([b > 0 and names[b] in falls for b in range(m.nbody)])
+        """Bodies whose ground contact is a fall (nbody,) bool."""
+        self._fall = wp.array(self.fall_bodies.astype(np.int32), dtype=int, device=m.device)
         self._root = root_body(m)
         self._clip_end = 0.0 if self.motion.loop == "wrap" else float(self.motion.duration)
         self._gen = torch.Generator(device=self.torch_device).manual_seed(seed)
@@ -124,11 +150,13 @@ class ImitationEnv:
         self._done = torch.zeros(n, dtype=torch.int32, device=td)
         self._fall_flag = torch.zeros(n, dtype=torch.int32, device=td)
         self._timeout = torch.zeros(n, dtype=torch.int32, device=td)
+        self._clip_done = torch.zeros(n, dtype=torch.int32, device=td)
+        self._target_time = torch.zeros(n, device=td)
         self._wp = {k: wp.from_torch(v) for k, v in (
             ("episode_time", self._episode_time), ("clip_time", self._clip_time), ("phase", self._phase),
             ("action", self._action), ("policy_action", self._policy_action), ("obs", self._obs),
             ("final_obs", self._final_obs), ("done", self._done), ("fall", self._fall_flag),
-            ("timeout", self._timeout))}
+            ("timeout", self._timeout), ("clip_done", self._clip_done), ("target_time", self._target_time))}
         self._reward = reward_buffers(m, n)
         self._reward_t = {k: wp.to_torch(v) for k, v in self._reward.items() if k != "com_delta"}
         self._graph = None
@@ -143,6 +171,20 @@ class ImitationEnv:
 
     # -- helpers -------------------------------------------------------------------------------------------
 
+    def _termination(self, cfg: EnvConfig, m) -> Termination:
+        """The clip's termination settings with the config's overrides, fall bodies resolved to names."""
+        clip = self.motion.termination
+        contacts = cfg.fall_contacts if cfg.fall_contacts is not None else clip.fall_contacts
+        names = m.body_names
+        if contacts is None:
+            flags = m.body_fallcontact.numpy()
+            contacts = tuple(names[b] for b in range(1, m.nbody) if flags[b])
+        unknown = [b for b in contacts if b not in names[1:]]
+        if unknown:
+            raise ValueError(f"fall_contacts: no bodies {unknown} in the character; it has {names[1:]}")
+        rot = cfg.root_rot_fail if cfg.root_rot_fail is not None else clip.root_rot_fail
+        return Termination(fall_contacts=tuple(contacts), root_rot_fail=bool(rot))
+
     def _set_clip_time(self):
         self._clip_time.copy_(self._t0 + self._episode_time)
         dur = float(self.motion.duration)
@@ -152,6 +194,10 @@ class ImitationEnv:
             self._phase.copy_(torch.clamp(self._clip_time / dur, 0.0, 1.0))
         reference_state(self.m, self.d_ref, self.motion, self._wp["clip_time"])
         kinematics(self.m, self.d_ref)
+        for k, d_target in zip(self._target_steps, self.d_target):
+            torch.add(self._clip_time, k * self.dt, out=self._target_time)
+            reference_state(self.m, d_target, self.motion, self._wp["target_time"])
+            kinematics(self.m, d_target)
 
     def _observe(self, out: str, fresh: bool = False):
         """The observation into ``out``; ``fresh``: d's kinematics, com_pos and com_vel are of its current state
@@ -165,10 +211,19 @@ class ImitationEnv:
                   inputs=[m.nbody, self._root, m.ground_height, m.body_rootid, d.xpos, d.xquat, d.subtree_com,
                           d.cvel, self._wp["phase"]],
                   outputs=[self._wp[out]], device=m.device)
+        for i, d_target in enumerate(self.d_target):
+            wp.launch(_env.target_observation, dim=self.num_envs,
+                      inputs=[m.nbody, self._root, self._base_dim + 9 * m.nbody * i, d.xpos, d.xquat,
+                              d_target.xpos, d_target.xquat],
+                      outputs=[self._wp[out]], device=m.device)
 
-    def _restart(self, mask: torch.Tensor):
-        """RSI for the worlds in ``mask`` (N,) bool."""
-        draw = torch.rand(self.num_envs, generator=self._gen, device=self.torch_device) * float(self.motion.duration)
+    def _restart(self, mask: torch.Tensor, start_times: torch.Tensor | None = None):
+        """RSI for the worlds in ``mask`` (N,) bool; ``start_times`` (N,) [s] replaces the random draw."""
+        if start_times is None:
+            draw = torch.rand(self.num_envs, generator=self._gen, device=self.torch_device)
+            draw *= float(self.motion.duration)
+        else:
+            draw = start_times.to(self.torch_device, torch.float32)
         if self._clip_end > 0.0:  # a clip that does not loop: leave at least one control step
             draw = draw.clamp(max=max(0.0, self._clip_end - self.dt))
         self._t0.copy_(torch.where(mask, draw, self._t0))
@@ -239,11 +294,52 @@ class ImitationEnv:
 
     # -- interface -----------------------------------------------------------------------------------------
 
-    def reset(self) -> torch.Tensor:
-        """Restarts every world; returns the observations (N, obs_dim)."""
-        self._restart(torch.ones(self.num_envs, dtype=torch.bool, device=self.torch_device))
+    def reset(self, start_times: torch.Tensor | None = None) -> torch.Tensor:
+        """Restarts every world, at random clip times or at ``start_times`` (N,) [s]; returns the observations
+        (N, obs_dim). Later restarts (after a fall or a timeout) draw at random."""
+        self._restart(torch.ones(self.num_envs, dtype=torch.bool, device=self.torch_device), start_times)
         self._observe("obs")
         return self._obs.clone()
+
+    @property
+    def obs(self) -> torch.Tensor:
+        """The current observations (N, obs_dim), a copy."""
+        return self._obs.clone()
+
+    def seed(self, seed: int):
+        """Reseeds the generator of the start times."""
+        self._gen.manual_seed(seed)
+
+    def disable_falls(self):
+        """Nothing ends an episode but the time limit (playback that keeps going after a fall)."""
+        self._fall.zero_()
+        self.termination = Termination(fall_contacts=(), root_rot_fail=False)
+
+    def state_dict(self) -> dict:
+        """The state that continues the worlds exactly (host copies)."""
+        d = self.d
+        # copies: on the CPU, numpy() and cpu() return views of memory that the next step overwrites
+        return {"qpos": d.qpos.numpy().copy(), "qvel": d.qvel.numpy().copy(),
+                "qacc_warmstart": d.qacc_warmstart.numpy().copy(), "time": d.time.numpy().copy(),
+                "t0": self._t0.cpu().clone(), "episode_time": self._episode_time.cpu().clone(),
+                "steps": self._steps.cpu().clone(), "generator": self._gen.get_state()}
+
+    def load_state_dict(self, state: dict):
+        """Restores a :meth:`state_dict` of an environment of the same configuration."""
+        if tuple(state["qpos"].shape) != tuple(self.d.qpos.shape):
+            raise ValueError(f"environment state: qpos of shape {tuple(state['qpos'].shape)}, this environment has "
+                             f"{tuple(self.d.qpos.shape)} (num_envs, nq)")
+        d = self.d
+        d.qpos.assign(state["qpos"])
+        d.qvel.assign(state["qvel"])
+        d.qacc_warmstart.assign(state["qacc_warmstart"])
+        d.time.assign(state["time"])
+        self._t0.copy_(state["t0"])
+        self._episode_time.copy_(state["episode_time"])
+        self._steps.copy_(state["steps"])
+        self._gen.set_state(state["generator"])
+        self._set_clip_time()
+        self._observe("obs")
 
     def step(self, actions: torch.Tensor):
         """One control step for all worlds; see the module docstring."""
@@ -268,12 +364,14 @@ class ImitationEnv:
             collision(m, d)  # body_contact of the final state, for the termination
         imitation_reward(m, d, self.d_ref, self.cfg.reward_preset, self._reward)
         wp.launch(_env.termination, dim=self.num_envs,
-                  inputs=[m.nbody, m.nq, float(self.cfg.time_limit), self._clip_end, self._fall, d.body_contact,
-                          d.qpos, self._wp["episode_time"], self._wp["clip_time"]],
-                  outputs=[self._wp["fall"], self._wp["timeout"]], device=m.device)
+                  inputs=[m.nbody, m.nq, self._root, float(self.cfg.time_limit), self._clip_end,
+                          int(self.termination.root_rot_fail), self._fall, d.body_contact, d.qpos, d.xquat,
+                          self.d_ref.xquat, self._wp["episode_time"], self._wp["clip_time"]],
+                  outputs=[self._wp["fall"], self._wp["timeout"], self._wp["clip_done"]], device=m.device)
         fall = self._fall_flag.bool()
         timeout = self._timeout.bool()
-        done = fall | timeout
+        clip_done = self._clip_done.bool()
+        done = fall | timeout | clip_done
         reward = torch.where(fall, torch.zeros_like(self._reward_t["total"]), self._reward_t["total"])
         reward = torch.nan_to_num(reward, nan=0.0)
         self._observe("final_obs", fresh=True)  # imitation_reward ran com_pos and com_vel on this state
@@ -281,6 +379,7 @@ class ImitationEnv:
             "final_obs": self._final_obs.clone(),
             "fall": fall,
             "timeout": timeout,
+            "clip_done": clip_done,
             "episode_length": self._steps.clone(),
             "terms": {k: self._reward_t[k].clone() for k in REWARD_TERMS},
         }

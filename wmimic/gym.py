@@ -2,8 +2,8 @@
 
 ``reset`` and ``step`` follow ``gymnasium.vector.VectorEnv`` (autoreset "next step" semantics do not apply: finished
 worlds restart within the same step, as the wrapped environment does): observations, rewards and flags are numpy
-arrays (set ``as_torch=True`` to keep torch tensors on the device); ``terminated`` is a fall, ``truncated`` a
-timeout, and ``info["final_obs"]`` holds the observations before restarts.
+arrays (set ``as_torch=True`` to keep torch tensors on the device); ``terminated`` is a fall or the end of a clip
+that does not loop, ``truncated`` a timeout, and ``info["final_obs"]`` holds the observations before restarts.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ class GymVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
-            self.env._gen.manual_seed(seed)
+            self.env.seed(seed)
         return self._out(self.env.reset()), {}
 
     def step(self, actions):
@@ -49,4 +49,5 @@ class GymVectorEnv(VectorEnv):
         out_info = {"final_obs": self._out(info["final_obs"]),
                     "episode_length": self._out(info["episode_length"]),
                     **{f"reward_{k}": self._out(v) for k, v in info["terms"].items()}}
-        return self._out(obs), self._out(reward), self._out(info["fall"]), self._out(info["timeout"]), out_info
+        terminated = info["fall"] | info["clip_done"]
+        return self._out(obs), self._out(reward), self._out(terminated), self._out(info["timeout"]), out_info

@@ -12,7 +12,16 @@ key             shape, dtype   meaning
 ``loop``        (), str        ``"wrap"`` or ``"none"``
 ``source``      (), str        where the clip came from (free text)
 ``character``   (), str        model name of the character the qpos layout belongs to
+``fall_contacts`` (), str      optional: comma-separated bodies whose ground contact ends an episode as a fall
+                               (``""``: contact never ends it); absent: the character's ``fall_contact`` flags
+``root_rot_fail`` (), bool     optional: a root rotation more than 90 degrees from the reference's is a fall
+                               (DeepMimic's root-rotation failure); absent: true
 =============== ============== ===============================================================================
+
+Termination settings (:class:`Termination`) travel with the clip, as DeepMimic's per-skill arguments travel with
+each skill. DeepMimic motion files carry none, so they get them from :data:`DEEPMIMIC_TERMINATION`, keyed by the
+skill in the file name (``humanoid3d_<skill>.txt``); the environment's settings override both
+(``wmimic train --fall-contacts root,chest,neck``).
 
 Loop modes. ``none`` holds the first frame before t = 0 and the last after the end (with zero velocity).
 ``wrap`` repeats the clip with period ``duration`` (the last frame is the first of the next cycle); the root's
@@ -66,6 +75,43 @@ DEEPMIMIC_FRAME = 1 + 3 + 4 + sum(n for _, n in DEEPMIMIC_JOINTS)
 _JNT_FREE, _JNT_BALL = 0, 1
 
 
+@dataclasses.dataclass(frozen=True)
+class Termination:
+    """How an episode of a clip fails (DeepMimic's early termination)."""
+
+    fall_contacts: tuple[str, ...] | None = None
+    """Bodies whose contact with the ground is a fall; ``()``: none (contact never ends the episode); ``None``: the
+    bodies the character flags with ``fall_contact`` (the humanoid's: every body but the feet)."""
+    root_rot_fail: bool = True
+    """Fall when the root's rotation is more than 90 degrees from the reference root's (DeepMimic's
+    ``enable_root_rot_fail``)."""
+
+
+_HANDS = ("right_wrist", "left_wrist")
+_FEET = ("right_ankle", "left_ankle")
+_ALL_BODIES = ("root", "chest", "neck", "right_shoulder", "right_elbow", "right_wrist", "left_shoulder",
+               "left_elbow", "left_wrist", "right_hip", "right_knee", "right_ankle", "left_hip", "left_knee",
+               "left_ankle")
+DEEPMIMIC_TERMINATION = {
+    "crawl": Termination(fall_contacts=("root", "chest", "neck")),
+    "cartwheel": Termination(fall_contacts=tuple(b for b in _ALL_BODIES if b not in _FEET + _HANDS),
+                             root_rot_fail=False),
+    "roll": Termination(fall_contacts=()),
+    "getup_faceup": Termination(fall_contacts=()),
+    "getup_facedown": Termination(fall_contacts=()),
+    "backflip": Termination(root_rot_fail=False),
+}
+"""DeepMimic's per-skill termination settings for its humanoid3d clips, keyed by the skill (the file name without
+``humanoid3d_``); a skill not listed gets :class:`Termination`'s defaults (every body but the feet, root-rotation
+failure on)."""
+
+
+def deepmimic_termination(name: str) -> Termination:
+    """The termination settings of a DeepMimic clip by its file stem (``humanoid3d_backflip``)."""
+    skill = name.removeprefix("humanoid3d_")
+    return DEEPMIMIC_TERMINATION.get(skill, Termination())
+
+
 class MotionError(ValueError):
     """A motion file that cannot be used; the message names the file, the field or frame, and what was expected."""
 
@@ -90,6 +136,8 @@ class Motion:
     """Reference velocities per frame (nframe, nv), set by :func:`load_motion`."""
     free_root: bool = False
     """Whether the model's first joint is a free joint at qpos[0:7] (the root that wrap cycles move)."""
+    termination: Termination = dataclasses.field(default_factory=Termination)
+    """How an episode of this clip fails."""
     _device: dict = dataclasses.field(default_factory=dict, repr=False)
 
     @property
@@ -292,6 +340,7 @@ def load_deepmimic(path: str | os.PathLike, m: Model) -> Motion:
         character="humanoid",
         name=os.path.splitext(os.path.basename(where))[0],
     )
+    motion.termination = deepmimic_termination(motion.name)
     return _finish(motion, m, where, DEEPMIMIC_QUAT_TOL)
 
 
@@ -328,6 +377,16 @@ def load_npz(path: str | os.PathLike, m: Model) -> Motion:
             character=str(_npz_field(doc, "character", where)),
             name=os.path.splitext(os.path.basename(where))[0],
         )
+        contacts = None
+        if "fall_contacts" in doc:
+            text = str(doc["fall_contacts"])
+            contacts = tuple(b for b in text.split(",") if b)
+        rot_fail = bool(doc["root_rot_fail"]) if "root_rot_fail" in doc else True
+        motion.termination = Termination(fall_contacts=contacts, root_rot_fail=rot_fail)
+    unknown = [b for b in motion.termination.fall_contacts or () if b not in m.body_names]
+    if unknown:
+        raise MotionError(f"{where}: field 'fall_contacts' names {unknown}, which are not bodies of the character "
+                          f"(it has {m.body_names[1:]})")
     return _finish(motion, m, where)
 
 
@@ -382,6 +441,9 @@ def save_motion(motion: Motion, path: str | os.PathLike):
                 loop=np.array(motion.loop),
                 source=np.array(motion.source),
                 character=np.array(motion.character),
+                root_rot_fail=np.array(bool(motion.termination.root_rot_fail)),
+                **({} if motion.termination.fall_contacts is None
+                   else {"fall_contacts": np.array(",".join(motion.termination.fall_contacts))}),
             )
         os.replace(tmp, path)
     except BaseException:

@@ -28,12 +28,12 @@ class PPOConfig:
     lr: float = 3e-4
     """Adam learning rate of both networks (DeepMimic: SGD with momentum, 5e-5 policy, 1e-2 value)."""
     desired_kl: float = 0.01
-    """Adaptive learning rate (as rsl_rl): after each minibatch the rate is divided by 1.5 when the KL divergence
-    from the rollout policy exceeds twice this, multiplied by 1.5 below half of it (within [1e-5, 1e-2]); 0 keeps
-    ``lr`` fixed. The KL that drives it is the minibatch's sample estimate, mean(log p_rollout - log p); the
-    analytic KL (:func:`gaussian_kl`) is logged beside it. Both sit above twice the target most of the time, so the
-    rate is mostly at its floor; driving the rate by the analytic KL, or fixing it at 3e-4, learned less on the CPU
-    (1000 iterations: 10.7 s and 11.7 s mean episodes in eval against 19.7 s; bench/RESULTS.md)."""
+    """Adaptive learning rate (as rsl_rl): before each minibatch's step, the analytic KL divergence of the current
+    Gaussian policy from the rollout's (:func:`gaussian_kl`, from the stored means and standard deviations, averaged
+    over the minibatch) divides the rate by 1.5 when above twice this and multiplies it by 1.5 below half of it
+    (within [1e-5, 1e-2]); 0 keeps ``lr`` fixed. The rate thus ramps up from the start of each update (where the KL
+    is 0) and falls back once the policy has moved; the sampled estimate mean(log p_rollout - log p) is logged
+    beside it as ``approx_kl``."""
     value_coef: float = 1.0
     """Weight of the value loss."""
     max_grad_norm: float = 1.0
@@ -140,76 +140,77 @@ def explained_variance(values: torch.Tensor, returns: torch.Tensor) -> float:
     return float("nan") if var == 0.0 else 1.0 - float((returns - values).var()) / var
 
 
-def gae(rewards, values, dones, timeouts, final_values, last_value, gamma: float, lam: float):
-    """Generalized advantage estimation over a rollout (T, N); timeouts bootstrap from the value of the final
-    observation, falls do not. Returns (advantages, returns)."""
-    T = rewards.shape[0]
-    rewards = rewards + gamma * final_values * timeouts
-    adv = torch.zeros_like(rewards)
-    last = torch.zeros_like(last_value)
-    for t in reversed(range(T)):
-        next_value = last_value if t == T - 1 else values[t + 1]
-        notdone = 1.0 - dones[t]
-        delta = rewards[t] + gamma * next_value * notdone - values[t]
-        last = delta + gamma * lam * notdone * last
-        adv[t] = last
-    return adv, adv + values
+class PPO:
+    """The PPO algorithm: clipped-surrogate epochs over a rollout with the adaptive learning rate, on ``model``.
+    ``after_backward(model)`` runs after each backward pass (distributed gradient averaging), ``reduce_mean(x)``
+    averages the KL over ranks so that the rate stays the same everywhere, ``check(name, tensor)`` guards each loss
+    (the NaN check)."""
 
+    def __init__(self, model: ActorCritic, cfg: PPOConfig, seed: int, after_backward=None, reduce_mean=None):
+        self.model, self.cfg = model, cfg
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.after_backward, self.reduce_mean = after_backward, reduce_mean
 
-def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor], cfg: PPOConfig,
-               generator: torch.Generator, check=None, after_backward=None, reduce_mean=None) -> dict[str, float]:
-    """Clipped-surrogate PPO epochs over a flattened rollout ``batch``: obs, actions, log_probs, advantages,
-    returns, and the rollout policy's ``means`` (n, action_dim) and ``std`` (action_dim,). ``check(name, tensor)``
-    is called on each loss (the NaN guard), ``after_backward(model)`` after each backward pass (distributed gradient
-    averaging), ``reduce_mean(tensor)`` averages the KL over ranks so that the adaptive learning rate stays the same
-    everywhere. Returns the mean losses, the sampled (``approx_kl``, which drives the adaptive rate) and analytic
-    (``kl``) KL from the rollout policy, the fraction of samples whose ratio was clipped, the policy's entropy and
-    mean standard deviation, and the learning rate."""
-    n = batch["obs"].shape[0]
-    adv = batch["advantages"]
-    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    size = max(1, n // cfg.num_minibatches)
-    stats = dict.fromkeys(("policy_loss", "value_loss", "approx_kl", "kl", "clip_fraction", "entropy"), 0.0)
-    count = 0
-    for _ in range(cfg.num_epochs):
-        perm = torch.randperm(n, generator=generator, device="cpu").to(adv.device)
-        for start in range(0, n - size + 1, size):
-            idx = perm[start:start + size]
-            dist = model.distribution(batch["obs"][idx])
-            logp = dist.log_prob(batch["actions"][idx]).sum(-1)
-            ratio = torch.exp(logp - batch["log_probs"][idx])
-            a = adv[idx]
-            policy_loss = -torch.min(ratio * a, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * a).mean()
-            value_loss = (model.value(batch["obs"][idx]) - batch["returns"][idx]).pow(2).mean()
-            loss = policy_loss + cfg.value_coef * value_loss
-            if check is not None:
-                check("loss", loss)
-            with torch.no_grad():  # the policy this minibatch's step starts from, against the rollout's
-                kl_t = torch.stack([(batch["log_probs"][idx] - logp).mean(),
-                                    gaussian_kl(batch["means"][idx], batch["std"], dist.mean, dist.stddev).mean()])
-                if reduce_mean is not None:
-                    kl_t = reduce_mean(kl_t)
-                kl = float(kl_t[0])
-                stats["approx_kl"] += kl
-                stats["kl"] += float(kl_t[1])
-                stats["clip_fraction"] += float(((ratio - 1.0).abs() > cfg.clip).float().mean())
-                stats["entropy"] += float(dist.entropy().sum(-1).mean())
-                stats["policy_loss"] += float(policy_loss)
-                stats["value_loss"] += float(value_loss)
-            optimizer.zero_grad()
-            loss.backward()
-            if after_backward is not None:
-                after_backward(model)
-            nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
-            optimizer.step()
-            if cfg.desired_kl > 0:
-                for group in optimizer.param_groups:
-                    if kl > 2 * cfg.desired_kl:
-                        group["lr"] = max(1e-5, group["lr"] / 1.5)
-                    elif kl < cfg.desired_kl / 2:
-                        group["lr"] = min(1e-2, group["lr"] * 1.5)
-            count += 1
-    stats = {k: v / max(count, 1) for k, v in stats.items()}
-    stats["action_std"] = float(model.log_std.detach().exp().mean())
-    stats["lr"] = optimizer.param_groups[0]["lr"]
-    return stats
+    def state_dict(self) -> dict:
+        return {"optimizer": self.optimizer.state_dict(), "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict):
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+
+    def update(self, batch: dict[str, torch.Tensor], check=None) -> dict[str, float]:
+        """Clipped-surrogate PPO epochs over a flattened rollout ``batch``: obs, actions, log_probs, advantages,
+        returns, and the rollout policy's ``means`` (n, action_dim) and ``std`` (action_dim,). Returns the mean
+        losses, the analytic (``kl``, which drives the adaptive rate) and sampled (``approx_kl``) KL from the rollout
+        policy, the fraction of samples whose ratio was clipped, the policy's entropy and mean standard deviation,
+        and the learning rate."""
+        model, cfg, optimizer = self.model, self.cfg, self.optimizer
+        n = batch["obs"].shape[0]
+        adv = batch["advantages"]
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        size = max(1, n // cfg.num_minibatches)
+        stats = dict.fromkeys(("policy_loss", "value_loss", "approx_kl", "kl", "clip_fraction", "entropy"), 0.0)
+        count = 0
+        for _ in range(cfg.num_epochs):
+            perm = torch.randperm(n, generator=self.generator, device="cpu").to(adv.device)
+            for start in range(0, n - size + 1, size):
+                idx = perm[start:start + size]
+                dist = model.distribution(batch["obs"][idx])
+                logp = dist.log_prob(batch["actions"][idx]).sum(-1)
+                ratio = torch.exp(logp - batch["log_probs"][idx])
+                a = adv[idx]
+                policy_loss = -torch.min(ratio * a, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * a).mean()
+                value_loss = (model.value(batch["obs"][idx]) - batch["returns"][idx]).pow(2).mean()
+                loss = policy_loss + cfg.value_coef * value_loss
+                if check is not None:
+                    check("loss", loss)
+                with torch.no_grad():  # the policy this minibatch's step starts from, against the rollout's
+                    kl_t = torch.stack([gaussian_kl(batch["means"][idx], batch["std"], dist.mean, dist.stddev).mean(),
+                                        (batch["log_probs"][idx] - logp).mean()])
+                    if self.reduce_mean is not None:
+                        kl_t = self.reduce_mean(kl_t)
+                    kl = float(kl_t[0])
+                    stats["kl"] += kl
+                    stats["approx_kl"] += float(kl_t[1])
+                    stats["clip_fraction"] += float(((ratio - 1.0).abs() > cfg.clip).float().mean())
+                    stats["entropy"] += float(dist.entropy().sum(-1).mean())
+                    stats["policy_loss"] += float(policy_loss)
+                    stats["value_loss"] += float(value_loss)
+                optimizer.zero_grad()
+                loss.backward()
+                if self.after_backward is not None:
+                    self.after_backward(model)
+                nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
+                optimizer.step()
+                if cfg.desired_kl > 0:
+                    for group in optimizer.param_groups:
+                        if kl > 2 * cfg.desired_kl:
+                            group["lr"] = max(1e-5, group["lr"] / 1.5)
+                        elif kl < cfg.desired_kl / 2:
+                            group["lr"] = min(1e-2, group["lr"] * 1.5)
+                count += 1
+        stats = {k: v / max(count, 1) for k, v in stats.items()}
+        stats["action_std"] = float(model.log_std.detach().exp().mean())
+        stats["lr"] = optimizer.param_groups[0]["lr"]
+        return stats

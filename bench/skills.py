@@ -1,0 +1,137 @@
+"""DeepMimic's skills side by side: train several clips at once on one GPU, evaluate each, and print the table of
+bench/RESULTS.md and the README.
+
+    python bench/skills.py --clips DIR --out runs/skills --budget-s 560 run spinkick backflip
+    python bench/skills.py --clips DIR --out runs/skills walk walk:--obs=deepmimic cartwheel
+
+Each skill is ``NAME`` (the clip ``DIR/humanoid3d_NAME.txt``) or ``NAME:ARG,ARG`` with extra ``wmimic train``
+arguments (its run is then ``NAME-ARG...``). The trainings run concurrently, one process each (the GPU's time per
+iteration is mostly outside the physics kernels, so several runs overlap), for the same wall-clock budget: what is
+left of ``--budget-s`` after a one-iteration warm-up run that fills Warp's kernel cache and ``--eval-reserve-s``.
+Then every run's ``best.pt`` (picked by its evaluations during training) and ``last.pt`` are evaluated
+deterministically (``wmimic eval``: 64 episodes of 20 s for a looping clip, the clip's length otherwise);
+``best.pt`` is the one reported and exported as ``OUT/NAME.pt`` (``last.pt``'s normalized return is shown beside
+it), and ``OUT/skills.json`` holds every figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import torch
+
+PAPER = {"walk": (0.985, 61), "run": (0.951, 53), "backflip": (0.729, 72), "spinkick": (0.748, 67),
+         "cartwheel": (0.804, 51)}
+"""DeepMimic's Table 2 (humanoid): normalized return and samples [millions], as the issue transcribes them from a
+secondary source."""
+
+
+def _wmimic(*args: str) -> list[str]:
+    return [sys.executable, "-m", "wmimic", *args]
+
+
+def _run_all(cmds: dict[str, list[str]], logs: pathlib.Path) -> dict[str, int]:
+    procs = {}
+    for name, cmd in cmds.items():
+        f = open(logs / f"{name}.log", "w")
+        procs[name] = (subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT), f)
+    codes = {}
+    for name, (p, f) in procs.items():
+        codes[name] = p.wait()
+        f.close()
+    return codes
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("skills", nargs="+")
+    ap.add_argument("--clips", required=True, help="folder of DeepMimic humanoid3d_*.txt clips")
+    ap.add_argument("--out", default="runs/skills")
+    ap.add_argument("--budget-s", type=float, default=560.0, help="wall-clock for everything [s]")
+    ap.add_argument("--eval-reserve-s", type=float, default=75.0, help="kept for the evaluations [s]")
+    ap.add_argument("--episodes", type=int, default=64)
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--train-args", default="--eval-every 40 --eval-envs 32 --eval-seconds 10",
+                    help="extra wmimic train arguments for every run")
+    args = ap.parse_args()
+    t0 = time.time()
+    out = pathlib.Path(args.out)
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    skills = {}
+    for spec in args.skills:
+        name, _, extra = spec.partition(":")
+        extra_args = [a for a in extra.split(",") if a]
+        run = "-".join([name, *(a.lstrip("-").replace("=", "_") for a in extra_args)])
+        skills[run] = (name, extra_args)
+    first = next(iter(skills.values()))[0]
+    warm = _wmimic("train", "--motion", f"{args.clips}/humanoid3d_{first}.txt", "--iterations", "1", "--num-envs",
+                   "64", "--eval-every", "1", "--eval-envs", "2", "--eval-seconds", "0.2", "--out",
+                   str(out / "warmup"), "--no-progress")
+    subprocess.run(warm, check=True, stdout=subprocess.DEVNULL)
+    minutes = (args.budget_s - (time.time() - t0) - args.eval_reserve_s) / 60.0
+    print(f"warm-up done after {time.time() - t0:.0f} s; training {len(skills)} runs for {minutes:.2f} min each",
+          flush=True)
+    codes = _run_all({run: _wmimic("train", "--motion", f"{args.clips}/humanoid3d_{name}.txt", "--minutes",
+                                   f"{minutes:.3f}", "--out", str(out / run), "--no-progress",
+                                   *args.train_args.split(), *extra)
+                      for run, (name, extra) in skills.items()}, logs)
+    evals = {}
+    for which in ("best", "last"):
+        cmds = {f"{run}.{which}": _wmimic("eval", "--checkpoint", str(out / run / f"{which}.pt"), "--episodes",
+                                          str(args.episodes), "--seconds", str(args.seconds), "--json",
+                                          str(out / run / f"{which}.eval.json"))
+                for run in skills if codes[run] == 0 and (out / run / f"{which}.pt").is_file()}
+        _run_all(cmds, logs)
+        for key in cmds:
+            run = key.rsplit(".", 1)[0]
+            path = out / run / f"{which}.eval.json"
+            if path.is_file():
+                evals.setdefault(run, {})[which] = json.loads(path.read_text())
+    rows = []
+    for run, (name, _) in skills.items():
+        if run not in evals:
+            rows.append({"run": run, "error": f"exit {codes[run]}, see logs/{run}.log"})
+            continue
+        which = "best" if "best" in evals[run] else "last"
+        res = evals[run][which]
+        last_nr = evals[run].get("last", {}).get("normalized_return", float("nan"))
+        with open(out / run / "metrics.csv") as f:
+            hist = list(csv.DictReader(f))
+
+        it = torch.load(out / run / f"{which}.pt", map_location="cpu", weights_only=False)["iteration"]
+        row = hist[it - 1] if it > 0 else {"env_steps": 0, "wall_s": 0.0}
+        subprocess.run(_wmimic("export", "--checkpoint", str(out / run / f"{which}.pt"), "--out",
+                               str(out / f"{run}.pt")), check=True, stdout=subprocess.DEVNULL)
+        rows.append({"run": run, "skill": name, **res, "checkpoint": which, "iteration": it,
+                     "last_normalized_return": last_nr,
+                     "samples_M": float(row["env_steps"]) / 1e6, "wall_min": float(row["wall_s"]) / 60,
+                     "run_samples_M": float(hist[-1]["env_steps"]) / 1e6,
+                     "run_wall_min": float(hist[-1]["wall_s"]) / 60,
+                     "paper_normalized_return": PAPER.get(name, (None, None))[0],
+                     "paper_samples_M": PAPER.get(name, (None, None))[1]})
+    (out / "skills.json").write_text(json.dumps(rows, indent=2))
+    print("| skill | samples [M] | train min | normalized return (last.pt) | paper (samples) | falls "
+          "| body err world [m] | body err heading [m] | root drift mean / end [m] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "error" in r:
+            print(f"| {r['run']} | {r['error']} |")
+            continue
+        paper = f"{r['paper_normalized_return']} ({r['paper_samples_M']} M)" if r["paper_normalized_return"] else ""
+        print(f"| {r['run']} ({r['checkpoint']}.pt, it {r['iteration']}) | {r['samples_M']:.1f} | {r['wall_min']:.1f} | "
+              f"{r['normalized_return']:.3f} ({r['last_normalized_return']:.3f}) | {paper} | {r['fall_rate']:.2f} | {r['body_pos_err_world']:.3f} | "
+              f"{r['body_pos_err_heading']:.3f} | {r['root_pos_err']:.2f} / {r['root_pos_err_final']:.2f} |")
+    print(f"total {time.time() - t0:.0f} s on {os.environ.get('WMIMIC_CARD', 'this machine')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

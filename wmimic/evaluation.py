@@ -1,0 +1,174 @@
+"""Evaluation (``wmimic eval``, and the evaluations during training that pick ``best.pt``) and playback of a
+policy (``wmimic play``).
+
+An evaluation runs the policy's mean action (or sampled actions) on a batch of worlds, one episode each, from fixed
+start times: spread evenly over one cycle of a looping clip (world i starts at i / n of it), at the start of a clip
+that does not loop (its whole length is the episode). Episodes end on a fall, at ``seconds``, or at the end of a
+clip that does not loop.
+
+Normalized return, as DeepMimic's paper defines it: the episode's (undiscounted) return normalized by the minimum
+and maximum possible return of that episode, (R - R_min) / (R_max - R_min), averaged over episodes. The imitation
+reward of a step lies in [0, 1] and is 0 from a fall on, so R_min = 0 and R_max is the number of control steps the
+episode can last (``seconds`` over the control step, or the steps to the end of a clip that does not loop).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+
+import numpy as np
+import torch
+import warp as wp
+
+from wmimic.checkpoint import KIND_POLICY, KIND_RUN, TrainingError, check_compatible, load_checkpoint
+from wmimic.config import TrainConfig
+from wmimic.env import ImitationEnv
+from wmimic.ppo import ActorCritic
+from wmimic.reward import pose_metrics
+
+POSE_FIELDS = {"body_pos_err": "body_pos_err_local", "body_pos_err_heading": "body_pos_err_heading",
+               "body_pos_err_world": "body_pos_err", "end_eff_err": "end_eff_err_local",
+               "root_pos_err": "root_pos_err", "heading_err": "heading_err"}
+"""Evaluation metric <- wmimic.pose_metrics field, per world and step, averaged over the living worlds' steps."""
+
+
+def start_times(env: ImitationEnv) -> torch.Tensor:
+    """The fixed start times [s] (num_envs,) of an evaluation: spread over a looping clip, 0 for one that does not
+    loop."""
+    n, motion = env.num_envs, env.motion
+    if motion.loop == "wrap":
+        return torch.arange(n, dtype=torch.float32) * (float(motion.duration) / n)
+    return torch.zeros(n)
+
+
+def episode_steps(env: ImitationEnv, t0: torch.Tensor) -> np.ndarray:
+    """The most control steps each world's episode can last from clip time ``t0`` (num_envs,)."""
+    limit = int(round(env.cfg.time_limit / env.dt))
+    if env.motion.loop == "wrap":
+        return np.full(env.num_envs, limit)
+    to_end = np.ceil((float(env.motion.duration) - t0.cpu().numpy().astype(np.float64)) / env.dt - 1e-6)
+    return np.minimum(limit, np.maximum(to_end, 1)).astype(int)
+
+
+@torch.no_grad()
+def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = True) -> dict:
+    """One episode per world of ``env`` from :func:`start_times`; returns the metrics (see :func:`evaluate`)."""
+    t0 = start_times(env)
+    obs = env.reset(t0)
+    max_steps = episode_steps(env, t0)
+    n = env.num_envs
+    joints = [j for j in range(env.m.njnt) if env.m.host["jnt_type"][j] != 0]  # all but the free root
+    alive = np.ones(n, dtype=bool)
+    ret = np.zeros(n)
+    length = np.zeros(n)
+    fell = np.zeros(n, dtype=bool)
+    last_root_err = np.zeros(n)
+    sums = dict.fromkeys([*POSE_FIELDS, "joint_rot_err"], 0.0)
+    samples = 0
+    for _ in range(int(max_steps.max())):
+        action = model.act(obs, deterministic=deterministic)[0]
+        obs, reward, done, info = env.step(action)
+        done, reward = done.cpu().numpy(), reward.cpu().numpy().astype(np.float64)
+        pm = pose_metrics(env.m, env.d, env.d_ref)  # of the state the step reached (before restarts below)
+        keep = alive & ~done  # the restarted worlds' state is their next episode's first
+        if keep.any():
+            for k, field in POSE_FIELDS.items():
+                sums[k] += float(pm[field][keep].sum())
+            sums["joint_rot_err"] += float(pm["joint_rot_err"][:, joints].mean(1)[keep].sum())
+            samples += int(keep.sum())
+            last_root_err[keep] = pm["root_pos_err"][keep]
+        ret += reward * alive
+        length += alive
+        fell |= info["fall"].cpu().numpy() & alive
+        alive &= ~done
+        if not alive.any():
+            break
+    return {
+        "episodes": n,
+        "seconds": env.cfg.time_limit,
+        **{k: v / max(samples, 1) for k, v in sums.items()},
+        "root_pos_err_final": float(last_root_err.mean()),
+        "fall_rate": float(fell.mean()),
+        "episode_length_steps": float(length.mean()),
+        "episode_length_s": float(length.mean()) * env.dt,
+        "normalized_return": float((ret / max_steps).mean()),
+    }
+
+
+def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | None = None,
+             seconds: float | None = None, deterministic: bool = True, seed: int = 12345,
+             physics: str | None = None) -> dict:
+    """Runs the checkpoint's policy (its mean action, or sampled when not ``deterministic``), one episode per world,
+    and returns the imitation metrics: mean root-relative body position error [m] (``body_pos_err``; in each root's
+    heading frame ``body_pos_err_heading``, which heading drift does not enter; in world axes
+    ``body_pos_err_world``), mean joint rotation error [rad], root-relative end-effector error [m], world-frame root
+    position error [m] (``root_pos_err``, the drift from the clip, averaged over the steps; ``root_pos_err_final``
+    at each episode's last step) and heading error [rad], fall rate, mean episode length [steps and s] and the
+    normalized return (module docstring). ``physics`` overrides the run's (EnvConfig.physics): a policy trained on
+    CUDA replays on the CPU in MuJoCo C by default. ``seed`` seeds the restarts of finished worlds, which the
+    metrics do not count."""
+    overrides = {"num_envs": episodes} if seconds is None else {"num_envs": episodes, "time_limit": seconds}
+    if physics is not None:
+        overrides["physics"] = physics
+    cfg, env, model = load_policy(checkpoint, device, seed=seed, **overrides)
+    return {"checkpoint": str(checkpoint), "motion": cfg.env.motion, "obs": cfg.env.obs,
+            **run_episodes(env, model, deterministic)}
+
+
+def load_policy(checkpoint: str | os.PathLike, device: str | None, seed: int = 0, **env_overrides):
+    """The checkpoint's run configuration, an environment built from it (``env_overrides`` replace fields of its
+    EnvConfig; ``device`` its device; its worlds draw with the run's seed plus ``seed``) and the policy with the
+    checkpoint's weights. Returns (cfg, env, model)."""
+    ckpt = load_checkpoint(checkpoint)
+    cfg = TrainConfig.from_dict(ckpt["config"])
+    if device:
+        device_check(device)
+    elif cfg.device.startswith("cuda") and not wp.is_cuda_available():
+        device = "cpu"  # a GPU-trained policy on a machine without one: the CPU, with MuJoCo C physics by default
+        print(f"wmimic: {checkpoint} was trained on {cfg.device}; no CUDA device here, so it runs on the CPU",
+              file=sys.stderr)
+    env = ImitationEnv(dataclasses.replace(cfg.env, **env_overrides), device=device or cfg.device,
+                       seed=cfg.seed + seed)
+    check_compatible(ckpt, env, checkpoint)
+    model = ActorCritic(env.obs_dim, env.action_dim, cfg.ppo).to(env.torch_device)
+    missing, unexpected = model.load_state_dict(ckpt["model"], strict=False)
+    allowed = [k for k in missing if ckpt.get("kind", KIND_RUN) == KIND_POLICY and k.startswith("critic.")]
+    if unexpected or len(allowed) != len(missing):
+        raise TrainingError(f"checkpoint {checkpoint}: field 'model' does not fit the policy of its configuration "
+                            f"(missing {sorted(set(missing) - set(allowed))}, unexpected {sorted(unexpected)})")
+    return cfg, env, model
+
+
+def device_check(device: str):
+    """Raises ValueError for a device name Warp does not know."""
+    try:
+        wp.get_device(device)
+    except Exception as e:  # noqa: BLE001
+        raise ValueError(f"--device {device!r}: not a device Warp knows ({e}); expected cpu or cuda[:N]") from e
+
+
+@torch.no_grad()
+def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5.0, device: str | None = None,
+            seed: int = 0) -> dict:
+    """Plays the checkpoint's policy deterministically (no resets: a world that falls stays down) and records the
+    simulated and reference body poses at the control rate, for USD export."""
+    _, env, model = load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=1e9)
+    obs = env.reset()
+    sources = {"qpos": env.d.qpos, "xpos": env.d.xpos, "xquat": env.d.xquat, "ref_qpos": env.d_ref.qpos,
+               "ref_xpos": env.d_ref.xpos, "ref_xquat": env.d_ref.xquat}
+    # copies: on Warp's CPU device numpy() is a view of the array, which the next step overwrites
+    frames = {k: [a.numpy().copy()] for k, a in sources.items()}
+    fell = np.zeros(num_envs, dtype=bool)
+    fall_bodies = env.fall_bodies
+    env.disable_falls()  # keep playing after a fall: nothing ends an episode
+    for _ in range(int(round(seconds / env.dt))):
+        action = model.act(obs, deterministic=True)[0]
+        obs, _, _, _ = env.step(action)
+        fell |= (env.d.body_contact.numpy().astype(bool) & fall_bodies).any(1)
+        for k, a in sources.items():
+            frames[k].append(a.numpy().copy())
+    out = {k: np.stack(v) for k, v in frames.items()}
+    out.update(mjm=env.mjm, fps=1.0 / env.dt, ground=env.m.ground_height, falls=int(fell.sum()))
+    return out
