@@ -164,3 +164,25 @@ def test_plot_of_two_runs(tmp_path):
     assert width > 600 and height > 600
     r = _run("plot", str(tmp_path / "nothing"))
     assert r.returncode == 2 and "metrics.csv: no such file" in r.stderr
+
+
+def test_train_options_of_termination_observation_and_evaluation(tmp_path):
+    """The options reach the run's configuration, the environment that trains and the evaluation that writes
+    best.pt; a body that is not the character's is refused, naming it."""
+    from wmimic.checkpoint import load_checkpoint
+    from wmimic.cli import main
+
+    out = tmp_path / "run"
+    assert main(["train", "--device", "cpu", "--num-envs", "2", "--iterations", "2", "--obs", "deepmimic",
+                 "--fall-contacts", "root,chest,neck", "--root-rot-fail", "off", "--eval-every", "1",
+                 "--eval-envs", "2", "--eval-seconds", "0.2", "--out", str(out), "--no-progress"]) == 0
+    env = load_checkpoint(out / "last.pt")["config"]["env"]
+    assert env["obs"] == "deepmimic" and tuple(env["fall_contacts"]) == ("root", "chest", "neck")
+    assert env["root_rot_fail"] is False
+    assert load_checkpoint(out / "best.pt")["eval"]["iteration"] in (1, 2)
+    header = (out / "metrics.csv").read_text().splitlines()[0]
+    assert "eval_normalized_return" in header and "eval_root_pos_err" in header
+    r = _run("train", "--device", "cpu", "--fall-contacts", "root,hand", "--out", str(tmp_path / "bad"))
+    assert r.returncode == 2 and "fall_contacts: no bodies ['hand']" in r.stderr
+    r = _run("train", "--device", "cpu", "--root-rot-fail", "maybe", "--out", str(tmp_path / "bad"))
+    assert r.returncode == 2 and "expected on or off, got 'maybe'" in r.stderr
