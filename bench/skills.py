@@ -17,6 +17,7 @@ it), and ``OUT/skills.json`` holds every figure.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
@@ -38,15 +39,12 @@ def _wmimic(*args: str) -> list[str]:
 
 
 def _run_all(cmds: dict[str, list[str]], logs: pathlib.Path) -> dict[str, int]:
-    procs = {}
-    for name, cmd in cmds.items():
-        f = open(logs / f"{name}.log", "w")
-        procs[name] = (subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT), f)
-    codes = {}
-    for name, (p, f) in procs.items():
-        codes[name] = p.wait()
-        f.close()
-    return codes
+    """Runs the commands at once, each logging to ``logs/NAME.log``; returns their exit codes."""
+    with contextlib.ExitStack() as stack:
+        procs = {name: subprocess.Popen(cmd, stdout=stack.enter_context(open(logs / f"{name}.log", "w")),
+                                        stderr=subprocess.STDOUT)
+                 for name, cmd in cmds.items()}
+        return {name: p.wait() for name, p in procs.items()}
 
 
 def main() -> int:

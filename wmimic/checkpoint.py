@@ -64,7 +64,7 @@ def load_checkpoint(path: str | os.PathLike, resumable: bool = False) -> dict:
         raise FileNotFoundError(f"checkpoint {path}: no such file")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # noqa: BLE001 - any unreadable file
+    except Exception as e:
         raise TrainingError(f"checkpoint {path}: cannot be read as a torch checkpoint ({e})") from e
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise TrainingError(f"checkpoint {path}: not a wmimic checkpoint (field 'format' != {CHECKPOINT_FORMAT!r})")

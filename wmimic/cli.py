@@ -171,14 +171,13 @@ def train_cmd(args: argparse.Namespace) -> int:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    from wmimic.env import EnvConfig
-    from wmimic.ppo import PPOConfig
+    from wmimic import distributed as dist_mod
     from wmimic.checkpoint import load_checkpoint
     from wmimic.config import TrainConfig
+    from wmimic.env import EnvConfig
     from wmimic.evaluation import device_check
+    from wmimic.ppo import PPOConfig
     from wmimic.train import train
-
-    from wmimic import distributed as dist_mod
 
     if args.nproc and args.nproc > 1 and not dist_mod.launched():
         return _torchrun(args.nproc, args.argv)

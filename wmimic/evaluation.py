@@ -145,7 +145,7 @@ def device_check(device: str):
     """Raises ValueError for a device name Warp does not know."""
     try:
         wp.get_device(device)
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:
         raise ValueError(f"--device {device!r}: not a device Warp knows ({e}); expected cpu or cuda[:N]") from e
 
 
