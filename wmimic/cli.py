@@ -177,7 +177,7 @@ def train_cmd(args: argparse.Namespace) -> int:
     from wmimic.env import EnvConfig
     from wmimic.evaluation import device_check
     from wmimic.ppo import PPOConfig
-    from wmimic.train import train
+    from wmimic.train import Runner
 
     if args.nproc and args.nproc > 1 and not dist_mod.launched():
         return _torchrun(args.nproc, args.argv)
@@ -209,7 +209,10 @@ def train_cmd(args: argparse.Namespace) -> int:
           f"{'until iteration ' + str(cfg.iterations) if cfg.iterations else f'{cfg.minutes:g} min'}, run {cfg.out}")
     group = dist_mod.Distributed(cfg.device) if dist_mod.launched() else None
     try:
-        metrics = train(cfg, resume=args.resume, progress=not args.no_progress, distributed=group)
+        runner = Runner(cfg, resume=args.resume, distributed=group)
+        if group is None or group.rank == 0:
+            print(runner.describe())
+        metrics = runner.learn(progress=not args.no_progress)
     finally:
         if group is not None:
             group.close()

@@ -155,6 +155,21 @@ class Runner:
         if not resume:
             self.save(out / "last.pt")  # the untrained policy: a checkpoint exists from the start
 
+    def describe(self) -> str:
+        """What the run's environment does, in a few lines (the command line prints it)."""
+        env = self.env
+        term = env.termination
+        names = env.m.body_names[1:]
+        safe = [b for b in names if b not in term.fall_contacts]
+        falls = ("no contact falls" if not term.fall_contacts else
+                 f"falls on ground contact of any body but {', '.join(safe)}" if safe else
+                 "falls on ground contact of any body")
+        ev = (f"best.pt by {self.cfg.eval_envs} evaluation episodes of up to {self.cfg.eval_seconds:g} s every "
+              f"{self.cfg.eval_every} iterations" if self.eval_env is not None else "no evaluations, no best.pt")
+        return (f"  clip {env.motion.name} ({env.motion.duration:.2f} s, loop {env.motion.loop}); {falls}; "
+                f"root-rotation failure {'on' if term.root_rot_fail else 'off'}\n"
+                f"  observation {env.cfg.obs} ({env.obs_dim} values); {ev}")
+
     # -- checkpoints ---------------------------------------------------------------------------------------
 
     def save(self, path: pathlib.Path):
