@@ -30,12 +30,11 @@ class RolloutStorage:
     def __init__(self, num_steps: int, num_envs: int, obs_dim: int, action_dim: int, device):
         T, N = num_steps, num_envs
         self.num_steps, self.num_envs = T, N
-        z = lambda *shape, dtype=torch.float32: torch.zeros(*shape, dtype=dtype, device=device)
+        z = lambda *shape: torch.zeros(*shape, device=device)
         self.obs, self.actions, self.means = z(T, N, obs_dim), z(T, N, action_dim), z(T, N, action_dim)
         self.rewards, self.values, self.log_probs = z(T, N), z(T, N), z(T, N)
         self.dones, self.timeouts, self.final_values = z(T, N), z(T, N), z(T, N)
         self.ep_return = z(N)
-        self.step = 0
         self._device = device
         self.clear()
 
