@@ -3,6 +3,8 @@ bench/RESULTS.md and the README.
 
     python bench/skills.py --clips DIR --out runs/skills --budget-s 560 run spinkick backflip
     python bench/skills.py --clips DIR --out runs/skills walk walk:--obs=deepmimic cartwheel
+    python bench/skills.py --clips DIR --out runs/heading walk:--task=heading run:--task=heading
+    python bench/skills.py --clips DIR --out runs/heading --resume --budget-s 500 walk:--task=heading ...
 
 Each skill is ``NAME`` (the clip ``DIR/humanoid3d_NAME.txt``) or ``NAME:ARG,ARG`` with extra ``wmimic train``
 arguments (its run is then ``NAME-ARG...``). The trainings run concurrently, one process each (the GPU's time per
@@ -11,7 +13,8 @@ left of ``--budget-s`` after a one-iteration warm-up run that fills Warp's kerne
 Then every run's ``best.pt`` (picked by its evaluations during training) and ``last.pt`` are evaluated
 deterministically (``wmimic eval``: 64 episodes of 20 s for a looping clip, the clip's length otherwise);
 ``best.pt`` is the one reported and exported as ``OUT/NAME.pt`` (``last.pt``'s normalized return is shown beside
-it), and ``OUT/skills.json`` holds every figure.
+it), and ``OUT/skills.json`` holds every figure. Runs of a task (``--task=heading``) get a second table of its
+metrics. ``--resume`` continues the runs already in ``OUT`` for the budget (no warm-up).
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--train-args", default="--eval-every 40 --eval-envs 32 --eval-seconds 10",
                     help="extra wmimic train arguments for every run")
+    ap.add_argument("--resume", action="store_true", help="continue the runs in OUT")
     args = ap.parse_args()
     t0 = time.time()
     out = pathlib.Path(args.out)
@@ -69,18 +73,21 @@ def main() -> int:
         extra_args = [a for a in extra.split(",") if a]
         run = "-".join([name, *(a.lstrip("-").replace("=", "_") for a in extra_args)])
         skills[run] = (name, extra_args)
-    first = next(iter(skills.values()))[0]
-    warm = _wmimic("train", "--motion", f"{args.clips}/humanoid3d_{first}.txt", "--iterations", "1", "--num-envs",
-                   "64", "--eval-every", "1", "--eval-envs", "2", "--eval-seconds", "0.2", "--out",
-                   str(out / "warmup"), "--no-progress")
-    subprocess.run(warm, check=True, stdout=subprocess.DEVNULL)
+    first, first_extra = next(iter(skills.values()))
+    if not args.resume:
+        warm = _wmimic("train", "--motion", f"{args.clips}/humanoid3d_{first}.txt", "--iterations", "1",
+                       "--num-envs", "64", "--eval-every", "1", "--eval-envs", "2", "--eval-seconds", "0.2", "--out",
+                       str(out / "warmup"), "--no-progress", *first_extra)
+        subprocess.run(warm, check=True, stdout=subprocess.DEVNULL)
     minutes = (args.budget_s - (time.time() - t0) - args.eval_reserve_s) / 60.0
     print(f"warm-up done after {time.time() - t0:.0f} s; training {len(skills)} runs for {minutes:.2f} min each",
           flush=True)
-    codes = _run_all({run: _wmimic("train", "--motion", f"{args.clips}/humanoid3d_{name}.txt", "--minutes",
-                                   f"{minutes:.3f}", "--out", str(out / run), "--no-progress",
-                                   *args.train_args.split(), *extra)
-                      for run, (name, extra) in skills.items()}, logs)
+    train = {run: (["--out", str(out / run), "--resume"] if args.resume else
+                   ["--motion", f"{args.clips}/humanoid3d_{name}.txt", "--out", str(out / run),
+                    *args.train_args.split(), *extra])
+             for run, (name, extra) in skills.items()}
+    codes = _run_all({run: _wmimic("train", "--minutes", f"{minutes:.3f}", "--no-progress", *a)
+                      for run, a in train.items()}, logs)
     evals = {}
     for which in ("best", "last"):
         cmds = {f"{run}.{which}": _wmimic("eval", "--checkpoint", str(out / run / f"{which}.pt"), "--episodes",
@@ -127,6 +134,15 @@ def main() -> int:
         print(f"| {r['run']} ({r['checkpoint']}.pt, it {r['iteration']}) | {r['samples_M']:.1f} | {r['wall_min']:.1f} | "
               f"{r['normalized_return']:.3f} ({r['last_normalized_return']:.3f}) | {paper} | {r['fall_rate']:.2f} | {r['body_pos_err_world']:.3f} | "
               f"{r['body_pos_err_heading']:.3f} | {r['root_pos_err']:.2f} / {r['root_pos_err_final']:.2f} |")
+    tasks = [r for r in rows if "goal_heading_err" in r]
+    if tasks:
+        print("\n| skill | heading err [rad] | time within 1 rad | speed along target / target [m/s] | falls "
+              "| body err heading [m] |")
+        print("|---|---|---|---|---|---|")
+        for r in tasks:
+            print(f"| {r['run']} | {r['goal_heading_err']:.3f} | {r['goal_within_1rad']:.3f} | "
+                  f"{r['goal_speed']:.2f} / {r['goal_target_speed']:.2f} | {r['fall_rate']:.2f} | "
+                  f"{r['body_pos_err_heading']:.3f} |")
     print(f"total {time.time() - t0:.0f} s on {os.environ.get('WMIMIC_CARD', 'this machine')}")
     return 0
 

@@ -59,7 +59,8 @@ def test_step_rewards_and_terms():
     obs, reward, done, info = env.step(torch.zeros(4, 28, device=env.torch_device))
     assert obs.shape == (4, env.obs_dim) and reward.shape == (4,) and done.dtype == torch.bool
     assert torch.all((reward >= 0) & (reward <= 1)) and torch.isfinite(obs).all()
-    assert set(info["terms"]) == {"pose", "vel", "end_eff", "root", "com"}
+    assert set(info["terms"]) == {"pose", "vel", "end_eff", "root", "com", "imitation"}
+    torch.testing.assert_close(info["terms"]["imitation"], reward)  # the task none: imitation alone
     np.testing.assert_allclose(env._episode_time.cpu().numpy(), env.dt, rtol=1e-5)
     assert env.nsubstep == 20 and abs(env.dt - 1 / 30) < 1e-9
 

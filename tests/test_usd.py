@@ -120,13 +120,34 @@ def _compliance_errors(path, stage):
             if e.GetType() == UsdValidation.ValidationErrorType.Error]
 
 
+def test_target_arrow_follows_the_root_and_points_along_the_heading(tmp_path):
+    mjm, xpos, xquat = _walk_frames()
+    heading = np.stack([np.linspace(0.0, np.pi, 12), np.full(12, -0.5)], 1)  # (T, nworld) [rad]
+    path = tmp_path / "target.usda"
+    res = write_usd(path, mjm, 30.0, xpos, xquat, ground=0.0, target_heading=heading)
+    assert res["target"]
+    stage = _check(path, mjm, xpos, xquat, 30.0, ghost=False)
+    offsets = grid_offsets(2)
+    for w in range(2):
+        arrow = stage.GetPrimAtPath(f"/World/env_{w}/target")
+        head = stage.GetPrimAtPath(f"/World/env_{w}/target/head")
+        assert head.IsA(UsdGeom.Cone)
+        for k in (0, 5, 11):
+            world = UsdGeom.XformCache(float(k)).GetLocalToWorldTransform(arrow)
+            origin = np.array(world.ExtractTranslation()) - offsets[w]
+            np.testing.assert_allclose(origin[:2], xpos[k, w, 1, :2], atol=1e-5)  # at the root, on the ground
+            assert abs(origin[2] - 0.01) < 1e-6
+            tip = np.array(world.Transform(pxr.Gf.Vec3d(1.0, 0.0, 0.0))) - offsets[w] - origin
+            np.testing.assert_allclose(tip, [np.cos(heading[k, w]), np.sin(heading[k, w]), 0.0], atol=1e-5)
+
+
 @pytest.mark.parametrize("ext", ["usda", "usdc"])
 def test_write_rollout_with_ghost(tmp_path, ext):
     mjm, xpos, xquat = _walk_frames()
     ref_pos, ref_quat = xpos + np.array([0.0, 0.0, 0.01]), xquat
     path = tmp_path / f"roll.{ext}"
     res = write_usd(path, mjm, 30.0, xpos, xquat, ref_pos, ref_quat)
-    assert res == {"path": str(path), "frames": 12, "worlds": 2, "bodies": 15, "ghost": True}
+    assert res == {"path": str(path), "frames": 12, "worlds": 2, "bodies": 15, "ghost": True, "target": False}
     stage = _check(path, mjm, xpos, xquat, 30.0, ghost=True)
     capsule = stage.GetPrimAtPath("/World/env_0/sim/right_knee/right_knee")
     assert capsule.IsA(UsdGeom.Capsule)

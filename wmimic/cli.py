@@ -123,15 +123,20 @@ def play_cmd(args: argparse.Namespace) -> int:
 
     if not (args.usd or args.mp4 or args.gif):
         raise ValueError("give --usd, --mp4 or --gif: where the rollout goes")
-    res = rollout(args.checkpoint, num_envs=args.num_envs, seconds=args.seconds, device=args.device)
+    if args.heading is not None and args.heading_schedule is not None:
+        raise ValueError("give --heading or --heading-schedule, not both")
+    schedule = args.heading_schedule if args.heading is None else [(0.0, math.radians(args.heading))]
+    res = rollout(args.checkpoint, num_envs=args.num_envs, seconds=args.seconds, device=args.device,
+                  heading_schedule=schedule)
     print(f"played {args.checkpoint} for {args.seconds:g} s in {args.num_envs} worlds ({res['falls']} fell)")
     with tempfile.TemporaryDirectory() as tmp:
         usd = args.usd or str(pathlib.Path(tmp) / "rollout.usdc")
         out = write_usd(usd, res["mjm"], res["fps"], res["xpos"], res["xquat"], res["ref_xpos"], res["ref_xquat"],
-                        ground=res["ground"])
+                        ground=res["ground"], target_heading=res["goals"].get("target_heading"))
         if args.usd:
+            target = ", and the target direction as a green arrow" if out["target"] else ""
             print(f"wrote {out['path']}: {out['frames']} frames at {res['fps']:g} fps, {out['worlds']} worlds of "
-                  f"{out['bodies']} bodies, with the reference as a translucent ghost")
+                  f"{out['bodies']} bodies, with the reference as a translucent ghost{target}")
         for kind in ("mp4", "gif"):
             if getattr(args, kind):
                 rc = _render(usd, kind, getattr(args, kind), world="all" if args.num_envs > 1 else 0,
@@ -156,6 +161,35 @@ def _on_off(text: str) -> bool:
     if text not in ("on", "off"):
         raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
     return text == "on"
+
+
+def _speed_range(text: str) -> tuple[float, float]:
+    """``1.2`` or ``1.0,1.4`` [m/s] as a (low, high) range."""
+    try:
+        parts = [float(v) for v in text.split(",")]
+    except ValueError:
+        parts = []
+    if len(parts) == 1:
+        parts = parts * 2
+    if len(parts) != 2 or not 0 <= parts[0] <= parts[1]:
+        raise argparse.ArgumentTypeError(f"expected a speed or LOW,HIGH in m/s with 0 <= LOW <= HIGH, got {text!r}")
+    return parts[0], parts[1]
+
+
+def _schedule(text: str) -> list[tuple[float, float]]:
+    """``0:0,4:90,8:180`` (seconds:degrees) as (time [s], heading [rad]) pairs, the first at 0."""
+    pairs = []
+    for item in text.split(","):
+        try:
+            t, h = (float(v) for v in item.split(":"))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected SECONDS:DEGREES pairs separated by commas, like "
+                                             f"0:0,4:90,8:180; got {item!r} in {text!r}") from None
+        pairs.append((t, math.radians(h)))
+    times = [t for t, _ in pairs]
+    if times[0] != 0.0 or any(b <= a for a, b in zip(times, times[1:])):
+        raise argparse.ArgumentTypeError(f"the schedule's times {times} must start at 0 and increase")
+    return pairs
 
 
 def _default_device() -> str:
@@ -184,7 +218,8 @@ def train_cmd(args: argparse.Namespace) -> int:
     device = args.device or _default_device()
     device_check(device)
     cuda = device.startswith("cuda")
-    out = args.out or f"runs/{pathlib.Path(str(args.motion)).stem}"
+    stem = pathlib.Path(str(args.motion)).stem
+    out = args.out or (f"runs/{stem}" if args.task == "none" else f"runs/{stem}_{args.task}")
     if args.resume:
         ckpt = load_checkpoint(pathlib.Path(out) / "last.pt", resumable=True)
         cfg = TrainConfig.from_dict(ckpt["config"])
@@ -199,7 +234,9 @@ def train_cmd(args: argparse.Namespace) -> int:
         num_envs = args.num_envs or (4096 if cuda else 64)
         env = EnvConfig(motion=args.motion, num_envs=num_envs, time_limit=args.time_limit, physics=args.physics,
                         residual=not args.absolute_targets, obs=args.obs, fall_contacts=args.fall_contacts,
-                        root_rot_fail=args.root_rot_fail)
+                        root_rot_fail=args.root_rot_fail, task=args.task,
+                        task_options={} if args.target_speed is None else {"speed": list(args.target_speed)},
+                        imitation_weight=1.0 - args.task_weight, task_weight=args.task_weight)
         ppo = PPOConfig() if cuda else PPOConfig.cpu()
         iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
         cfg = TrainConfig(env=env, ppo=ppo, iterations=iterations, minutes=args.minutes or 0.0, seed=args.seed,
@@ -368,6 +405,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=COUNT, default=640, help="video width [pixels]")
     p.add_argument("--height", type=COUNT, default=480, help="video height [pixels]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar while rendering")
+    p.add_argument("--heading", type=float, default=None, metavar="DEGREES",
+                   help="heading task: hold this target direction (degrees from +x, counter-clockwise)")
+    p.add_argument("--heading-schedule", type=_schedule, default=None, metavar="S:DEG,S:DEG,...",
+                   help="heading task: target directions at given seconds, e.g. 0:0,4:90,8:180,12:-90 (default: "
+                        "the evaluation's schedule, a turn every 4 s)")
     p.set_defaults(func=play_cmd)
 
     p = command("train", "train a policy to imitate a clip with PPO")
@@ -390,6 +432,13 @@ def main(argv: list[str] | None = None) -> int:
                         "DeepMimic clips get DeepMimic's per-skill set, others every body but the feet)")
     p.add_argument("--root-rot-fail", type=_on_off, default=None, metavar="{on,off}",
                    help="a fall when the root turns more than 90 degrees from the reference's (default: the clip's)")
+    p.add_argument("--task", default="none", metavar="TASK",
+                   help="goal on top of imitation (wmimic.tasks): none, or heading (walk or run in a target "
+                        "direction)")
+    p.add_argument("--task-weight", type=_number(float, 0.0), default=0.3,
+                   help="w_G of the reward r = (1 - w_G) r_imitation + w_G r_task, with a task")
+    p.add_argument("--target-speed", type=_speed_range, default=None, metavar="LOW,HIGH",
+                   help="heading task: target speeds [m/s] (default: 0.8 to 1 times the clip's root speed)")
     p.add_argument("--eval-every", type=INDEX, default=50,
                    help="iterations between the evaluations that pick best.pt (and after the last); 0: none")
     p.add_argument("--eval-envs", type=COUNT, default=16, help="episodes of each evaluation, from fixed phases")

@@ -4,11 +4,13 @@ Interface (``VecEnv`` style, torch tensors on the env's device, ``N = num_envs``
 
 - ``reset() -> obs``: every world restarts (Reference State Initialization); ``obs`` is (N, obs_dim).
 - ``step(actions) -> obs, reward, done, info``: ``actions`` (N, action_dim) in normalized units (see below);
-  ``reward`` (N,) the imitation reward, 0 for a world that fell this step; ``done`` (N,) bool. Finished worlds
+  ``reward`` (N,) the imitation reward (with a task, DeepMimic's blend ``w_I r_imitation + w_G r_task``), 0 for a
+  world that fell this step; ``done`` (N,) bool. Finished worlds
   restart at once, so ``obs`` is their new first observation; ``info["final_obs"]`` (N, obs_dim) holds the last
   observation before any restart (to bootstrap timeouts), ``info["fall"]`` and ``info["timeout"]`` (N,) bool tell
   why a world finished, ``info["episode_length"]`` (N,) its length in steps, ``info["terms"]`` the reward terms
-  (N,) each (pose, vel, end_eff, root, com); ``info["clip_done"]`` (N,) bool marks worlds that reached the end of a
+  (N,) each (pose, vel, end_eff, root, com; ``imitation``, their weighted total; ``task``, the task reward, with a
+  task); ``info["clip_done"]`` (N,) bool marks worlds that reached the end of a
   clip that does not loop (a terminal state: no bootstrap, no fall).
 - ``state_dict()`` / ``load_state_dict(state)``: everything a run needs to continue exactly (physics state, episode
   clocks, the random generator); ``obs`` the current observations.
@@ -19,7 +21,8 @@ root, its rotation as two axes (x and z of its frame) and its linear and angular
 heading frame. ``tracking`` appends, for each of ``EnvConfig.target_steps`` (control steps ahead, 1 and 10 by
 default), the reference at that time as a target (9 nbody values, 144 for the humanoid): the reference root's
 position and rotation relative to the simulated root in its heading frame, which shows the policy how far the clip
-has drifted from it, and the reference pose relative to its own root (kernels/env.py). 515 values in all.
+has drifted from it, and the reference pose relative to its own root (kernels/env.py). 515 values in all. A task
+appends its goal features (wmimic.tasks; 3 for heading).
 
 Action (action_dim = m.nact, 28 for the humanoid): PD targets (a rotation vector per ball joint, an angle per hinge,
 in joint order) in normalized units: by default (``residual``) the reference pose at the step's start plus
@@ -60,6 +63,7 @@ from wmimic.motion import Termination, load_motion
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
+from wmimic.tasks import make_task
 
 
 @dataclasses.dataclass
@@ -93,6 +97,15 @@ class EnvConfig:
     """Targets relative to the reference pose of the step (target = reference + scale action); False gives
     DeepMimic's absolute targets (target = scale action). Residual targets start from the reference's PD tracking
     and learn faster early on (60 CPU iterations: +0.14 normalized return against +0.03; bench/env_cpu.py)."""
+    task: str = "none"
+    """Goal on top of imitation (wmimic.tasks): ``none`` (imitation alone) or ``heading`` (DeepMimic's
+    target-heading task)."""
+    task_options: dict = dataclasses.field(default_factory=dict)
+    """Settings of the task (its ``OPTIONS``, e.g. ``{"speed": [1.0, 1.4]}`` for heading)."""
+    imitation_weight: float = 0.7
+    """w_I of DeepMimic's blend r = w_I r_imitation + w_G r_task, with a task (the task none uses r_imitation)."""
+    task_weight: float = 0.3
+    """w_G of the blend."""
     physics: str = "auto"
     """Who integrates the substeps: "warp" (wmimic's kernels, any device), "mujoco" (MuJoCo C through
     mujoco.rollout on all CPU cores, CPU device only: the same MJCF, PD kernel and substeps, the simulator wmimic is
@@ -105,6 +118,8 @@ class ImitationEnv:
 
     def __init__(self, cfg: EnvConfig, device: str | None = None, seed: int = 0):
         self.cfg = cfg
+        self.base_seed = seed
+        """The seed the environment was built with (tasks derive their generators' seeds from it)."""
         mjm = load_mjcf(cfg.character or character_path("humanoid"))
         self.mjm = mjm
         self.m = m = put_model(mjm, device=device)
@@ -124,7 +139,7 @@ class ImitationEnv:
             raise ValueError(f"target_steps: {cfg.target_steps}, expected one or more positive step counts")
         targets = cfg.target_steps if cfg.obs == "tracking" else ()
         self._base_dim = 2 + 15 * (m.nbody - 1)
-        self.obs_dim = self._base_dim + 9 * m.nbody * len(targets)
+        self._goal_col = self._base_dim + 9 * m.nbody * len(targets)
         self.action_dim = m.nact
         self.d_target = [make_data(m, n) for _ in targets]
         self._target_steps = tuple(targets)
@@ -140,6 +155,14 @@ class ImitationEnv:
         td = self.torch_device
         self._t0 = torch.zeros(n, device=td)
         self._episode_time = torch.zeros(n, device=td)
+        if min(cfg.imitation_weight, cfg.task_weight) < 0 or not cfg.imitation_weight + cfg.task_weight > 0:
+            raise ValueError(f"imitation_weight {cfg.imitation_weight} and task_weight {cfg.task_weight} must not be "
+                             f"negative, and not both 0")
+        self.task = make_task(cfg.task, self, cfg.task_options)
+        """The goal (wmimic.tasks); the task ``none`` is imitation alone."""
+        self.obs_dim = self._goal_col + self.task.goal_dim
+        self.reward_max = 1.0 if cfg.task == "none" else cfg.imitation_weight + cfg.task_weight
+        """The largest reward of a step (normalized returns divide by it)."""
         self._clip_time = torch.zeros(n, device=td)
         self._phase = torch.zeros(n, device=td)
         self._steps = torch.zeros(n, dtype=torch.int64, device=td)
@@ -193,10 +216,12 @@ class ImitationEnv:
         else:
             self._phase.copy_(torch.clamp(self._clip_time / dur, 0.0, 1.0))
         reference_state(self.m, self.d_ref, self.motion, self._wp["clip_time"])
+        self.task.adjust_reference(self.d_ref, current=True)
         kinematics(self.m, self.d_ref)
         for k, d_target in zip(self._target_steps, self.d_target):
             torch.add(self._clip_time, k * self.dt, out=self._target_time)
             reference_state(self.m, d_target, self.motion, self._wp["target_time"])
+            self.task.adjust_reference(d_target, current=False)
             kinematics(self.m, d_target)
 
     def _observe(self, out: str, fresh: bool = False):
@@ -216,6 +241,7 @@ class ImitationEnv:
                       inputs=[m.nbody, self._root, self._base_dim + 9 * m.nbody * i, d.xpos, d.xquat,
                               d_target.xpos, d_target.xquat],
                       outputs=[self._wp[out]], device=m.device)
+        self.task.observe(self._wp[out], self._goal_col)
 
     def _restart(self, mask: torch.Tensor, start_times: torch.Tensor | None = None):
         """RSI for the worlds in ``mask`` (N,) bool; ``start_times`` (N,) [s] replaces the random draw."""
@@ -229,6 +255,7 @@ class ImitationEnv:
         self._t0.copy_(torch.where(mask, draw, self._t0))
         self._episode_time.masked_fill_(mask, 0.0)
         self._steps.masked_fill_(mask, 0)
+        self.task.reset(mask)
         self._set_clip_time()
         self._done.copy_(mask.to(torch.int32))
         m, d = self.m, self.d
@@ -322,7 +349,8 @@ class ImitationEnv:
         return {"qpos": d.qpos.numpy().copy(), "qvel": d.qvel.numpy().copy(),
                 "qacc_warmstart": d.qacc_warmstart.numpy().copy(), "time": d.time.numpy().copy(),
                 "t0": self._t0.cpu().clone(), "episode_time": self._episode_time.cpu().clone(),
-                "steps": self._steps.cpu().clone(), "generator": self._gen.get_state()}
+                "steps": self._steps.cpu().clone(), "generator": self._gen.get_state(),
+                "task": self.task.state_dict()}
 
     def load_state_dict(self, state: dict):
         """Restores a :meth:`state_dict` of an environment of the same configuration."""
@@ -338,6 +366,7 @@ class ImitationEnv:
         self._episode_time.copy_(state["episode_time"])
         self._steps.copy_(state["steps"])
         self._gen.set_state(state["generator"])
+        self.task.load_state_dict(state.get("task", {}))
         self._set_clip_time()
         self._observe("obs")
 
@@ -363,6 +392,8 @@ class ImitationEnv:
         if self.physics == "mujoco":
             collision(m, d)  # body_contact of the final state, for the termination
         imitation_reward(m, d, self.d_ref, self.cfg.reward_preset, self._reward)
+        r_imitation = self._reward_t["total"]
+        r_task = self.task.reward()
         wp.launch(_env.termination, dim=self.num_envs,
                   inputs=[m.nbody, m.nq, self._root, float(self.cfg.time_limit), self._clip_end,
                           int(self.termination.root_rot_fail), self._fall, d.body_contact, d.qpos, d.xquat,
@@ -372,17 +403,26 @@ class ImitationEnv:
         timeout = self._timeout.bool()
         clip_done = self._clip_done.bool()
         done = fall | timeout | clip_done
-        reward = torch.where(fall, torch.zeros_like(self._reward_t["total"]), self._reward_t["total"])
+        if r_task is None:
+            reward = r_imitation
+        else:
+            reward = self.cfg.imitation_weight * r_imitation + self.cfg.task_weight * r_task
+        reward = torch.where(fall, torch.zeros_like(reward), reward)
         reward = torch.nan_to_num(reward, nan=0.0)
         self._observe("final_obs", fresh=True)  # imitation_reward ran com_pos and com_vel on this state
+        terms = {k: self._reward_t[k].clone() for k in REWARD_TERMS}
+        terms["imitation"] = r_imitation.clone()
+        if r_task is not None:
+            terms["task"] = r_task.clone()
         info = {
             "final_obs": self._final_obs.clone(),
             "fall": fall,
             "timeout": timeout,
             "clip_done": clip_done,
             "episode_length": self._steps.clone(),
-            "terms": {k: self._reward_t[k].clone() for k in REWARD_TERMS},
+            "terms": terms,
         }
+        self.task.update()
         self._restart(done)
         self._observe("obs")
         return self._obs.clone(), reward, done, info

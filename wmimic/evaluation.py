@@ -54,8 +54,10 @@ def episode_steps(env: ImitationEnv, t0: torch.Tensor) -> np.ndarray:
 
 @torch.no_grad()
 def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = True) -> dict:
-    """One episode per world of ``env`` from :func:`start_times`; returns the metrics (see :func:`evaluate`)."""
+    """One episode per world of ``env`` from :func:`start_times`, with the task's evaluation goals; returns the
+    metrics (see :func:`evaluate`)."""
     t0 = start_times(env)
+    env.task.evaluation_goals(env.cfg.time_limit)
     obs = env.reset(t0)
     max_steps = episode_steps(env, t0)
     n = env.num_envs
@@ -67,6 +69,8 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
     last_root_err = np.zeros(n)
     sums = dict.fromkeys([*POSE_FIELDS, "joint_rot_err"], 0.0)
     samples = 0
+    task_sums: dict[str, float] = {}
+    task_samples = 0
     for _ in range(int(max_steps.max())):
         action = model.act(obs, deterministic=deterministic)[0]
         obs, reward, done, info = env.step(action)
@@ -79,6 +83,14 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
             sums["joint_rot_err"] += float(pm["joint_rot_err"][:, joints].mean(1)[keep].sum())
             samples += int(keep.sum())
             last_root_err[keep] = pm["root_pos_err"][keep]
+        values, counted = env.task.metrics()
+        if values:
+            sel = torch.as_tensor(keep, device=env.torch_device)
+            if counted is not None:
+                sel &= counted
+            for k, v in values.items():
+                task_sums[k] = task_sums.get(k, 0.0) + float(v[sel].double().sum())
+            task_samples += int(sel.sum())
         ret += reward * alive
         length += alive
         fell |= info["fall"].cpu().numpy() & alive
@@ -93,7 +105,8 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
         "fall_rate": float(fell.mean()),
         "episode_length_steps": float(length.mean()),
         "episode_length_s": float(length.mean()) * env.dt,
-        "normalized_return": float((ret / max_steps).mean()),
+        "normalized_return": float((ret / (max_steps * env.reward_max)).mean()),
+        **{k: v / max(task_samples, 1) for k, v in task_sums.items()},
     }
 
 
@@ -113,7 +126,7 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
     if physics is not None:
         overrides["physics"] = physics
     cfg, env, model = load_policy(checkpoint, device, seed=seed, **overrides)
-    return {"checkpoint": str(checkpoint), "motion": cfg.env.motion, "obs": cfg.env.obs,
+    return {"checkpoint": str(checkpoint), "motion": cfg.env.motion, "obs": cfg.env.obs, "task": cfg.env.task,
             **run_episodes(env, model, deterministic)}
 
 
@@ -151,15 +164,26 @@ def device_check(device: str):
 
 @torch.no_grad()
 def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5.0, device: str | None = None,
-            seed: int = 0) -> dict:
+            seed: int = 0, heading_schedule: list[tuple[float, float]] | None = None) -> dict:
     """Plays the checkpoint's policy deterministically (no resets: a world that falls stays down) and records the
-    simulated and reference body poses at the control rate, for USD export."""
+    simulated and reference body poses at the control rate, for USD export, with the task's goals per frame
+    (``goals``). The goals are the task's evaluation goals, or for the heading task ``heading_schedule``: (time
+    [s], heading [rad]) pairs, the first at time 0."""
     _, env, model = load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=1e9)
+    if heading_schedule is not None:
+        if env.task.name != "heading":
+            raise ValueError(f"{checkpoint}: a heading schedule for a policy of the task {env.task.name!r}; "
+                             f"it applies to policies trained with --task heading")
+        times, headings = zip(*heading_schedule)
+        env.task.set_schedule(times, headings)
+    else:
+        env.task.evaluation_goals(seconds)
     obs = env.reset()
     sources = {"qpos": env.d.qpos, "xpos": env.d.xpos, "xquat": env.d.xquat, "ref_qpos": env.d_ref.qpos,
                "ref_xpos": env.d_ref.xpos, "ref_xquat": env.d_ref.xquat}
     # copies: on Warp's CPU device numpy() is a view of the array, which the next step overwrites
     frames = {k: [a.numpy().copy()] for k, a in sources.items()}
+    goals = {k: [v.cpu().numpy()] for k, v in env.task.goal_frames().items()}
     fell = np.zeros(num_envs, dtype=bool)
     fall_bodies = env.fall_bodies
     env.disable_falls()  # keep playing after a fall: nothing ends an episode
@@ -169,6 +193,9 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
         fell |= (env.d.body_contact.numpy().astype(bool) & fall_bodies).any(1)
         for k, a in sources.items():
             frames[k].append(a.numpy().copy())
+        for k, v in env.task.goal_frames().items():
+            goals[k].append(v.cpu().numpy())
     out = {k: np.stack(v) for k, v in frames.items()}
-    out.update(mjm=env.mjm, fps=1.0 / env.dt, ground=env.m.ground_height, falls=int(fell.sum()))
+    out.update(mjm=env.mjm, fps=1.0 / env.dt, ground=env.m.ground_height, falls=int(fell.sum()),
+               goals={k: np.stack(v) for k, v in goals.items()})
     return out

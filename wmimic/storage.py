@@ -42,7 +42,7 @@ class RolloutStorage:
         """Starts a new iteration (the episode returns of unfinished episodes carry over)."""
         self.step = 0
         z = lambda: torch.zeros((), device=self._device)
-        self.terms = {k: z() for k in REWARD_TERMS}
+        self.terms = {k: z() for k in REWARD_TERMS}  # and any other term the environment reports
         self.finished, self.falls, self.length_sum, self.return_sum = z(), z(), z(), z()
         self.fell = torch.zeros(self.num_envs, dtype=torch.bool, device=self._device)
 
@@ -55,8 +55,8 @@ class RolloutStorage:
         self.dones[t] = done.float()
         self.timeouts[t] = info["timeout"].float()
         self.final_values[t] = final_value * info["timeout"].float()
-        for k in REWARD_TERMS:
-            self.terms[k] += info["terms"][k].mean()
+        for k, v in info["terms"].items():
+            self.terms[k] = self.terms.get(k, 0.0) + v.mean()
         self.ep_return += reward
         self.finished += done.sum()
         self.falls += info["fall"].sum()

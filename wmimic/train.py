@@ -59,7 +59,8 @@ from wmimic.storage import RolloutStorage
 
 EVAL_COLUMNS = ("normalized_return", "fall_rate", "episode_length_s", "body_pos_err_heading", "body_pos_err_world",
                 "root_pos_err")
-"""The evaluation metrics logged as ``eval_<name>``; ``best.pt`` is the best ``eval_normalized_return``."""
+"""The evaluation metrics logged as ``eval_<name>``, with the task's (its METRICS); ``best.pt`` is the best
+``eval_normalized_return``."""
 EVAL_SEED = 7919
 """Seed of the evaluation worlds' restarts (which the metrics do not count)."""
 
@@ -143,6 +144,8 @@ class Runner:
         self.storage = RolloutStorage(cfg.ppo.num_steps, env.num_envs, env.obs_dim, env.action_dim, td)
         self.iteration, self.best, self.env_steps, self.wall = 0, -float("inf"), 0, 0.0
         self.last_eval: dict = {}
+        self.eval_columns = EVAL_COLUMNS + tuple(type(env.task).METRICS)
+        """The evaluation's columns in metrics.csv (``eval_<name>``): EVAL_COLUMNS and the task's metrics."""
         self.obs = env.reset()
         if resume:
             self._load(out / "last.pt")
@@ -166,8 +169,11 @@ class Runner:
                  "falls on ground contact of any body")
         ev = (f"best.pt by {self.cfg.eval_envs} evaluation episodes of up to {self.cfg.eval_seconds:g} s every "
               f"{self.cfg.eval_every} iterations" if self.eval_env is not None else "no evaluations, no best.pt")
+        blend = "" if env.cfg.task == "none" else \
+            f"; reward {env.cfg.imitation_weight:g} imitation + {env.cfg.task_weight:g} task"
         return (f"  clip {env.motion.name} ({env.motion.duration:.2f} s, loop {env.motion.loop}); {falls}; "
                 f"root-rotation failure {'on' if term.root_rot_fail else 'off'}\n"
+                f"  {env.task.describe()}{blend}\n"
                 f"  observation {env.cfg.obs} ({env.obs_dim} values); {ev}")
 
     # -- checkpoints ---------------------------------------------------------------------------------------
@@ -249,8 +255,8 @@ class Runner:
             score_t = torch.tensor([score], dtype=torch.float64, device=self.env.torch_device)
             self.distributed.broadcast(score_t)
             score = float(score_t)
-        self.last_eval = {"iteration": self.iteration, **{k: res[k] for k in EVAL_COLUMNS}}
-        metrics.update({f"eval_{k}": res[k] for k in EVAL_COLUMNS})
+        self.last_eval = {"iteration": self.iteration, **{k: res[k] for k in self.eval_columns if k in res}}
+        metrics.update({f"eval_{k}": res[k] for k in self.eval_columns if k in res})
         if score > self.best:
             self.best = score
             self.save(self.out / "best.pt")
@@ -261,7 +267,7 @@ class Runner:
         """Runs until ``cfg.iterations`` or ``cfg.minutes`` (or ``max_iterations`` more, or Ctrl-C); returns the
         last iteration's metrics."""
         cfg, dist = self.cfg, self.distributed
-        logger = _Logger(self.out, self.iteration > 0, extra=tuple(f"eval_{k}" for k in EVAL_COLUMNS)) \
+        logger = _Logger(self.out, self.iteration > 0, extra=tuple(f"eval_{k}" for k in self.eval_columns)) \
             if self.rank0 else None
         deadline = time.time() + cfg.minutes * 60 if cfg.minutes > 0 else None
         bar = None
@@ -307,7 +313,8 @@ class Runner:
                     bar.update(1)
                     bar.set_postfix_str(
                         f"{metrics['steps_per_s']:,.0f} steps/s reward {metrics['reward']:.3f} "
-                        + " ".join(f"{k} {metrics['reward_' + k]:.2f}" for k in REWARD_TERMS)
+                        + " ".join(f"{k} {metrics['reward_' + k]:.2f}" for k in REWARD_TERMS + ("task",)
+                                   if "reward_" + k in metrics)
                         + f" ep_len {metrics['episode_length']:.1f} falls {metrics['fall_rate']:.2f}"
                         + (f" eval {self.last_eval['normalized_return']:.3f}" if self.last_eval else ""))
         except KeyboardInterrupt:  # a second Ctrl-C (or one in a distributed run): the unfinished iteration is dropped

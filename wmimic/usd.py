@@ -9,6 +9,9 @@ Layout of a written stage (``.usda`` text or ``.usdc`` binary, by the file's ext
           <geom>                Capsule (axis Z, height without the caps) / Sphere / Cube (size 2, scaled to the
                                 box's half sizes), placed by the geom's pose in the body
         ref/<body>              the reference motion, translucent (displayOpacity), when a ghost is written
+        target                  the heading task's target direction, when written: an arrow (shaft Cube, head
+                                Cone) lying on the ground at the character's root, time-sampled translate and
+                                rotateZ (degrees from +x)
       env_1 ...
 
 Stage metadata: upAxis Z, metersPerUnit 1, timeCodesPerSecond = framesPerSecond = the export rate, start and end time
@@ -26,6 +29,9 @@ import numpy as np
 SIM_COLOR = (0.85, 0.55, 0.35)
 REF_COLOR = (0.35, 0.55, 0.95)
 REF_OPACITY = 0.35
+TARGET_COLOR = (0.2, 0.8, 0.3)
+ARROW_LENGTH = 0.8
+"""Length of the target-direction arrow [m]."""
 
 
 def grid_offsets(nworld: int, spacing: float = 2.0) -> np.ndarray:
@@ -96,11 +102,42 @@ def _add_character(stage, root_path, mjm, xpos, xquat, color, opacity):
         _add_geoms(stage, body.GetPrim(), mjm, b, color, opacity)
 
 
+def _add_arrow(stage, path, root_xpos, heading, ground: float):
+    """The target-direction arrow: on the ground under ``root_xpos`` (T, 3), pointing along ``heading`` (T,)."""
+    from pxr import Gf, UsdGeom, Vt
+
+    arrow = UsdGeom.Xform.Define(stage, path)
+    translate = arrow.AddTranslateOp()
+    rotate = arrow.AddRotateZOp()
+    for k in range(len(heading)):
+        p = root_xpos[k]
+        translate.Set(Gf.Vec3d(float(p[0]), float(p[1]), ground + 0.01), float(k))
+        rotate.Set(float(np.degrees(heading[k])), float(k))
+    shaft_len, head_len = 0.75 * ARROW_LENGTH, 0.25 * ARROW_LENGTH
+    shaft = UsdGeom.Cube.Define(stage, path.AppendChild("shaft"))
+    shaft.CreateSizeAttr(1.0)
+    shaft.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.5, -0.5, -0.5), Gf.Vec3f(0.5, 0.5, 0.5)]))
+    xf = UsdGeom.Xformable(shaft)
+    xf.AddTranslateOp().Set(Gf.Vec3d(0.5 * shaft_len, 0.0, 0.0))
+    xf.AddScaleOp().Set(Gf.Vec3f(shaft_len, 0.05, 0.01))
+    head = UsdGeom.Cone.Define(stage, path.AppendChild("head"))
+    head.CreateAxisAttr(UsdGeom.Tokens.x)
+    head.CreateHeightAttr(head_len)
+    head.CreateRadiusAttr(0.08)
+    head.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.5 * head_len, -0.08, -0.08),
+                                         Gf.Vec3f(0.5 * head_len, 0.08, 0.08)]))
+    UsdGeom.Xformable(head).AddTranslateOp().Set(Gf.Vec3d(shaft_len + 0.5 * head_len, 0.0, 0.0))
+    for prim in (shaft, head):
+        prim.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*TARGET_COLOR)]))
+
+
 def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np.ndarray, xquat: np.ndarray,
               ref_xpos: np.ndarray | None = None, ref_xquat: np.ndarray | None = None,
-              offsets: np.ndarray | None = None, ground: float = 0.0) -> dict:
+              offsets: np.ndarray | None = None, ground: float = 0.0,
+              target_heading: np.ndarray | None = None) -> dict:
     """Writes a stage with the rollout ``xpos`` (T, nworld, nbody, 3) and ``xquat`` (T, nworld, nbody, 4, w x y z)
-    and, when given, the reference as ghosts. Returns what was written (path, frames, worlds, bodies)."""
+    and, when given, the reference as ghosts and the heading task's ``target_heading`` (T, nworld) [rad] as an
+    arrow at the root (body 1). Returns what was written (path, frames, worlds, bodies, ghost, target)."""
     from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
     path = os.fspath(path)
@@ -137,6 +174,9 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
         if ref_xpos is not None:
             _add_character(stage, Sdf.Path(f"/World/env_{w}/ref"), mjm, np.asarray(ref_xpos)[:, w],
                            np.asarray(ref_xquat)[:, w], REF_COLOR, REF_OPACITY)
+        if target_heading is not None:
+            _add_arrow(stage, Sdf.Path(f"/World/env_{w}/target"), xpos[:, w, 1], np.asarray(target_heading)[:, w],
+                       ground)
     stage.GetRootLayer().Save()
     return {"path": path, "frames": nframe, "worlds": nworld, "bodies": mjm.nbody - 1,
-            "ghost": ref_xpos is not None}
+            "ghost": ref_xpos is not None, "target": target_heading is not None}

@@ -1,0 +1,139 @@
+"""Kernels of the tasks that sit on top of imitation (wmimic.tasks): the target-heading task's reward, goal
+features and turned reference."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .math import heading, qpos_quat, quat_from_wxyz, store_qpos_quat, wrap_angle
+from .reward import body_com_vel
+
+ANCHOR_KEEP = wp.constant(0)
+"""turn_reference: the world keeps its anchors."""
+ANCHOR_SELF = wp.constant(1)
+"""turn_reference: the reference is turned about its own root (a restart: the character starts on it)."""
+ANCHOR_SIM = wp.constant(2)
+"""turn_reference: the reference's root is moved to the simulated root (every control step)."""
+
+
+@wp.func
+def _rot2(c: float, s: float, v: wp.vec2) -> wp.vec2:
+    return wp.vec2(c * v[0] - s * v[1], s * v[0] + c * v[1])
+
+
+@wp.kernel
+def turn_reference(
+    # Task:
+    update_anchor: int,
+    yaw: wp.array[float],
+    anchor_flag: wp.array[int],
+    # Data in:
+    sim_qpos: wp.array2d[float],
+    # In and out:
+    clip_anchor: wp.array[wp.vec2],
+    world_anchor: wp.array[wp.vec2],
+    qpos: wp.array2d[float],
+    qvel: wp.array2d[float],
+):
+    """Turns the reference state of a free-root clip (``qpos``, ``qvel`` as reference_state wrote them) by
+    ``yaw`` about +z and moves it so that the clip's root at ``clip_anchor`` lands on ``world_anchor``: root
+    position p -> R(yaw) (p - clip_anchor) + world_anchor, root rotation q -> yaw q, root world linear velocity
+    v -> R(yaw) v (the angular velocity is in the root's own frame and does not change).
+
+    With ``update_anchor`` (the reference at the current time, before the future targets) the anchors are reset
+    first for worlds flagged in ``anchor_flag`` (ANCHOR_SELF: both anchors become this frame's clip root;
+    ANCHOR_SIM: the clip root and the simulated root), and the flag is cleared. Launch dim: nworld."""
+    worldid = wp.tid()
+    p = wp.vec2(qpos[worldid, 0], qpos[worldid, 1])
+    if update_anchor != 0:
+        f = anchor_flag[worldid]
+        if f == ANCHOR_SELF:
+            clip_anchor[worldid] = p
+            world_anchor[worldid] = p
+        elif f == ANCHOR_SIM:
+            clip_anchor[worldid] = p
+            world_anchor[worldid] = wp.vec2(sim_qpos[worldid, 0], sim_qpos[worldid, 1])
+        anchor_flag[worldid] = ANCHOR_KEEP
+    a = yaw[worldid]
+    c = wp.cos(a)
+    s = wp.sin(a)
+    p = _rot2(c, s, p - clip_anchor[worldid]) + world_anchor[worldid]
+    qpos[worldid, 0] = p[0]
+    qpos[worldid, 1] = p[1]
+    v = _rot2(c, s, wp.vec2(qvel[worldid, 0], qvel[worldid, 1]))
+    qvel[worldid, 0] = v[0]
+    qvel[worldid, 1] = v[1]
+    q = wp.mul(wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), a), qpos_quat(qpos, worldid, 3))
+    store_qpos_quat(qpos, worldid, 3, q)
+
+
+@wp.func
+def com_velocity(nbody: int, mass_sum: float, body_mass: wp.array[float], body_rootid: wp.array[int],
+                 xipos: wp.array2d[wp.vec3], subtree_com: wp.array2d[wp.vec3], cvel: wp.array2d[wp.spatial_vector],
+                 worldid: int) -> wp.vec3:
+    """The character's centre-of-mass velocity (as MuJoCo's subtree_linvel of the root), from cvel."""
+    v = wp.vec3(0.0)
+    for b in range(1, nbody):
+        v += body_mass[b] * body_com_vel(cvel[worldid, b], xipos[worldid, b], subtree_com[worldid, body_rootid[b]])
+    return v / mass_sum
+
+
+@wp.kernel
+def heading_reward(
+    # Model:
+    nbody: int,
+    mass_sum: float,
+    body_mass: wp.array[float],
+    body_rootid: wp.array[int],
+    # Data in:
+    xipos: wp.array2d[wp.vec3],
+    subtree_com: wp.array2d[wp.vec3],
+    cvel: wp.array2d[wp.spatial_vector],
+    # Task:
+    target_heading: wp.array[float],
+    target_speed: wp.array[float],
+    # Out:
+    reward: wp.array[float],
+    heading_err: wp.array[float],
+    speed: wp.array[float],
+    shortfall: wp.array[float],
+):
+    """DeepMimic's target-heading reward, r = exp(-2.5 max(0, v* - v_com . d*)^2), with d* the unit vector of
+    ``target_heading`` in the ground plane, v* ``target_speed`` and v_com the horizontal centre-of-mass velocity;
+    and the task's metrics: the angle between v_com and d* [rad] (pi when v_com is zero), the speed along d* and
+    the shortfall max(0, v* - v_com . d*) [m/s]. Launch dim: nworld."""
+    worldid = wp.tid()
+    v = com_velocity(nbody, mass_sum, body_mass, body_rootid, xipos, subtree_com, cvel, worldid)
+    h = target_heading[worldid]
+    along = v[0] * wp.cos(h) + v[1] * wp.sin(h)
+    short = wp.max(0.0, target_speed[worldid] - along)
+    reward[worldid] = wp.exp(-2.5 * short * short)
+    err = float(wp.pi)
+    if v[0] * v[0] + v[1] * v[1] > 0.0:
+        err = wp.abs(wrap_angle(wp.atan2(v[1], v[0]) - h))
+    heading_err[worldid] = err
+    speed[worldid] = along
+    shortfall[worldid] = short
+
+
+@wp.kernel
+def heading_observation(
+    # Model:
+    root: int,
+    col0: int,
+    # Data in:
+    xquat: wp.array2d[wp.vec4],
+    # Task:
+    target_heading: wp.array[float],
+    target_speed: wp.array[float],
+    # Out:
+    obs: wp.array2d[float],
+):
+    """The heading task's goal features from column ``col0``: the target direction in the character's heading
+    frame, (cos, sin) of the target heading minus the root's heading, and the target speed [m/s].
+    Launch dim: nworld."""
+    worldid = wp.tid()
+    rel = target_heading[worldid] - heading(quat_from_wxyz(xquat[worldid, root]))
+    obs[worldid, col0] = wp.cos(rel)
+    obs[worldid, col0 + 1] = wp.sin(rel)
+    obs[worldid, col0 + 2] = target_speed[worldid]

@@ -1,0 +1,272 @@
+"""Tasks on top of imitation: the heading task's reward, goal features, turned reference, goal schedule, resume
+and command line, each against an independent computation (numpy, MuJoCo)."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+from conftest import DEVICE, assert_close
+
+from wmimic import quat
+from wmimic.env import EnvConfig, ImitationEnv
+from wmimic.smooth import com_pos, com_vel, kinematics
+from wmimic.tasks import TASKS, make_task
+
+
+def _env(n=6, seed=3, **kw):
+    return ImitationEnv(EnvConfig(num_envs=n, task="heading", **kw), device=DEVICE, seed=seed)
+
+
+def _wrap(a):
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def test_registry_and_option_errors():
+    assert set(TASKS) >= {"none", "heading"}
+    with pytest.raises(ValueError, match=r"'jump' is not a task; expected one of \['heading', 'none'\]"):
+        ImitationEnv(EnvConfig(num_envs=2, task="jump"), device=DEVICE)
+    with pytest.raises(ValueError, match=r"\['sped'\] are not options of the task 'heading'"):
+        _env(2, task_options={"sped": 1.0})
+    with pytest.raises(ValueError, match="task_options.speed"):
+        _env(2, task_options={"speed": [2.0, 1.0]})
+    with pytest.raises(ValueError, match="imitation_weight -0.5 and task_weight 1.5"):
+        _env(2, imitation_weight=-0.5, task_weight=1.5)
+    env = ImitationEnv(EnvConfig(num_envs=2), device=DEVICE)
+    assert env.task.name == "none" and env.obs_dim == 515 and env.task.reward() is None
+    with pytest.raises(ValueError, match="no free root"):
+        make_task("heading", type("E", (), {"motion": type("M", (), {"free_root": False, "name": "x"})()})(), {})
+
+
+def test_heading_reward_and_metrics_against_numpy_and_mujoco():
+    """Random states: v_com from MuJoCo's subtree_linvel, the reward and metrics from the paper's formula."""
+    env = _env(8)
+    env.reset()
+    mjm, m, d = env.mjm, env.m, env.d
+    rng = np.random.default_rng(0)
+    qpos = d.qpos.numpy().copy()
+    qvel = rng.normal(size=(8, mjm.nv)) * 0.8
+    qvel[:, :2] += rng.normal(size=(8, 2)) * 1.5
+    d.qpos.assign(qpos)
+    d.qvel.assign(qvel)
+    heading = rng.uniform(-np.pi, np.pi, 8)
+    speed = rng.uniform(0.0, 2.0, 8)
+    env.task.heading.copy_(torch.tensor(heading, dtype=torch.float32))
+    env.task.speed.copy_(torch.tensor(speed, dtype=torch.float32))
+    kinematics(m, d)
+    com_pos(m, d)
+    com_vel(m, d)
+    reward = env.task.reward().cpu().numpy()
+    values, _ = env.task.metrics()
+    mjd = mujoco.MjData(mjm)
+    for i in range(8):
+        mjd.qpos[:], mjd.qvel[:] = qpos[i], qvel[i]
+        mujoco.mj_forward(mjm, mjd)
+        mujoco.mj_subtreeVel(mjm, mjd)
+        v = mjd.subtree_linvel[1]  # the root body's subtree: the whole character
+        d_star = np.array([np.cos(heading[i]), np.sin(heading[i])])
+        along = v[:2] @ d_star
+        short = max(0.0, speed[i] - along)
+        assert_close(reward[i], np.exp(-2.5 * short**2), f"reward of world {i}", atol=2e-5)
+        assert_close(values["goal_speed"][i].item(), along, f"speed along d* of world {i}", atol=2e-5)
+        assert_close(values["goal_speed_shortfall"][i].item(), short, f"shortfall of world {i}", atol=2e-5)
+        err = abs(_wrap(np.arctan2(v[1], v[0]) - heading[i]))
+        assert_close(values["goal_heading_err"][i].item(), err, f"heading error of world {i}", atol=1e-4)
+        assert values["goal_within_1rad"][i].item() == float(err <= 1.0)
+
+
+def test_goal_features_are_in_the_characters_heading_frame():
+    env = _env(4)
+    env.reset()
+    d = env.d
+    qpos0 = d.qpos.numpy().copy()
+    goal = 1.1
+    env.task.heading.fill_(goal)
+    env._observe("obs")
+    unturned = env.obs[:, -3:].cpu().numpy()
+    yaws = np.array([0.0, 0.7, -2.0, 3.0])
+    qpos = qpos0.copy()
+    qpos[:, 3:7] = quat.mul(quat.yaw(yaws), qpos[:, 3:7])
+    d.qpos.assign(qpos)
+    env._observe("obs")
+    feats = env.obs[:, -3:].cpu().numpy()
+    rel = goal - quat.heading(qpos[:, 3:7])
+    assert_close(feats[:, 0], np.cos(rel), "cos of the goal in the heading frame", atol=1e-5)
+    assert_close(feats[:, 1], np.sin(rel), "sin of the goal in the heading frame", atol=1e-5)
+    assert_close(feats[:, 2], env.task.speed.cpu().numpy(), "target speed", atol=0)
+    # turning the character and its goal together leaves the features as they are
+    env.task.heading.copy_(torch.tensor(goal + yaws, dtype=torch.float32))
+    env._observe("obs")
+    assert_close(env.obs[:, -3:].cpu().numpy(), unturned, "features under a common turn", atol=1e-5)
+
+
+def test_reference_is_turned_to_the_target_and_anchored_on_the_character():
+    """Against the untransformed clip of an imitation-only environment at the same clip times."""
+    n = 6
+    env, plain = _env(n, seed=4), ImitationEnv(EnvConfig(num_envs=n), device=DEVICE, seed=4)
+    env.reset()
+    plain.reset()
+    torch.testing.assert_close(env._clip_time, plain._clip_time, rtol=0, atol=0)
+    psi = env.task.ref_yaw.cpu().numpy().astype(np.float64)
+    assert_close(psi, _wrap(env.task.heading.cpu().numpy() - env.task.clip_heading), "reference yaw at a restart",
+                 atol=1e-6)
+    raw_q, raw_v = plain.d_ref.qpos.numpy(), plain.d_ref.qvel.numpy()
+    q, v = env.d_ref.qpos.numpy(), env.d_ref.qvel.numpy()
+    c, s = np.cos(psi), np.sin(psi)
+    rot = lambda x: np.stack([c * x[:, 0] - s * x[:, 1], s * x[:, 0] + c * x[:, 1]], 1)  # noqa: E731
+    # a restart turns the clip about its own root: the root stays, its heading and velocity turn
+    assert_close(q[:, :2], raw_q[:, :2], "root position at a restart", atol=1e-5)
+    assert_close(q[:, 3:7], quat.mul(quat.yaw(psi), raw_q[:, 3:7]), "root rotation", atol=1e-5)
+    assert_close(v[:, :2], rot(raw_v[:, :2]), "root linear velocity", atol=1e-5)
+    assert_close(v[:, 2:], raw_v[:, 2:], "the other velocities", atol=1e-6)
+    assert_close(q[:, 7:], raw_q[:, 7:], "joint positions", atol=1e-6)
+    # the reference 10 steps ahead has moved toward the target, at the clip's speed
+    ahead = env.d_target[1].qpos.numpy()[:, :2] - q[:, :2]
+    raw_ahead = plain.d_target[1].qpos.numpy()[:, :2] - raw_q[:, :2]
+    assert_close(ahead, rot(raw_ahead), "the reference's path 10 steps ahead", atol=1e-5)
+    direction = np.arctan2(ahead[:, 1], ahead[:, 0])
+    assert np.abs(_wrap(direction - env.task.heading.cpu().numpy())).max() < 0.3
+    # after a step, the reference at the new time starts from where the character is
+    env.step(torch.zeros(n, env.action_dim))
+    alive = env._steps.cpu().numpy() == 1
+    assert alive.any()
+    assert_close(env.d_ref.qpos.numpy()[alive, :2], env.d.qpos.numpy()[alive, :2], "reference root on the character",
+                 atol=1e-5)
+
+
+def test_goal_schedule_and_bounded_reference_turn():
+    env = _env(2)
+    env.task.set_schedule([0.0, 0.5], [[0.0, math.pi / 2], [0.0, -math.pi]])
+    env.reset()
+    assert_close(env.task.heading.cpu().numpy(), [0.0, 0.0], "schedule at time 0")
+    assert_close(env.task.ref_yaw.cpu().numpy(), [-env.task.clip_heading] * 2, "reference faces the first target",
+                 atol=1e-6)
+    env.disable_falls()
+    yaw = [env.task.ref_yaw.cpu().numpy().copy()]
+    since = []
+    for _ in range(40):
+        env.step(torch.zeros(2, env.action_dim))
+        yaw.append(env.task.ref_yaw.cpu().numpy().copy())
+        since.append(env.task.since.cpu().numpy().copy())
+    assert_close(env.task.heading.cpu().numpy(), [math.pi / 2, -math.pi], "schedule after 0.5 s", atol=1e-6)
+    steps = np.abs(_wrap(np.diff(np.array(yaw), axis=0)))
+    assert steps.max() <= 0.15 + 1e-5, "the reference turns at most turn_per_step per step"
+    final = _wrap(np.array([math.pi / 2, -math.pi]) - env.task.clip_heading)
+    assert_close(np.abs(_wrap(yaw[-1] - final)), [0.0, 0.0], "the reference has turned to the target", atol=1e-5)
+    change = int(round(0.5 / env.dt))  # the step whose end reaches 0.5 s changes the goal: its clock restarts
+    assert since[change - 1][0] == 0.0 and since[change - 2][0] > 0.4
+
+
+def test_random_goals_change_with_sharp_turns():
+    env = _env(64, task_options={"change_seconds": [0.2, 0.4], "sharp_prob": 0.5, "max_change": 0.3})
+    env.reset()
+    env.disable_falls()
+    turns = []
+    for _ in range(30):
+        before = env.task.heading.cpu().numpy().copy()
+        env.step(torch.zeros(64, env.action_dim))
+        delta = np.abs(_wrap(env.task.heading.cpu().numpy() - before))
+        turns.extend(delta[delta > 0])
+    turns = np.array(turns)
+    assert len(turns) > 64 * 2, "every world changed goal several times in 1 s"
+    assert (turns <= 0.3 + 1e-6).mean() > 0.4 and (turns > 1.0).mean() > 0.2, "small turns and sharp ones"
+    speed = env.task.speed.cpu().numpy()
+    lo, hi = env.task.speed_range
+    assert hi == pytest.approx(env.task.clip_speed) and lo == pytest.approx(0.8 * hi)
+    assert (speed >= lo - 1e-6).all() and (speed <= hi + 1e-6).all()
+
+
+def test_blended_reward_and_task_state_resume_exactly():
+    env = _env(4, seed=9)
+    env.reset()
+    env.disable_falls()
+    for _ in range(5):
+        _, reward, _, info = env.step(torch.zeros(4, env.action_dim))
+    torch.testing.assert_close(reward, 0.7 * info["terms"]["imitation"] + 0.3 * info["terms"]["task"])
+    state = env.state_dict()
+    actions = torch.randn(12, 4, env.action_dim, generator=torch.Generator().manual_seed(0)) * 0.2
+    runs = []
+    for e in (env, None):
+        if e is None:
+            e = _env(4, seed=1)  # another seed: everything must come from the state
+            e.disable_falls()
+            e.load_state_dict(state)
+        out = [e.step(a)[1] for a in actions]
+        runs.append((torch.stack(out), e.obs, e.task.heading.clone(), e.task.ref_yaw.clone()))
+    for a, b in zip(*runs):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
+def _train_cfg(out, iterations):
+    from wmimic.config import TrainConfig
+    from wmimic.ppo import PPOConfig
+
+    return TrainConfig(env=EnvConfig(num_envs=4, time_limit=1.0, task="heading",
+                                     task_options={"change_seconds": [0.2, 0.5]}),
+                       ppo=PPOConfig(num_steps=4, num_minibatches=2, num_epochs=2, hidden=(32, 32)),
+                       iterations=iterations, device=DEVICE, out=str(out), seed=2, eval_every=1, eval_envs=2,
+                       eval_seconds=0.5)
+
+
+def test_training_with_the_heading_task_resumes_exactly(tmp_path):
+    from wmimic.checkpoint import load_checkpoint
+    from wmimic.train import train
+
+    train(_train_cfg(tmp_path / "a", 3), progress=False)
+    train(_train_cfg(tmp_path / "b", 2), progress=False)
+    train(_train_cfg(tmp_path / "b", 3), resume=True, progress=False)
+    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k}")
+    for k, v in a["env_state"]["task"].items():
+        if k != "generator":
+            torch.testing.assert_close(v, b["env_state"]["task"][k], rtol=0, atol=0, msg=f"task state {k}")
+    assert torch.equal(a["env_state"]["task"]["generator"], b["env_state"]["task"]["generator"])
+    header = (tmp_path / "a" / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"reward_task", "reward_imitation", "eval_goal_heading_err", "eval_goal_within_1rad"} <= set(header)
+    assert 0.0 <= a["eval"]["goal_within_1rad"] <= 1.0
+
+
+def _cli(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "wmimic", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_cli_train_eval_and_play_with_the_heading_task(tmp_path):
+    from pxr import Usd, UsdGeom
+
+    run = tmp_path / "run"
+    r = _cli("train", "--task", "heading", "--iterations", "2", "--num-envs", "4", "--device", "cpu", "--out",
+             str(run), "--eval-every", "1", "--eval-envs", "2", "--eval-seconds", "0.5", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "task heading: target speed" in r.stdout and "reward 0.7 imitation + 0.3 task" in r.stdout
+    r = _cli("eval", "--checkpoint", str(run / "last.pt"), "--episodes", "2", "--seconds", "1")
+    assert r.returncode == 0, r.stderr
+    assert "goal_heading_err" in r.stdout and "goal_within_1rad" in r.stdout and "task: heading" in r.stdout
+    usd = tmp_path / "turns.usda"
+    r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1",
+             "--heading-schedule", "0:0,0.5:90")
+    assert r.returncode == 0, r.stderr
+    assert "target direction as a green arrow" in r.stdout
+    stage = Usd.Stage.Open(str(usd))
+    arrow = UsdGeom.Xformable(stage.GetPrimAtPath("/World/env_0/target"))
+    rotate = next(op for op in arrow.GetOrderedXformOps() if op.GetOpType() == UsdGeom.XformOp.TypeRotateZ)
+    assert rotate.Get(0) == pytest.approx(0.0) and rotate.Get(30) == pytest.approx(90.0, abs=1e-4)
+    translate = arrow.GetOrderedXformOps()[0].Get(30)
+    root = UsdGeom.Xformable(stage.GetPrimAtPath("/World/env_0/sim/root")).GetOrderedXformOps()[0].Get(30)
+    assert translate[0] == pytest.approx(root[0]) and translate[1] == pytest.approx(root[1])
+    fixed = tmp_path / "fixed.usda"
+    r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(fixed), "--seconds", "0.5", "--heading", "45")
+    assert r.returncode == 0, r.stderr
+    stage = Usd.Stage.Open(str(fixed))
+    rotate = UsdGeom.Xformable(stage.GetPrimAtPath("/World/env_0/target")).GetOrderedXformOps()[1]
+    assert rotate.Get(0) == pytest.approx(45.0) and rotate.Get(15) == pytest.approx(45.0)
+    r = _cli("play", "--checkpoint", "walk", "--usd", str(usd), "--seconds", "0.5", "--heading", "45")
+    assert r.returncode != 0 and "trained with --task heading" in r.stderr
+    r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--heading-schedule", "1:0,2:90")
+    assert r.returncode != 0 and "must start at 0" in r.stderr

@@ -1,0 +1,28 @@
+"""Tasks: goals that a policy pursues while it imitates a clip (DeepMimic's section 7, "task adaptation").
+
+A task owns its per-world goal state, the goal features appended to the observation, its reward (a Warp kernel),
+its metrics and its share of the checkpoint (:class:`wmimic.tasks.base.Task` lists the hooks and when the
+environment calls them). The reward of a step is DeepMimic's blend ``w_I r_imitation + w_G r_task``
+(``EnvConfig.imitation_weight`` and ``task_weight``, 0.7 and 0.3); the task ``none`` is imitation alone.
+
+Adding a task is one module in this package (a subclass of Task) and one entry in :data:`TASKS`.
+"""
+
+from __future__ import annotations
+
+from wmimic.tasks.base import Task
+from wmimic.tasks.heading import HeadingTask
+
+TASKS: dict[str, type[Task]] = {"none": Task, "heading": HeadingTask}
+"""Task name (``wmimic train --task NAME``) -> its class."""
+
+
+def make_task(name: str, env, options: dict | None = None) -> Task:
+    """The task ``name`` of ``env`` (an ImitationEnv whose worlds and reference are allocated) with ``options``
+    (the task class's settings; see its ``OPTIONS``)."""
+    if name not in TASKS:
+        raise ValueError(f"task: {name!r} is not a task; expected one of {sorted(TASKS)}")
+    return TASKS[name](env, dict(options or {}))
+
+
+__all__ = ["TASKS", "HeadingTask", "Task", "make_task"]

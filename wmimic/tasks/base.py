@@ -1,0 +1,78 @@
+"""The task interface, and the task ``none`` (imitation alone), which every task extends."""
+
+from __future__ import annotations
+
+import torch
+import warp as wp
+
+
+class Task:
+    """Imitation alone: no goal, no task reward. The base class of every task.
+
+    The environment (wmimic.env.ImitationEnv) calls, per control step: :meth:`adjust_reference` on each reference
+    state it computes (before its kinematics), :meth:`reward` after the imitation reward (the simulated state has
+    its kinematics, com_pos and com_vel), :meth:`observe` for each observation it writes, :meth:`update` after the
+    step's reward and termination, then :meth:`reset` for the worlds that restart. All of them run on the device
+    without synchronizing with the host.
+    """
+
+    name = "none"
+    OPTIONS: dict = {}
+    """The task's settings and their defaults (``EnvConfig.task_options`` overrides them)."""
+    METRICS: tuple[str, ...] = ()
+    """The names of the metrics that :meth:`metrics` returns."""
+
+    def __init__(self, env, options: dict):
+        unknown = sorted(set(options) - set(self.OPTIONS))
+        if unknown:
+            raise ValueError(f"task_options: {unknown} are not options of the task {self.name!r}; it has "
+                             f"{sorted(self.OPTIONS) or 'none'}")
+        self.env = env
+        self.options = {**self.OPTIONS, **options}
+
+    @property
+    def goal_dim(self) -> int:
+        """Goal features appended to the observation."""
+        return 0
+
+    def describe(self) -> str:
+        """One line on what the task asks (wmimic train prints it)."""
+        return "task none (imitation alone)"
+
+    def reset(self, mask: torch.Tensor):
+        """New goals for the worlds in ``mask`` (N,) bool, which restart; runs before their reference is
+        computed."""
+
+    def adjust_reference(self, d, current: bool):
+        """Changes the reference state in ``d`` (its qpos and qvel, as wmimic.reference_state wrote them) for the
+        goal; ``current``: the reference at the episode's time (else a future target frame, computed after it)."""
+
+    def reward(self) -> torch.Tensor | None:
+        """The task reward (N,) in [0, 1] of the state the step reached, or None (no task)."""
+        return None
+
+    def observe(self, obs: wp.array, col0: int):
+        """Writes the goal features into ``obs`` (N, obs_dim) from column ``col0``."""
+
+    def update(self):
+        """Advances the goals by one control step (after the step's reward and termination)."""
+
+    def metrics(self) -> tuple[dict[str, torch.Tensor], torch.Tensor | None]:
+        """The task's metrics of the last step, per world (N,) each, and the worlds (N,) bool whose step counts
+        (None: all); wmimic eval averages them over the counted steps of the living worlds."""
+        return {}, None
+
+    def evaluation_goals(self, seconds: float):
+        """Replaces random goals by a fixed schedule for evaluations of ``seconds`` (the same for every
+        evaluation, so that they compare)."""
+
+    def goal_frames(self) -> dict[str, torch.Tensor]:
+        """What a viewer should see of the goals now, per world (wmimic play records it each frame)."""
+        return {}
+
+    def state_dict(self) -> dict:
+        """Everything that continues the goals exactly (host copies)."""
+        return {}
+
+    def load_state_dict(self, state: dict):
+        """Restores a :meth:`state_dict`."""

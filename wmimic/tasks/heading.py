@@ -1,0 +1,254 @@
+"""DeepMimic's target-heading task: walk or run in a direction the user gives, at a target speed.
+
+Goal, per world: a target heading h (the direction d* = (cos h, sin h) in the ground plane, world frame) and a
+target speed v* [m/s]. Reward as the paper: ``r_G = exp(-2.5 max(0, v* - v_com . d*)^2)``, v_com the horizontal
+centre-of-mass velocity. Goal features (3, in the character's heading frame): cos and sin of h minus the root's
+heading, and v*.
+
+Goals in training: at each restart a heading drawn uniformly and a speed uniformly in ``speed`` (by default 0.8 to
+1 times the clip's own mean root speed, so the clip's motion meets it); then, after ``change_seconds`` (drawn
+uniformly in that range) and again after each change, a new goal: with probability ``sharp_prob`` a direction drawn
+uniformly on the circle (sharp turns and reversals), else the heading turned by at most ``max_change`` [rad]; the
+speed is drawn again. :meth:`HeadingTask.set_schedule` replaces the random goals by given headings at given
+episode times (``wmimic play --heading-schedule``), and :meth:`HeadingTask.evaluation_goals` by a fixed schedule
+with a turn every 4 s that includes a reversal (wmimic eval and training's evaluations).
+
+The reference is turned to face the target. Each world's reference is the clip turned by a yaw ``ref_yaw`` about
++z and moved so that its root starts each control step at the simulated root: the clip's travel direction (its
+root's displacement over the clip, or its first heading if it does not move) plus ``ref_yaw`` turns toward the
+target heading by at most ``turn_per_step`` rad per control step (DeepMimic's heading scene turns at most 0.15 rad
+per step), and at every step the clip's root at the step's time is anchored on the simulated root. The imitation
+reward then compares the character with the clip's pose and velocities travelling toward the target from where
+the character is, so it does not pull the character back onto the clip's own path; a restart (RSI) turns the
+reference about its own root, so the character starts on it, already facing the target.
+
+Metrics (wmimic eval): ``goal_heading_err``, the angle between v_com and d* [rad], ``goal_within_1rad`` (the
+fraction of time it is within 1 rad), ``goal_speed`` (v_com . d*), ``goal_speed_err`` (|v_com . d* - v*|),
+``goal_speed_shortfall`` (what the reward penalizes, max(0, v* - v_com . d*)) and ``goal_target_speed`` (v*), all
+from ``settle_seconds`` after each change of goal (the turn itself is not counted).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import warp as wp
+
+from wmimic import quat
+from wmimic.kernels import task as _task
+from wmimic.tasks.base import Task
+
+
+def clip_travel(motion) -> tuple[float, float]:
+    """The clip's travel heading [rad] (the direction of its root's displacement from the first frame to the
+    last, or its first frame's heading when it moves less than 0.1 m/s on average) and its mean horizontal root
+    speed [m/s]."""
+    disp = motion.qpos[-1, :2] - motion.qpos[0, :2]
+    speed = float(np.linalg.norm(disp)) / max(float(motion.duration), 1e-9)
+    if speed < 0.1:
+        return float(quat.heading(motion.qpos[0, 3:7])), speed
+    return float(math.atan2(disp[1], disp[0])), speed
+
+
+def _wrap(a: torch.Tensor) -> torch.Tensor:
+    return torch.atan2(torch.sin(a), torch.cos(a))
+
+
+class HeadingTask(Task):
+    """Walk or run in the target direction at the target speed (module docstring)."""
+
+    name = "heading"
+    OPTIONS = {
+        "speed": None,
+        "change_seconds": (2.0, 5.0),
+        "sharp_prob": 0.3,
+        "max_change": math.pi / 4,
+        "turn_per_step": 0.15,
+        "settle_seconds": 1.0,
+    }
+    METRICS = ("goal_heading_err", "goal_within_1rad", "goal_speed", "goal_speed_err", "goal_speed_shortfall",
+               "goal_target_speed")
+    EVAL_TURNS = (math.pi, math.pi / 2, -3 * math.pi / 4, -math.pi / 2)
+    """Turns of the evaluation schedule, one every EVAL_CHANGE_S, starting from a different one in each world."""
+    EVAL_CHANGE_S = 4.0
+
+    def __init__(self, env, options: dict):
+        super().__init__(env, options)
+        o = self.options
+        if not env.motion.free_root:
+            raise ValueError(f"task heading: the clip {env.motion.name!r} has no free root to turn")
+        self.clip_heading, self.clip_speed = clip_travel(env.motion)
+        speed = o["speed"]
+        if speed is None:
+            speed = (0.8 * self.clip_speed, self.clip_speed)
+        speed = tuple(float(v) for v in (speed if np.ndim(speed) else (speed, speed)))
+        lo, hi = (float(v) for v in o["change_seconds"])
+        if len(speed) != 2 or not 0.0 <= speed[0] <= speed[1]:
+            raise ValueError(f"task_options.speed: {o['speed']}, expected [low, high] m/s with 0 <= low <= high")
+        if not 0.0 < lo <= hi:
+            raise ValueError(f"task_options.change_seconds: {o['change_seconds']}, expected [low, high] s, "
+                             f"0 < low <= high")
+        if not 0.0 <= o["sharp_prob"] <= 1.0 or o["max_change"] < 0 or not o["turn_per_step"] > 0:
+            raise ValueError(f"task_options: sharp_prob {o['sharp_prob']} must be in [0, 1], max_change "
+                             f"{o['max_change']} not negative, turn_per_step {o['turn_per_step']} positive")
+        self.speed_range, self.change_range = speed, (lo, hi)
+        n, td = env.num_envs, env.torch_device
+        z = lambda: torch.zeros(n, device=td)
+        self.heading, self.speed, self.timer, self.since = z(), z(), z(), z()
+        self.ref_yaw = z()
+        self._anchor_flag = torch.zeros(n, dtype=torch.int32, device=td)
+        self._clip_anchor = torch.zeros(n, 2, device=td)
+        self._world_anchor = torch.zeros(n, 2, device=td)
+        self._out = {k: z() for k in ("reward", "heading_err", "along", "shortfall")}
+        self._gen = torch.Generator(device=td).manual_seed(int(env.base_seed) + 104729)
+        self._schedule = None  # (times (K,), headings (N, K)) or None: random goals
+        self._wp = {k: wp.from_torch(v) for k, v in (
+            ("heading", self.heading), ("speed", self.speed), ("ref_yaw", self.ref_yaw),
+            ("anchor_flag", self._anchor_flag), *self._out.items())}
+        self._wp["clip_anchor"] = wp.from_torch(self._clip_anchor, dtype=wp.vec2)
+        self._wp["world_anchor"] = wp.from_torch(self._world_anchor, dtype=wp.vec2)
+        m = env.m
+        self._mass_sum = float(m.host["body_mass"][1:].sum())
+
+    @property
+    def goal_dim(self) -> int:
+        return 3
+
+    def describe(self) -> str:
+        o = self.options
+        return (f"task heading: target speed {self.speed_range[0]:.2f} to {self.speed_range[1]:.2f} m/s (clip "
+                f"{self.clip_speed:.2f} m/s), a new direction every {self.change_range[0]:g} to "
+                f"{self.change_range[1]:g} s ({o['sharp_prob']:.0%} drawn anywhere, else turned by at most "
+                f"{o['max_change']:.2f} rad); the reference turns at most {o['turn_per_step']:g} rad per step")
+
+    # -- goals ---------------------------------------------------------------------------------------------
+
+    def _uniform(self, lo: float, hi: float) -> torch.Tensor:
+        r = torch.rand(self.env.num_envs, generator=self._gen, device=self.env.torch_device)
+        return lo + (hi - lo) * r
+
+    def _scheduled(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The schedule's heading (N,) at each world's episode time, and its entry index (N,)."""
+        times, headings = self._schedule
+        idx = torch.searchsorted(times, self.env._episode_time.contiguous() + 1e-6, right=True) - 1
+        idx = idx.clamp(min=0)
+        return headings.gather(1, idx[:, None])[:, 0], idx
+
+    def _goal_yaw(self) -> torch.Tensor:
+        return _wrap(self.heading - self.clip_heading)
+
+    def reset(self, mask: torch.Tensor):
+        # draws for every world (masked below), so that the random stream does not depend on which worlds restart
+        heading = self._uniform(-math.pi, math.pi)
+        speed = self._uniform(*self.speed_range)
+        timer = self._uniform(*self.change_range)
+        if self._schedule is not None:
+            heading = self._scheduled()[0]  # the restarting worlds' episode time is 0 here
+        self.heading.copy_(torch.where(mask, heading, self.heading))
+        self.speed.copy_(torch.where(mask, speed, self.speed))
+        self.timer.copy_(torch.where(mask, timer, self.timer))
+        self.since.masked_fill_(mask, 1e9)  # a restart faces the goal: its first second counts
+        self.ref_yaw.copy_(torch.where(mask, self._goal_yaw(), self.ref_yaw))
+        self._anchor_flag.masked_fill_(mask, int(_task.ANCHOR_SELF))
+
+    def update(self):
+        env, o = self.env, self.options
+        dt = env.dt
+        self.since += dt
+        sharp = self._uniform(0.0, 1.0) < o["sharp_prob"]
+        anywhere = self._uniform(-math.pi, math.pi)
+        turn = self._uniform(-o["max_change"], o["max_change"])
+        speed = self._uniform(*self.speed_range)
+        timer = self._uniform(*self.change_range)
+        if self._schedule is None:
+            self.timer -= dt
+            change = self.timer <= 0.0
+            new = torch.where(sharp, anywhere, _wrap(self.heading + turn))
+            self.heading.copy_(torch.where(change, new, self.heading))
+            self.speed.copy_(torch.where(change, speed, self.speed))
+            self.timer.copy_(torch.where(change, timer, self.timer))
+        else:
+            new, _ = self._scheduled()
+            change = torch.abs(_wrap(new - self.heading)) > 1e-6
+            self.heading.copy_(new)
+        self.since.masked_fill_(change, 0.0)
+        step = _wrap(self._goal_yaw() - self.ref_yaw).clamp(-o["turn_per_step"], o["turn_per_step"])
+        self.ref_yaw.copy_(_wrap(self.ref_yaw + step))
+        self._anchor_flag.fill_(int(_task.ANCHOR_SIM))
+
+    def set_schedule(self, times, headings):
+        """Headings [rad] (N, K) (or (K,), for every world) taking effect at episode times [s] (K,), the first
+        at 0; replaces the random goals (speeds stay as drawn at each restart)."""
+        td = self.env.torch_device
+        times = torch.as_tensor(np.asarray(times, dtype=np.float32), device=td)
+        headings = torch.as_tensor(np.asarray(headings, dtype=np.float32), device=td)
+        if headings.ndim == 1:
+            headings = headings[None].expand(self.env.num_envs, -1)
+        if times.ndim != 1 or len(times) == 0 or float(times[0]) != 0.0 or bool((times[1:] <= times[:-1]).any()):
+            raise ValueError(f"heading schedule: times {times.tolist()} must start at 0 and increase")
+        if tuple(headings.shape) != (self.env.num_envs, len(times)):
+            raise ValueError(f"heading schedule: headings of shape {tuple(headings.shape)}, expected "
+                             f"({self.env.num_envs}, {len(times)})")
+        self._schedule = (times.contiguous(), headings.contiguous())
+
+    def evaluation_goals(self, seconds: float):
+        n = self.env.num_envs
+        times = np.arange(0.0, max(seconds, 1e-6), self.EVAL_CHANGE_S)
+        headings = np.zeros((n, len(times)))
+        turns = self.EVAL_TURNS
+        for i in range(n):
+            h = 2 * math.pi * i / n
+            headings[i, 0] = h
+            for k in range(1, len(times)):
+                h += turns[(i + k - 1) % len(turns)]
+                headings[i, k] = math.atan2(math.sin(h), math.cos(h))
+        self.set_schedule(times, headings)
+
+    # -- per step ------------------------------------------------------------------------------------------
+
+    def adjust_reference(self, d, current: bool):
+        env = self.env
+        w = self._wp
+        wp.launch(_task.turn_reference, dim=env.num_envs,
+                  inputs=[int(current), w["ref_yaw"], w["anchor_flag"], env.d.qpos],
+                  outputs=[w["clip_anchor"], w["world_anchor"], d.qpos, d.qvel], device=env.device)
+
+    def reward(self) -> torch.Tensor:
+        env, m, d = self.env, self.env.m, self.env.d
+        w = self._wp
+        wp.launch(_task.heading_reward, dim=env.num_envs,
+                  inputs=[m.nbody, self._mass_sum, m.body_mass, m.body_rootid, d.xipos, d.subtree_com, d.cvel,
+                          w["heading"], w["speed"]],
+                  outputs=[w["reward"], w["heading_err"], w["along"], w["shortfall"]], device=env.device)
+        return self._out["reward"]
+
+    def observe(self, obs: wp.array, col0: int):
+        env = self.env
+        wp.launch(_task.heading_observation, dim=env.num_envs,
+                  inputs=[env._root, col0, env.d.xquat, self._wp["heading"], self._wp["speed"]],
+                  outputs=[obs], device=env.device)
+
+    def metrics(self):
+        out = self._out
+        err = out["heading_err"]
+        values = {"goal_heading_err": err, "goal_within_1rad": (err <= 1.0).float(), "goal_speed": out["along"],
+                  "goal_speed_err": torch.abs(out["along"] - self.speed), "goal_speed_shortfall": out["shortfall"],
+                  "goal_target_speed": self.speed}
+        return values, self.since >= self.options["settle_seconds"] - 1e-6
+
+    def goal_frames(self) -> dict[str, torch.Tensor]:
+        return {"target_heading": self.heading.clone(), "target_speed": self.speed.clone()}
+
+    # -- checkpoints ---------------------------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        return {k: getattr(self, k).cpu().clone() for k in ("heading", "speed", "timer", "since", "ref_yaw",
+                                                            "_clip_anchor", "_world_anchor", "_anchor_flag")} | {
+            "generator": self._gen.get_state()}
+
+    def load_state_dict(self, state: dict):
+        for k in ("heading", "speed", "timer", "since", "ref_yaw", "_clip_anchor", "_world_anchor", "_anchor_flag"):
+            getattr(self, k).copy_(state[k])
+        self._gen.set_state(state["generator"])
