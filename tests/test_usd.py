@@ -247,6 +247,33 @@ def test_render_a_frame_to_png(tmp_path):
     assert main(["render", "--usd", str(usd), "--png", str(png), "--frame", "99"]) == 2
 
 
+def test_render_draws_the_target_arrow(tmp_path):
+    from wmimic.render import read_usd
+
+    mjm, xpos, xquat = _walk_frames(nworld=1, nframe=3)
+    heading = np.full((3, 1), 2.0)
+    usd, plain = tmp_path / "target.usda", tmp_path / "plain.usda"
+    write_usd(usd, mjm, 30.0, xpos, xquat, target_heading=heading)
+    write_usd(plain, mjm, 30.0, xpos, xquat)
+    data = read_usd(usd)
+    np.testing.assert_allclose(data["target"]["mat"][1, 0, :, 0], [np.cos(2.0), np.sin(2.0), 0.0], atol=1e-6)
+    assert "target" not in read_usd(plain)
+    _renderer_or_skip()
+
+    def green(path):
+        from PIL import Image
+
+        from wmimic.cli import main
+
+        png = path.with_suffix(".png")
+        assert main(["render", "--usd", str(path), "--png", str(png), "--frame", "1", "--width", "320", "--height",
+                     "240"]) == 0
+        rgb = np.asarray(Image.open(png).convert("RGB"), dtype=int)
+        return int(((rgb[..., 1] > rgb[..., 0] + 60) & (rgb[..., 1] > rgb[..., 2] + 60)).sum())
+
+    assert green(usd) > 50 and green(plain) == 0, "the arrow is drawn green, and nothing else is"
+
+
 def test_render_a_rollout_to_mp4_and_gif(tmp_path):
     """Every frame of a play-motion file with two worlds, at its frame rate: the video's frame count, size and rate,
     a character that moves on screen, and the ghost of a rollout drawn translucent (the ref layer changes pixels)."""

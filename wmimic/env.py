@@ -63,7 +63,7 @@ from wmimic.motion import Termination, load_motion
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
-from wmimic.tasks import make_task
+from wmimic.tasks import TASKS, make_task
 
 
 @dataclasses.dataclass
@@ -205,7 +205,10 @@ class ImitationEnv:
         unknown = [b for b in contacts if b not in names[1:]]
         if unknown:
             raise ValueError(f"fall_contacts: no bodies {unknown} in the character; it has {names[1:]}")
-        rot = cfg.root_rot_fail if cfg.root_rot_fail is not None else clip.root_rot_fail
+        rot = cfg.root_rot_fail
+        if rot is None:
+            task = TASKS[cfg.task].ROOT_ROT_FAIL if cfg.task in TASKS else None
+            rot = clip.root_rot_fail if task is None else task
         return Termination(fall_contacts=tuple(contacts), root_rot_fail=bool(rot))
 
     def _set_clip_time(self):

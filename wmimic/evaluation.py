@@ -4,12 +4,14 @@ policy (``wmimic play``).
 An evaluation runs the policy's mean action (or sampled actions) on a batch of worlds, one episode each, from fixed
 start times: spread evenly over one cycle of a looping clip (world i starts at i / n of it), at the start of a clip
 that does not loop (its whole length is the episode). Episodes end on a fall, at ``seconds``, or at the end of a
-clip that does not loop.
+clip that does not loop. A task's goals are its evaluation goals (wmimic.tasks: fixed, so evaluations compare), and
+its metrics are averaged over the steps it counts.
 
 Normalized return, as DeepMimic's paper defines it: the episode's (undiscounted) return normalized by the minimum
 and maximum possible return of that episode, (R - R_min) / (R_max - R_min), averaged over episodes. The imitation
 reward of a step lies in [0, 1] and is 0 from a fall on, so R_min = 0 and R_max is the number of control steps the
-episode can last (``seconds`` over the control step, or the steps to the end of a clip that does not loop).
+episode can last (``seconds`` over the control step, or the steps to the end of a clip that does not loop), times
+the largest reward of a step with a task (w_I + w_G, 1 by default).
 """
 
 from __future__ import annotations

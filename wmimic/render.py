@@ -26,6 +26,7 @@ PLATFORMS = ("egl", "osmesa")
 SIM_RGBA = (0.9, 0.55, 0.3, 1.0)
 REF_RGBA = (0.35, 0.55, 0.95, 0.3)
 FLOOR_RGBA = (0.55, 0.6, 0.65, 1.0)
+TARGET_RGBA = (0.2, 0.8, 0.3, 1.0)
 
 
 class RenderError(RuntimeError):
@@ -76,7 +77,9 @@ def _scene_xml(width: int, height: int, ground: float) -> str:
 def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
     """The body poses a stage written by :func:`wmimic.usd.write_usd` holds: ``sim`` and (when present) ``ref``
     world positions (T, nworld, nbody, 3) and rotation matrices (T, nworld, nbody, 3, 3) with the grid offsets
-    included, the offsets (nworld, 3), the frame rate and the ground height."""
+    included, the heading task's ``target`` arrows (when present: position (T, nworld, 3) and rotation
+    (T, nworld, 3, 3), the arrow along its x axis), the offsets (nworld, 3), the frame rate and the ground
+    height."""
     import mujoco
     from pxr import Usd, UsdGeom
 
@@ -121,6 +124,15 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
                     m4 = np.array(cache.GetLocalToWorldTransform(prim)).T  # USD row vectors -> column convention
                     pos[k, w, b], mat[k, w, b] = m4[:3, 3], m4[:3, :3]
         out[layer] = {"pos": pos, "mat": mat}
+    if stage.GetPrimAtPath("/World/env_0/target").IsValid():
+        arrows = [stage.GetPrimAtPath(f"/World/env_{w}/target") for w in range(nworld)]
+        pos, mat = np.zeros((nframe, nworld, 3)), np.zeros((nframe, nworld, 3, 3))
+        for k in range(nframe):
+            cache.SetTime(stage.GetStartTimeCode() + k)
+            for w, prim in enumerate(arrows):
+                m4 = np.array(cache.GetLocalToWorldTransform(prim)).T
+                pos[k, w], mat[k, w] = m4[:3, 3], m4[:3, :3]
+        out["target"] = {"pos": pos, "mat": mat}
     return out
 
 
@@ -151,6 +163,19 @@ def _add_character(scene, geoms, pos, mat, rgba):
         mujoco.mjv_initGeom(scene.geoms[scene.ngeom], gtype, size, pos[b] + mat[b] @ gpos, (mat[b] @ gmat).reshape(9),
                             rgba)
         scene.ngeom += 1
+
+
+def _add_arrow(scene, pos, mat):
+    """Appends the target-direction arrow (wmimic.usd.ARROW_LENGTH along the x axis of ``mat``) to an MjvScene."""
+    import mujoco
+
+    from wmimic.usd import ARROW_LENGTH
+
+    geom = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.eye(3).reshape(9),
+                        np.asarray(TARGET_RGBA, dtype=np.float32))
+    mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.04, pos, pos + ARROW_LENGTH * mat[:, 0])
+    scene.ngeom += 1
 
 
 def render_frames(data: dict, frames: list[int] | None = None, world: int | None = 0, camera: str = "follow",
@@ -187,7 +212,7 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
     cam.distance, cam.azimuth, cam.elevation = 3.2 + 0.8 * span, 120.0, -15.0
     center = 0.5 * (xy.min(0) + xy.max(0))
     geoms = _body_geoms(mjm)
-    ngeom = len(geoms) * len(worlds) * (2 if "ref" in data else 1) + 16
+    ngeom = (len(geoms) * (2 if "ref" in data else 1) + 1) * len(worlds) + 16
     bar = None
     if progress:
         from tqdm import tqdm
@@ -202,6 +227,8 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
                     if layer in data:
                         _add_character(renderer.scene, geoms, data[layer]["pos"][k, w] - shift,
                                        data[layer]["mat"][k, w], rgba)
+                if "target" in data:
+                    _add_arrow(renderer.scene, data["target"]["pos"][k, w] - shift, data["target"]["mat"][k, w])
             yield k, renderer.render().copy()
             if bar is not None:
                 bar.update(1)

@@ -18,13 +18,14 @@ training's random generators, so a run with evaluations trains exactly as one wi
 
 Columns of ``metrics.csv`` (and TensorBoard scalars), one row per iteration: ``env_steps`` (samples so far),
 ``steps_per_s``, ``wall_s`` (training time so far [s], summed over resumes), ``reward`` and ``reward_<term>`` (mean
-per control step; 1 is the most), ``episode_length`` [control steps] and ``episode_return`` of the episodes that
+per control step; 1 is the most; the imitation terms, ``reward_imitation`` their weighted total and, with a task,
+``reward_task``), ``episode_length`` [control steps] and ``episode_return`` of the episodes that
 ended in the iteration, ``fall_rate`` (the fraction of worlds that fell at least once during the iteration's
 rollout), ``episode_fall_fraction`` (of the episodes that ended, the fraction that ended in a fall rather than at
 the time limit), the PPO losses, ``kl`` (the analytic KL of the two Gaussians, which drives the adaptive learning
 rate) and ``approx_kl`` (the sampled estimate), both of the updated policy from the rollout's, ``clip_fraction``,
 ``entropy``, ``action_std``, ``lr`` and ``explained_variance`` of the value function; in the rows of an evaluation,
-``eval_<metric>`` for the metrics of :data:`EVAL_COLUMNS` (empty elsewhere).
+``eval_<metric>`` for the metrics of :data:`EVAL_COLUMNS` and the task's (wmimic.tasks; empty elsewhere).
 """
 
 from __future__ import annotations

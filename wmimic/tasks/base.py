@@ -19,6 +19,9 @@ class Task:
     name = "none"
     OPTIONS: dict = {}
     """The task's settings and their defaults (``EnvConfig.task_options`` overrides them)."""
+    ROOT_ROT_FAIL: bool | None = None
+    """The task's setting of DeepMimic's root-rotation failure, over the clip's (None: the clip's);
+    ``EnvConfig.root_rot_fail`` overrides both."""
     METRICS: tuple[str, ...] = ()
     """The names of the metrics that :meth:`metrics` returns."""
 

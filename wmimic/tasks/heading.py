@@ -20,7 +20,9 @@ target heading by at most ``turn_per_step`` rad per control step (DeepMimic's he
 per step), and at every step the clip's root at the step's time is anchored on the simulated root. The imitation
 reward then compares the character with the clip's pose and velocities travelling toward the target from where
 the character is, so it does not pull the character back onto the clip's own path; a restart (RSI) turns the
-reference about its own root, so the character starts on it, already facing the target.
+reference about its own root, so the character starts on it, already facing the target. DeepMimic's root-rotation
+failure is off for this task (a character turning behind the reference is not falling) unless
+``EnvConfig.root_rot_fail`` turns it on; contact falls are the clip's.
 
 Metrics (wmimic eval): ``goal_heading_err``, the angle between v_com and d* [rad], ``goal_within_1rad`` (the
 fraction of time it is within 1 rad), ``goal_speed`` (v_com . d*), ``goal_speed_err`` (|v_com . d* - v*|),
@@ -68,6 +70,8 @@ class HeadingTask(Task):
         "turn_per_step": 0.15,
         "settle_seconds": 1.0,
     }
+    ROOT_ROT_FAIL = False
+    """The reference's heading is turned toward each new target, so a character turning behind it is not failing."""
     METRICS = ("goal_heading_err", "goal_within_1rad", "goal_speed", "goal_speed_err", "goal_speed_shortfall",
                "goal_target_speed")
     EVAL_TURNS = (math.pi, math.pi / 2, -3 * math.pi / 4, -math.pi / 2)
