@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import heading, qpos_quat, quat_from_wxyz, store_qpos_quat, wrap_angle
+from .math import heading, heading_quat_inv, qpos_quat, quat_from_wxyz, store_qpos_quat, wrap_angle
 from .reward import body_com_vel
 
 ANCHOR_KEEP = wp.constant(0)
@@ -137,3 +137,91 @@ def heading_observation(
     obs[worldid, col0] = wp.cos(rel)
     obs[worldid, col0 + 1] = wp.sin(rel)
     obs[worldid, col0 + 2] = target_speed[worldid]
+
+
+GEOM_SPHERE = wp.constant(2)
+GEOM_CAPSULE = wp.constant(3)
+GEOM_BOX = wp.constant(6)
+
+
+@wp.func
+def point_geom_distance(gtype: int, size: wp.vec3, pos: wp.vec3, mat: wp.mat33, p: wp.vec3) -> float:
+    """Distance [m] from the point ``p`` to a sphere, capsule or box geom (0 inside it; another type counts as
+    its centre point)."""
+    local = wp.transpose(mat) @ (p - pos)
+    if gtype == GEOM_SPHERE:
+        return wp.max(0.0, wp.length(local) - size[0])
+    if gtype == GEOM_CAPSULE:
+        z = wp.clamp(local[2], -size[1], size[1])
+        return wp.max(0.0, wp.length(local - wp.vec3(0.0, 0.0, z)) - size[0])
+    if gtype == GEOM_BOX:
+        q = wp.vec3(wp.max(wp.abs(local[0]) - size[0], 0.0), wp.max(wp.abs(local[1]) - size[1], 0.0),
+                    wp.max(wp.abs(local[2]) - size[2], 0.0))
+        return wp.length(q)
+    return wp.length(local)
+
+
+@wp.kernel
+def strike_reward(
+    # Model:
+    geomid: int,
+    geom_type: wp.array[int],
+    geom_size: wp.array[wp.vec3],
+    # Data in:
+    geom_xpos: wp.array2d[wp.vec3],
+    geom_xmat: wp.array2d[wp.mat33],
+    # Task:
+    target: wp.array[wp.vec3],
+    radius: float,
+    stay: int,
+    # In and out:
+    hit: wp.array[int],
+    # Out:
+    reward: wp.array[float],
+    distance: wp.array[float],
+    hit_now: wp.array[int],
+):
+    """DeepMimic's strike reward: 1 when the effector's geom ``geomid`` touches the target sphere (centre
+    ``target``, ``radius``), otherwise exp(-4 |p_target - p_effector|^2) with p_effector the geom's centre. With
+    ``stay`` a target once hit stays hit (reward 1 from then on). ``hit`` is set on a touch; ``distance`` is the
+    gap between the geom and the sphere [m] (0 when touching) and ``hit_now`` the touch of this step.
+    Launch dim: nworld."""
+    worldid = wp.tid()
+    p = geom_xpos[worldid, geomid]
+    c = target[worldid]
+    gap = point_geom_distance(geom_type[geomid], geom_size[geomid], p, geom_xmat[worldid, geomid], c) - radius
+    touch = int(0)
+    if gap <= 0.0:
+        touch = 1
+    r = wp.exp(-4.0 * wp.length_sq(c - p))
+    if touch != 0 or (stay != 0 and hit[worldid] != 0):
+        r = 1.0
+    if touch != 0:
+        hit[worldid] = 1
+    reward[worldid] = r
+    distance[worldid] = wp.max(gap, 0.0)
+    hit_now[worldid] = touch
+
+
+@wp.kernel
+def strike_observation(
+    # Model:
+    root: int,
+    col0: int,
+    # Data in:
+    xpos: wp.array2d[wp.vec3],
+    xquat: wp.array2d[wp.vec4],
+    # Task:
+    target: wp.array[wp.vec3],
+    hit: wp.array[int],
+    # Out:
+    obs: wp.array2d[float],
+):
+    """The strike task's goal features from column ``col0``: the target's position relative to the root in the
+    root's heading frame (3) and the hit flag (1). Launch dim: nworld."""
+    worldid = wp.tid()
+    hinv = heading_quat_inv(quat_from_wxyz(xquat[worldid, root]))
+    p = wp.quat_rotate(hinv, target[worldid] - xpos[worldid, root])
+    for k in range(3):
+        obs[worldid, col0 + k] = p[k]
+    obs[worldid, col0 + 3] = float(hit[worldid])

@@ -26,8 +26,8 @@ def _wrap(a):
 
 
 def test_registry_and_option_errors():
-    assert set(TASKS) >= {"none", "heading"}
-    with pytest.raises(ValueError, match=r"'jump' is not a task; expected one of \['heading', 'none'\]"):
+    assert set(TASKS) == {"none", "heading", "strike"}
+    with pytest.raises(ValueError, match=r"'jump' is not a task; expected one of \['heading', 'none', 'strike'\]"):
         ImitationEnv(EnvConfig(num_envs=2, task="jump"), device=DEVICE)
     with pytest.raises(ValueError, match=r"\['sped'\] are not options of the task 'heading'"):
         _env(2, task_options={"sped": 1.0})
@@ -211,25 +211,6 @@ def _train_cfg(out, iterations):
                        eval_seconds=0.5)
 
 
-def test_training_with_the_heading_task_resumes_exactly(tmp_path):
-    from wmimic.checkpoint import load_checkpoint
-    from wmimic.train import train
-
-    train(_train_cfg(tmp_path / "a", 3), progress=False)
-    train(_train_cfg(tmp_path / "b", 2), progress=False)
-    train(_train_cfg(tmp_path / "b", 3), resume=True, progress=False)
-    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
-    for k in a["model"]:
-        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k}")
-    for k, v in a["env_state"]["task"].items():
-        if k != "generator":
-            torch.testing.assert_close(v, b["env_state"]["task"][k], rtol=0, atol=0, msg=f"task state {k}")
-    assert torch.equal(a["env_state"]["task"]["generator"], b["env_state"]["task"]["generator"])
-    header = (tmp_path / "a" / "metrics.csv").read_text().splitlines()[0].split(",")
-    assert {"reward_task", "reward_imitation", "eval_goal_heading_err", "eval_goal_within_1rad"} <= set(header)
-    assert 0.0 <= a["eval"]["goal_within_1rad"] <= 1.0
-
-
 def _cli(*args):
     import subprocess
     import sys
@@ -270,3 +251,135 @@ def test_cli_train_eval_and_play_with_the_heading_task(tmp_path):
     assert r.returncode != 0 and "trained with --task heading" in r.stderr
     r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--heading-schedule", "1:0,2:90")
     assert r.returncode != 0 and "must start at 0" in r.stderr
+
+
+def _box_distance(local, half):
+    return float(np.linalg.norm(np.maximum(np.abs(local) - half, 0.0)))
+
+
+@pytest.mark.parametrize("effector", ["right_wrist", "right_ankle", "right_knee"])  # sphere, box, capsule
+def test_strike_hit_and_reward_against_numpy_and_mujoco(effector):
+    n = 6
+    env = ImitationEnv(EnvConfig(num_envs=n, task="strike", task_options={"effector": effector}), device=DEVICE,
+                       seed=2)
+    env.reset()
+    mjm, task = env.mjm, env.task
+    geom = task.table["geom"]
+    qpos = env.d.qpos.numpy().copy()
+    mjd = mujoco.MjData(mjm)
+    centre, mat = [], []
+    for i in range(n):
+        mjd.qpos[:] = qpos[i]
+        mujoco.mj_kinematics(mjm, mjd)
+        centre.append(mjd.geom_xpos[geom].copy())
+        mat.append(mjd.geom_xmat[geom].reshape(3, 3).copy())
+    # targets at chosen gaps from the effector's centre: well inside, just inside, just outside, far
+    rng = np.random.default_rng(1)
+    direction = rng.normal(size=(n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    reach = np.array([0.05, 0.2, 0.26, 0.35, 0.6, 1.2])
+    target = np.stack(centre) + direction * reach[:, None]
+    task.target.copy_(torch.tensor(target, dtype=torch.float32))
+    task.hit.zero_()
+    kinematics(env.m, env.d)
+    reward = task.reward().cpu().numpy()
+    values, _ = task.metrics()
+    gtype, size = mjm.geom_type[geom], mjm.geom_size[geom]
+    for i in range(n):
+        local = mat[i].T @ (target[i] - centre[i])
+        if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+            dist = max(0.0, np.linalg.norm(local) - size[0])
+        elif gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            z = np.clip(local[2], -size[1], size[1])
+            dist = max(0.0, np.linalg.norm(local - [0, 0, z]) - size[0])
+        else:
+            dist = _box_distance(local, size)
+        gap = dist - 0.2
+        touch = gap <= 0
+        expected = 1.0 if touch else np.exp(-4 * np.sum((target[i] - centre[i]) ** 2))
+        assert_close(reward[i], expected, f"{effector}: reward of world {i} (gap {gap:.3f} m)", atol=2e-5)
+        assert_close(values["goal_distance"][i].item(), max(gap, 0.0), f"{effector}: gap of world {i}", atol=2e-5)
+        assert values["goal_hit"][i].item() == float(touch) and task.hit[i].item() == int(touch)
+    assert 0 < task.hit.sum() < n, "the targets chosen must both hit and miss"
+    # a target once hit stays hit: moved far away, it still rewards 1
+    task.target.copy_(task.target + 5.0)
+    reward2 = task.reward().cpu().numpy()
+    hit = task.hit.cpu().numpy().astype(bool)
+    assert np.all(reward2[hit] == 1.0) and np.all(reward2[~hit] < 1e-6)
+
+
+def test_strike_goal_features_and_targets_on_the_clips_path():
+    """With no offsets the target is where the clip's own effector is at its strike (the reference passes
+    through it); the features are the target relative to the root in the root's heading frame (numpy)."""
+    n = 4
+    opts = {"distance_offset": 0.0, "bearing_offset": 0.0, "height_offset": 0.0, "effector": "right_wrist"}
+    env = ImitationEnv(EnvConfig(num_envs=n, task="strike", task_options=opts), device=DEVICE, seed=0)
+    times = env.motion.frame_times
+    start = torch.tensor(times[[0, 3, 9, 14]], dtype=torch.float32)
+    obs = env.reset(start)
+    q = env.d.qpos.numpy()
+    rel = quat.rotate(quat.conj(quat.yaw(quat.heading(q[:, 3:7]))), env.task.target.cpu().numpy() - q[:, :3])
+    assert_close(obs[:, -4:-1].cpu().numpy(), rel, "target in the heading frame", atol=1e-5)
+    assert_close(obs[:, -1].cpu().numpy(), np.zeros(n), "hit flags")
+    env.disable_falls()
+    geom = env.task.table["geom"]
+    target = env.task.target.cpu().numpy().copy()
+    closest = np.full(n, np.inf)
+    for _ in range(len(times)):
+        env.step(torch.zeros(n, env.action_dim))
+        ref = env.d_ref.geom_xpos.numpy()[:, geom]
+        closest = np.minimum(closest, np.linalg.norm(ref - target, axis=1))
+    assert closest.max() < 1e-3, f"the clip's effector passes {closest} m from the nominal targets"
+
+
+@pytest.mark.parametrize("task", ["heading", "strike"])
+def test_training_with_a_task_resumes_exactly(tmp_path, task):
+    from wmimic.checkpoint import load_checkpoint
+    from wmimic.train import train
+
+    def cfg(out, iterations):
+        c = _train_cfg(out, iterations)
+        c.env.task = task
+        c.env.task_options = {"change_seconds": [0.2, 0.5]} if task == "heading" else {"after_hit": "new"}
+        return c
+
+    train(cfg(tmp_path / "a", 3), progress=False)
+    train(cfg(tmp_path / "b", 2), progress=False)
+    train(cfg(tmp_path / "b", 3), resume=True, progress=False)
+    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k}")
+    for k, v in a["env_state"]["task"].items():
+        if k != "generator":
+            torch.testing.assert_close(v, b["env_state"]["task"][k], rtol=0, atol=0, msg=f"task state {k}")
+    assert torch.equal(a["env_state"]["task"]["generator"], b["env_state"]["task"]["generator"])
+    header = (tmp_path / "a" / "metrics.csv").read_text().splitlines()[0].split(",")
+    expected = {"heading": {"eval_goal_heading_err", "eval_goal_within_1rad"},
+                "strike": {"eval_goal_hit_rate", "eval_goal_hit_time_s", "eval_goal_distance"}}[task]
+    assert {"reward_task", "reward_imitation"} | expected <= set(header)
+
+
+def test_cli_train_eval_and_play_with_the_strike_task(tmp_path):
+    from pxr import Usd, UsdGeom
+
+    run = tmp_path / "run"
+    r = _cli("train", "--task", "strike", "--effector", "right_wrist", "--iterations", "2", "--num-envs", "4",
+             "--device", "cpu", "--out", str(run), "--eval-every", "1", "--eval-envs", "2", "--eval-seconds", "0.5",
+             "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "task strike: right_wrist hits a 0.2 m sphere" in r.stdout
+    r = _cli("eval", "--checkpoint", str(run / "last.pt"), "--episodes", "4", "--seconds", "1")
+    assert r.returncode == 0, r.stderr
+    assert "goal_hit_rate" in r.stdout and "goal_hit_time_s" in r.stdout and "task: strike" in r.stdout
+    usd = tmp_path / "strike.usda"
+    r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1")
+    assert r.returncode == 0, r.stderr
+    assert "target as a sphere" in r.stdout
+    stage = Usd.Stage.Open(str(usd))
+    sphere = UsdGeom.Sphere(stage.GetPrimAtPath("/World/env_0/target_sphere"))
+    assert sphere.GetRadiusAttr().Get() == pytest.approx(0.2)
+    colours = {tuple(round(c, 2) for c in sphere.GetDisplayColorAttr().Get(k)[0]) for k in range(31)}
+    assert colours <= {(0.9, 0.2, 0.2), (0.2, 0.8, 0.3)} and colours
+    r = _cli("train", "--task", "strike", "--effector", "nose", "--iterations", "1", "--device", "cpu", "--out",
+             str(tmp_path / "bad"))
+    assert r.returncode != 0 and "task_options.effector: no body 'nose'" in r.stderr

@@ -131,10 +131,13 @@ def play_cmd(args: argparse.Namespace) -> int:
     print(f"played {args.checkpoint} for {args.seconds:g} s in {args.num_envs} worlds ({res['falls']} fell)")
     with tempfile.TemporaryDirectory() as tmp:
         usd = args.usd or str(pathlib.Path(tmp) / "rollout.usdc")
+        goals = res["goals"]
+        sphere = (goals["target_pos"], goals["target_hit"], res["target_radius"]) if "target_pos" in goals else None
         out = write_usd(usd, res["mjm"], res["fps"], res["xpos"], res["xquat"], res["ref_xpos"], res["ref_xquat"],
-                        ground=res["ground"], target_heading=res["goals"].get("target_heading"))
+                        ground=res["ground"], target_heading=goals.get("target_heading"), target_sphere=sphere)
         if args.usd:
-            target = ", and the target direction as a green arrow" if out["target"] else ""
+            target = (", and the target direction as a green arrow" if "target_heading" in goals else
+                      ", and the target as a sphere, red until hit, then green" if sphere is not None else "")
             print(f"wrote {out['path']}: {out['frames']} frames at {res['fps']:g} fps, {out['worlds']} worlds of "
                   f"{out['bodies']} bodies, with the reference as a translucent ghost{target}")
         for kind in ("mp4", "gif"):
@@ -192,6 +195,13 @@ def _schedule(text: str) -> list[tuple[float, float]]:
     return pairs
 
 
+def _task_options(args: argparse.Namespace) -> dict:
+    """The task settings given on the command line (each task refuses the options that are not its own)."""
+    options = {"speed": None if args.target_speed is None else list(args.target_speed),
+               "effector": args.effector, "after_hit": args.after_hit}
+    return {k: v for k, v in options.items() if v is not None}
+
+
 def _default_device() -> str:
     import warp as wp
 
@@ -235,7 +245,7 @@ def train_cmd(args: argparse.Namespace) -> int:
         env = EnvConfig(motion=args.motion, num_envs=num_envs, time_limit=args.time_limit, physics=args.physics,
                         residual=not args.absolute_targets, obs=args.obs, fall_contacts=args.fall_contacts,
                         root_rot_fail=args.root_rot_fail, task=args.task,
-                        task_options={} if args.target_speed is None else {"speed": list(args.target_speed)},
+                        task_options=_task_options(args),
                         imitation_weight=1.0 - args.task_weight, task_weight=args.task_weight)
         ppo = PPOConfig() if cuda else PPOConfig.cpu()
         iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
@@ -433,12 +443,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--root-rot-fail", type=_on_off, default=None, metavar="{on,off}",
                    help="a fall when the root turns more than 90 degrees from the reference's (default: the clip's)")
     p.add_argument("--task", default="none", metavar="TASK",
-                   help="goal on top of imitation (wmimic.tasks): none, or heading (walk or run in a target "
-                        "direction)")
+                   help="goal on top of imitation (wmimic.tasks): none, heading (walk or run in a target "
+                        "direction) or strike (hit a target with a hand or foot)")
     p.add_argument("--task-weight", type=_number(float, 0.0), default=0.3,
                    help="w_G of the reward r = (1 - w_G) r_imitation + w_G r_task, with a task")
     p.add_argument("--target-speed", type=_speed_range, default=None, metavar="LOW,HIGH",
                    help="heading task: target speeds [m/s] (default: 0.8 to 1 times the clip's root speed)")
+    p.add_argument("--effector", default=None, metavar="BODY",
+                   help="strike task: the striking body (default: the wrist or ankle reaching farthest in the clip)")
+    p.add_argument("--after-hit", choices=("stay", "new"), default=None,
+                   help="strike task: a hit target stays hit for the episode (stay, DeepMimic's; the default) or a "
+                        "new one appears (new)")
     p.add_argument("--eval-every", type=INDEX, default=50,
                    help="iterations between the evaluations that pick best.pt (and after the last); 0: none")
     p.add_argument("--eval-envs", type=COUNT, default=16, help="episodes of each evaluation, from fixed phases")

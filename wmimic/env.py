@@ -255,6 +255,9 @@ class ImitationEnv:
             draw = start_times.to(self.torch_device, torch.float32)
         if self._clip_end > 0.0:  # a clip that does not loop: leave at least one control step
             draw = draw.clamp(max=max(0.0, self._clip_end - self.dt))
+        limit = self.task.start_limit()
+        if limit is not None:
+            draw = draw.clamp(max=limit)
         self._t0.copy_(torch.where(mask, draw, self._t0))
         self._episode_time.masked_fill_(mask, 0.0)
         self._steps.masked_fill_(mask, 0)
@@ -337,8 +340,9 @@ class ImitationEnv:
         return self._obs.clone()
 
     def seed(self, seed: int):
-        """Reseeds the generator of the start times."""
+        """Reseeds the generator of the start times, and the task's."""
         self._gen.manual_seed(seed)
+        self.task.seed(seed)
 
     def disable_falls(self):
         """Nothing ends an episode but the time limit (playback that keeps going after a fall)."""

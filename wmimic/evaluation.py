@@ -73,7 +73,8 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
     samples = 0
     task_sums: dict[str, float] = {}
     task_samples = 0
-    for _ in range(int(max_steps.max())):
+    events = {k: np.full(n, -1) for k in type(env.task).EVENTS}  # the step of each event's first occurrence
+    for step in range(int(max_steps.max())):
         action = model.act(obs, deterministic=deterministic)[0]
         obs, reward, done, info = env.step(action)
         done, reward = done.cpu().numpy(), reward.cpu().numpy().astype(np.float64)
@@ -87,11 +88,17 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
             last_root_err[keep] = pm["root_pos_err"][keep]
         values, counted = env.task.metrics()
         if values:
+            # a world's last step counts too: an event of the step that ended the episode (a hit at the end of
+            # a clip) happened in it
+            for k in events:
+                first = (values[k].cpu().numpy() > 0) & alive & (events[k] < 0)
+                events[k][first] = step
             sel = torch.as_tensor(keep, device=env.torch_device)
             if counted is not None:
                 sel &= counted
             for k, v in values.items():
-                task_sums[k] = task_sums.get(k, 0.0) + float(v[sel].double().sum())
+                if k not in events:
+                    task_sums[k] = task_sums.get(k, 0.0) + float(v[sel].double().sum())
             task_samples += int(sel.sum())
         ret += reward * alive
         length += alive
@@ -109,6 +116,9 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
         "episode_length_s": float(length.mean()) * env.dt,
         "normalized_return": float((ret / (max_steps * env.reward_max)).mean()),
         **{k: v / max(task_samples, 1) for k, v in task_sums.items()},
+        **{f"{k}_rate": float((first >= 0).mean()) for k, first in events.items()},
+        **{f"{k}_time_s": float((first[first >= 0].mean() + 1) * env.dt) if (first >= 0).any() else float("nan")
+           for k, first in events.items()},
     }
 
 
@@ -199,5 +209,6 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
             goals[k].append(v.cpu().numpy())
     out = {k: np.stack(v) for k, v in frames.items()}
     out.update(mjm=env.mjm, fps=1.0 / env.dt, ground=env.m.ground_height, falls=int(fell.sum()),
-               goals={k: np.stack(v) for k, v in goals.items()})
+               goals={k: np.stack(v) for k, v in goals.items()},
+               target_radius=float(env.task.options.get("radius", 0.0)))
     return out

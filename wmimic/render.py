@@ -78,8 +78,8 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
     """The body poses a stage written by :func:`wmimic.usd.write_usd` holds: ``sim`` and (when present) ``ref``
     world positions (T, nworld, nbody, 3) and rotation matrices (T, nworld, nbody, 3, 3) with the grid offsets
     included, the heading task's ``target`` arrows (when present: position (T, nworld, 3) and rotation
-    (T, nworld, 3, 3), the arrow along its x axis), the offsets (nworld, 3), the frame rate and the ground
-    height."""
+    (T, nworld, 3, 3), the arrow along its x axis), the strike task's ``target_sphere`` (position, colour
+    (T, nworld, 3) and radius), the offsets (nworld, 3), the frame rate and the ground height."""
     import mujoco
     from pxr import Usd, UsdGeom
 
@@ -133,6 +133,15 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
                 m4 = np.array(cache.GetLocalToWorldTransform(prim)).T
                 pos[k, w], mat[k, w] = m4[:3, 3], m4[:3, :3]
         out["target"] = {"pos": pos, "mat": mat}
+    if stage.GetPrimAtPath("/World/env_0/target_sphere").IsValid():
+        spheres = [UsdGeom.Sphere(stage.GetPrimAtPath(f"/World/env_{w}/target_sphere")) for w in range(nworld)]
+        pos, rgb = np.zeros((nframe, nworld, 3)), np.zeros((nframe, nworld, 3))
+        for k in range(nframe):
+            cache.SetTime(stage.GetStartTimeCode() + k)
+            for w, sphere in enumerate(spheres):
+                pos[k, w] = np.array(cache.GetLocalToWorldTransform(sphere.GetPrim()).ExtractTranslation())
+                rgb[k, w] = np.array(sphere.GetDisplayColorAttr().Get(stage.GetStartTimeCode() + k)[0])
+        out["target_sphere"] = {"pos": pos, "rgb": rgb, "radius": float(spheres[0].GetRadiusAttr().Get())}
     return out
 
 
@@ -178,6 +187,15 @@ def _add_arrow(scene, pos, mat):
     scene.ngeom += 1
 
 
+def _add_sphere(scene, pos, radius: float, rgb):
+    """Appends the strike target, a translucent sphere, to an MjvScene."""
+    import mujoco
+
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]), pos,
+                        np.eye(3).reshape(9), np.array([*rgb, 0.6], dtype=np.float32))
+    scene.ngeom += 1
+
+
 def render_frames(data: dict, frames: list[int] | None = None, world: int | None = 0, camera: str = "follow",
                   width: int = 640, height: int = 480, progress: bool = False):
     """Yields (frame index, (height, width, 3) uint8 image) for ``frames`` (all when None) of a stage read by
@@ -212,7 +230,7 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
     cam.distance, cam.azimuth, cam.elevation = 3.2 + 0.8 * span, 120.0, -15.0
     center = 0.5 * (xy.min(0) + xy.max(0))
     geoms = _body_geoms(mjm)
-    ngeom = (len(geoms) * (2 if "ref" in data else 1) + 1) * len(worlds) + 16
+    ngeom = (len(geoms) * (2 if "ref" in data else 1) + 2) * len(worlds) + 16
     bar = None
     if progress:
         from tqdm import tqdm
@@ -229,6 +247,9 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
                                        data[layer]["mat"][k, w], rgba)
                 if "target" in data:
                     _add_arrow(renderer.scene, data["target"]["pos"][k, w] - shift, data["target"]["mat"][k, w])
+                if "target_sphere" in data:
+                    ts = data["target_sphere"]
+                    _add_sphere(renderer.scene, ts["pos"][k, w] - shift, ts["radius"], ts["rgb"][k, w])
             yield k, renderer.render().copy()
             if bar is not None:
                 bar.update(1)

@@ -145,7 +145,9 @@ class Runner:
         self.storage = RolloutStorage(cfg.ppo.num_steps, env.num_envs, env.obs_dim, env.action_dim, td)
         self.iteration, self.best, self.env_steps, self.wall = 0, -float("inf"), 0, 0.0
         self.last_eval: dict = {}
-        self.eval_columns = EVAL_COLUMNS + tuple(type(env.task).METRICS)
+        task = type(env.task)
+        self.eval_columns = EVAL_COLUMNS + task.METRICS + tuple(f"{k}{s}" for k in task.EVENTS
+                                                                for s in ("_rate", "_time_s"))
         """The evaluation's columns in metrics.csv (``eval_<name>``): EVAL_COLUMNS and the task's metrics."""
         self.obs = env.reset()
         if resume:

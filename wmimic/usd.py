@@ -12,6 +12,8 @@ Layout of a written stage (``.usda`` text or ``.usdc`` binary, by the file's ext
         target                  the heading task's target direction, when written: an arrow (shaft Cube, head
                                 Cone) lying on the ground at the character's root, time-sampled translate and
                                 rotateZ (degrees from +x)
+        target_sphere           the strike task's target, when written: a Sphere of the target's radius with a
+                                time-sampled translate and displayColor (red until hit, then green)
       env_1 ...
 
 Stage metadata: upAxis Z, metersPerUnit 1, timeCodesPerSecond = framesPerSecond = the export rate, start and end time
@@ -30,6 +32,7 @@ SIM_COLOR = (0.85, 0.55, 0.35)
 REF_COLOR = (0.35, 0.55, 0.95)
 REF_OPACITY = 0.35
 TARGET_COLOR = (0.2, 0.8, 0.3)
+UNHIT_COLOR = (0.9, 0.2, 0.2)
 ARROW_LENGTH = 0.8
 """Length of the target-direction arrow [m]."""
 
@@ -131,13 +134,28 @@ def _add_arrow(stage, path, root_xpos, heading, ground: float):
         prim.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*TARGET_COLOR)]))
 
 
+def _add_sphere(stage, path, pos, hit, radius: float):
+    """The strike target: a sphere at ``pos`` (T, 3), coloured by ``hit`` (T,)."""
+    from pxr import Gf, UsdGeom, Vt
+
+    sphere = UsdGeom.Sphere.Define(stage, path)
+    sphere.CreateRadiusAttr(float(radius))
+    sphere.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-radius, -radius, -radius), Gf.Vec3f(radius, radius, radius)]))
+    translate = UsdGeom.Xformable(sphere).AddTranslateOp()
+    color = sphere.CreateDisplayColorAttr()
+    for k in range(len(pos)):
+        translate.Set(Gf.Vec3d(*map(float, pos[k])), float(k))
+        color.Set(Vt.Vec3fArray([Gf.Vec3f(*(TARGET_COLOR if hit[k] else UNHIT_COLOR))]), float(k))
+
+
 def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np.ndarray, xquat: np.ndarray,
               ref_xpos: np.ndarray | None = None, ref_xquat: np.ndarray | None = None,
               offsets: np.ndarray | None = None, ground: float = 0.0,
-              target_heading: np.ndarray | None = None) -> dict:
+              target_heading: np.ndarray | None = None, target_sphere: tuple | None = None) -> dict:
     """Writes a stage with the rollout ``xpos`` (T, nworld, nbody, 3) and ``xquat`` (T, nworld, nbody, 4, w x y z)
-    and, when given, the reference as ghosts and the heading task's ``target_heading`` (T, nworld) [rad] as an
-    arrow at the root (body 1). Returns what was written (path, frames, worlds, bodies, ghost, target)."""
+    and, when given, the reference as ghosts, the heading task's ``target_heading`` (T, nworld) [rad] as an arrow
+    at the root (body 1) and the strike task's ``target_sphere`` = (position (T, nworld, 3), hit (T, nworld),
+    radius [m]). Returns what was written (path, frames, worlds, bodies, ghost, target)."""
     from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
     path = os.fspath(path)
@@ -177,6 +195,10 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
         if target_heading is not None:
             _add_arrow(stage, Sdf.Path(f"/World/env_{w}/target"), xpos[:, w, 1], np.asarray(target_heading)[:, w],
                        ground)
+        if target_sphere is not None:
+            pos, hit, radius = target_sphere
+            _add_sphere(stage, Sdf.Path(f"/World/env_{w}/target_sphere"), np.asarray(pos)[:, w],
+                        np.asarray(hit)[:, w], radius)
     stage.GetRootLayer().Save()
     return {"path": path, "frames": nframe, "worlds": nworld, "bodies": mjm.nbody - 1,
-            "ghost": ref_xpos is not None, "target": target_heading is not None}
+            "ghost": ref_xpos is not None, "target": target_heading is not None or target_sphere is not None}

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 from wmimic.tasks.base import Task
 from wmimic.tasks.heading import HeadingTask
+from wmimic.tasks.strike import StrikeTask
 
-TASKS: dict[str, type[Task]] = {"none": Task, "heading": HeadingTask}
+TASKS: dict[str, type[Task]] = {"none": Task, "heading": HeadingTask, "strike": StrikeTask}
 """Task name (``wmimic train --task NAME``) -> its class."""
 
 
@@ -25,4 +26,4 @@ def make_task(name: str, env, options: dict | None = None) -> Task:
     return TASKS[name](env, dict(options or {}))
 
 
-__all__ = ["TASKS", "HeadingTask", "Task", "make_task"]
+__all__ = ["TASKS", "HeadingTask", "StrikeTask", "Task", "make_task"]

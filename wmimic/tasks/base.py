@@ -23,7 +23,11 @@ class Task:
     """The task's setting of DeepMimic's root-rotation failure, over the clip's (None: the clip's);
     ``EnvConfig.root_rot_fail`` overrides both."""
     METRICS: tuple[str, ...] = ()
-    """The names of the metrics that :meth:`metrics` returns."""
+    """The names of the metrics that :meth:`metrics` returns (averaged over the counted steps)."""
+    EVENTS: tuple[str, ...] = ()
+    """Metrics of :meth:`metrics` that are events (1 on the step they happen): wmimic eval reports ``<name>_rate``
+    (the fraction of episodes in which it happened) and ``<name>_time_s`` (the mean time of its first occurrence,
+    over those episodes) instead of a mean."""
 
     def __init__(self, env, options: dict):
         unknown = sorted(set(options) - set(self.OPTIONS))
@@ -64,6 +68,13 @@ class Task:
         """The task's metrics of the last step, per world (N,) each, and the worlds (N,) bool whose step counts
         (None: all); wmimic eval averages them over the counted steps of the living worlds."""
         return {}, None
+
+    def seed(self, seed: int):
+        """Reseeds the task's random goals (the environment's ``seed`` calls it)."""
+
+    def start_limit(self) -> float | None:
+        """The latest clip time [s] a restart may draw (None: the environment's own limit)."""
+        return None
 
     def evaluation_goals(self, seconds: float):
         """Replaces random goals by a fixed schedule for evaluations of ``seconds`` (the same for every

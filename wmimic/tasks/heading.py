@@ -106,7 +106,8 @@ class HeadingTask(Task):
         self._clip_anchor = torch.zeros(n, 2, device=td)
         self._world_anchor = torch.zeros(n, 2, device=td)
         self._out = {k: z() for k in ("reward", "heading_err", "along", "shortfall")}
-        self._gen = torch.Generator(device=td).manual_seed(int(env.base_seed) + 104729)
+        self._gen = torch.Generator(device=td)
+        self.seed(env.base_seed)
         self._schedule = None  # (times (K,), headings (N, K)) or None: random goals
         self._wp = {k: wp.from_torch(v) for k, v in (
             ("heading", self.heading), ("speed", self.speed), ("ref_yaw", self.ref_yaw),
@@ -181,6 +182,9 @@ class HeadingTask(Task):
         step = _wrap(self._goal_yaw() - self.ref_yaw).clamp(-o["turn_per_step"], o["turn_per_step"])
         self.ref_yaw.copy_(_wrap(self.ref_yaw + step))
         self._anchor_flag.fill_(int(_task.ANCHOR_SIM))
+
+    def seed(self, seed: int):
+        self._gen.manual_seed(int(seed) + 104729)
 
     def set_schedule(self, times, headings):
         """Headings [rad] (N, K) (or (K,), for every world) taking effect at episode times [s] (K,), the first

@@ -1,0 +1,218 @@
+"""DeepMimic's strike task: hit a target sphere with a chosen hand or foot while imitating a punch or a kick.
+
+Goal, per world: a sphere of radius ``radius`` (0.2 m) and the striking body (``effector``; by default the end
+effector, a wrist or an ankle, that reaches farthest from the root in the clip: for DeepMimic's clips the right
+wrist for punch, the right ankle for kick and the left ankle for spinkick). Reward as the paper: 1 when the effector's geom touches the
+sphere, otherwise ``exp(-4 |p_target - p_effector|^2)`` with p_effector the geom's centre. ``after_hit``:
+``stay`` (DeepMimic's scene: the target stays hit, and the task reward is 1, for the rest of the episode) or
+``new`` (a new target appears at the next step). The touch is geometric (the distance from the sphere's centre to
+the effector's sphere, capsule or box), on the device; the target is not a physical obstacle. Goal features (4, in
+the character's heading frame): the target's position relative to the root and the hit flag.
+
+Where targets are. The clip's strike point is where the effector is when it reaches farthest from the root
+horizontally. For a restart at clip time t the next strike point (the clip's cycles included) is tabulated in the
+frame of the reference root at t (its position and heading); the target is that point moved by up to
+``distance_offset`` (0.2 m) toward or away from the root, turned about the root by up to ``bearing_offset``
+(0.3 rad) and raised or lowered by up to ``height_offset`` (0.15 m), drawn uniformly, so that the clip's own
+motion comes near it and the policy adapts the rest. A clip that does not loop restarts only before its strike,
+at a clip time drawn in [0, strike time - 0.2 s].
+
+Metrics (wmimic eval): ``goal_hit_rate``, the fraction of episodes with a hit; ``goal_hit_time_s``, the mean time of
+the first hit in those episodes; ``goal_distance``, the mean gap between the effector and the sphere over the steps
+before the first hit [m].
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import torch
+import warp as wp
+
+from wmimic import quat
+from wmimic.kernels import task as _task
+from wmimic.tasks.base import Task
+
+
+def strike_table(mjm: mujoco.MjModel, endeff: np.ndarray, motion, body: str | None) -> dict:
+    """The clip's strike: the effector body (``body``, or of the end effectors flagged in ``endeff`` (nbody,) the one
+    reaching farthest from the root), its
+    first geom, the strike frame and time, and for a restart at each frame the next strike point in that frame's
+    root heading frame (nframe, 3: forward, left, height above the ground plane z = 0)."""
+    mjd = mujoco.MjData(mjm)
+    qpos = motion.qpos
+    nframe = len(qpos)
+    candidates = [b for b in range(1, mjm.nbody) if endeff[b]] if body is None else []
+    if body is not None:
+        bid = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid < 0:
+            names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(1, mjm.nbody)]
+            raise ValueError(f"task_options.effector: no body {body!r} in the character; it has {names}")
+        candidates = [bid]
+    geoms = {b: [g for g in range(mjm.ngeom) if mjm.geom_bodyid[g] == b] for b in candidates}
+    candidates = [b for b in candidates if geoms[b]]
+    if not candidates:
+        raise ValueError(f"task strike: no end effector with a geom to strike with ({body or 'none flagged'})")
+    pos = {b: np.zeros((nframe, 3)) for b in candidates}
+    root = np.zeros((nframe, 3))
+    for k in range(nframe):
+        mjd.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(mjm, mjd)
+        root[k] = qpos[k, :3]
+        for b in candidates:
+            pos[b][k] = mjd.geom_xpos[geoms[b][0]]
+    reach = {b: np.linalg.norm(pos[b][:, :2] - root[:, :2], axis=1) for b in candidates}
+    bid = max(candidates, key=lambda b: reach[b].max())
+    k_star = int(np.argmax(reach[bid]))
+    strike = pos[bid][k_star]
+    dyaw, trans = motion.cycle_transform()
+    c, s = math.cos(dyaw), math.sin(dyaw)
+    next_cycle = np.array([c * strike[0] - s * strike[1] + trans[0], s * strike[0] + c * strike[1] + trans[1],
+                           strike[2]])
+    heading = quat.heading(qpos[:, 3:7])
+    rel = np.zeros((nframe, 3))
+    for k in range(nframe):
+        point = strike if k <= k_star or motion.loop != "wrap" else next_cycle
+        d = point[:2] - root[k, :2]
+        ch, sh = math.cos(-heading[k]), math.sin(-heading[k])
+        rel[k] = (ch * d[0] - sh * d[1], sh * d[0] + ch * d[1], point[2])
+    return {"body": bid, "name": mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, bid), "geom": geoms[bid][0],
+            "frame": k_star, "time": float(motion.frame_times[k_star]), "rel": rel, "reach": float(reach[bid].max())}
+
+
+class StrikeTask(Task):
+    """Strike the target sphere with the effector (module docstring)."""
+
+    name = "strike"
+    OPTIONS = {
+        "effector": None,
+        "radius": 0.2,
+        "after_hit": "stay",
+        "distance_offset": 0.2,
+        "bearing_offset": 0.3,
+        "height_offset": 0.15,
+    }
+    METRICS = ("goal_distance",)
+    EVENTS = ("goal_hit",)
+
+    def __init__(self, env, options: dict):
+        super().__init__(env, options)
+        o = self.options
+        if not env.motion.free_root:
+            raise ValueError(f"task strike: the clip {env.motion.name!r} has no free root")
+        if o["after_hit"] not in ("stay", "new"):
+            raise ValueError(f"task_options.after_hit: {o['after_hit']!r}, expected stay or new")
+        if not o["radius"] > 0 or min(o["distance_offset"], o["bearing_offset"], o["height_offset"]) < 0:
+            raise ValueError(f"task_options: radius {o['radius']} must be positive and the offsets not negative")
+        self.table = table = strike_table(env.mjm, env.m.body_endeff.numpy(), env.motion, o["effector"])
+        self.effector = table["name"]
+        n, td = env.num_envs, env.torch_device
+        self._rel = torch.tensor(table["rel"], dtype=torch.float32, device=td)
+        self._frame_times = torch.tensor(env.motion.frame_times, dtype=torch.float32, device=td)
+        self.target = torch.zeros(n, 3, device=td)
+        self.hit = torch.zeros(n, dtype=torch.int32, device=td)
+        self._offset = torch.zeros(n, 3, device=td)  # distance, bearing, height offsets of the next placement
+        self._place = torch.zeros(n, dtype=torch.bool, device=td)
+        self._out = {k: torch.zeros(n, device=td) for k in ("reward", "distance")}
+        self._hit_now = torch.zeros(n, dtype=torch.int32, device=td)
+        self._gen = torch.Generator(device=td)
+        self.seed(env.base_seed)
+        self._wp = {"target": wp.from_torch(self.target, dtype=wp.vec3), "hit": wp.from_torch(self.hit),
+                    "hit_now": wp.from_torch(self._hit_now), **{k: wp.from_torch(v) for k, v in self._out.items()}}
+
+    @property
+    def goal_dim(self) -> int:
+        return 4
+
+    def describe(self) -> str:
+        o = self.options
+        return (f"task strike: {self.effector} hits a {o['radius']:g} m sphere near the clip's strike point (at "
+                f"{self.table['time']:.2f} s, {self.table['reach']:.2f} m from the root), moved by up to "
+                f"{o['distance_offset']:g} m, {o['bearing_offset']:g} rad and {o['height_offset']:g} m; after a hit: "
+                f"{o['after_hit']}")
+
+    def start_limit(self) -> float | None:
+        if self.env.motion.loop == "wrap":
+            return None
+        return max(0.0, self.table["time"] - 0.2)
+
+    # -- goals ---------------------------------------------------------------------------------------------
+
+    def _draw_offsets(self, mask: torch.Tensor):
+        o, n, td = self.options, self.env.num_envs, self.env.torch_device
+        r = torch.rand(n, 3, generator=self._gen, device=td) * 2.0 - 1.0
+        scale = torch.tensor([o["distance_offset"], o["bearing_offset"], o["height_offset"]], device=td)
+        self._offset.copy_(torch.where(mask[:, None], r * scale, self._offset))
+        self._place |= mask
+
+    def reset(self, mask: torch.Tensor):
+        self._draw_offsets(mask)
+        self.hit.masked_fill_(mask, 0)
+
+    def update(self):
+        if self.options["after_hit"] == "new":
+            done = self.hit != 0
+            self._draw_offsets(done)
+            self.hit.masked_fill_(done, 0)
+
+    def adjust_reference(self, d, current: bool):
+        """Places the targets flagged for it, relative to the reference root at this time (the reference itself
+        is not changed)."""
+        if not current:
+            return
+        q = wp.to_torch(d.qpos)
+        env = self.env
+        clip_time = env._clip_time
+        dur = float(env.motion.duration)
+        t = torch.remainder(clip_time, dur) if env.motion.loop == "wrap" else clip_time.clamp(0.0, dur)
+        k = torch.searchsorted(self._frame_times, t.contiguous()).clamp(max=len(self._frame_times) - 1)
+        rel = self._rel[k]
+        w, x, y, z = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
+        heading = torch.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+        dist = torch.linalg.norm(rel[:, :2], dim=1) + self._offset[:, 0]
+        bearing = torch.atan2(rel[:, 1], rel[:, 0]) + self._offset[:, 1] + heading
+        target = torch.stack([q[:, 0] + dist.clamp(min=0.0) * torch.cos(bearing),
+                              q[:, 1] + dist.clamp(min=0.0) * torch.sin(bearing),
+                              (rel[:, 2] + self._offset[:, 2]).clamp(min=float(self.options["radius"]))], 1)
+        self.target.copy_(torch.where(self._place[:, None], target, self.target))
+        self._place.zero_()
+
+    # -- per step ------------------------------------------------------------------------------------------
+
+    def reward(self) -> torch.Tensor:
+        env, m, d, w = self.env, self.env.m, self.env.d, self._wp
+        wp.launch(_task.strike_reward, dim=env.num_envs,
+                  inputs=[self.table["geom"], m.geom_type, m.geom_size, d.geom_xpos, d.geom_xmat, w["target"],
+                          float(self.options["radius"]), int(self.options["after_hit"] == "stay")],
+                  outputs=[w["hit"], w["reward"], w["distance"], w["hit_now"]], device=env.device)
+        return self._out["reward"]
+
+    def observe(self, obs: wp.array, col0: int):
+        env = self.env
+        wp.launch(_task.strike_observation, dim=env.num_envs,
+                  inputs=[env._root, col0, env.d.xpos, env.d.xquat, self._wp["target"], self._wp["hit"]],
+                  outputs=[obs], device=env.device)
+
+    def metrics(self):
+        before = (self.hit == 0) | (self._hit_now != 0)  # the steps up to the first hit
+        return {"goal_distance": self._out["distance"], "goal_hit": self._hit_now.float()}, before
+
+    def seed(self, seed: int):
+        self._gen.manual_seed(int(seed) + 130363)
+
+    def goal_frames(self) -> dict[str, torch.Tensor]:
+        return {"target_pos": self.target.clone(), "target_hit": self.hit.clone()}
+
+    # -- checkpoints ---------------------------------------------------------------------------------------
+
+    _STATE = ("target", "hit", "_offset", "_place")
+
+    def state_dict(self) -> dict:
+        return {**{k: getattr(self, k).cpu().clone() for k in self._STATE}, "generator": self._gen.get_state()}
+
+    def load_state_dict(self, state: dict):
+        for k in self._STATE:
+            getattr(self, k).copy_(state[k])
+        self._gen.set_state(state["generator"])
