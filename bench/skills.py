@@ -14,7 +14,7 @@ Then every run's ``best.pt`` (picked by its evaluations during training) and ``l
 deterministically (``wmimic eval``: 64 episodes of 20 s for a looping clip, the clip's length otherwise);
 ``best.pt`` is the one reported and exported as ``OUT/NAME.pt`` (``last.pt``'s normalized return is shown beside
 it), and ``OUT/skills.json`` holds every figure. Runs of a task (``--task=heading``) get a second table of its
-metrics. ``--resume`` continues the runs already in ``OUT`` for the budget (no warm-up).
+metrics (``--episodes 128`` for the strike task: the paper counts hits over at least 100). ``--resume`` continues the runs already in ``OUT`` for the budget (no warm-up).
 """
 
 from __future__ import annotations
@@ -134,6 +134,13 @@ def main() -> int:
         print(f"| {r['run']} ({r['checkpoint']}.pt, it {r['iteration']}) | {r['samples_M']:.1f} | {r['wall_min']:.1f} | "
               f"{r['normalized_return']:.3f} ({r['last_normalized_return']:.3f}) | {paper} | {r['fall_rate']:.2f} | {r['body_pos_err_world']:.3f} | "
               f"{r['body_pos_err_heading']:.3f} | {r['root_pos_err']:.2f} / {r['root_pos_err_final']:.2f} |")
+    strikes = [r for r in rows if "goal_hit_rate" in r]
+    if strikes:
+        print("\n| skill | hit rate | time to hit [s] | gap before the hit [m] | falls | normalized imitation return |")
+        print("|---|---|---|---|---|---|")
+        for r in strikes:
+            print(f"| {r['run']} | {r['goal_hit_rate']:.3f} ({r['episodes']} episodes) | {r['goal_hit_time_s']:.2f} | "
+                  f"{r['goal_distance']:.3f} | {r['fall_rate']:.2f} | {r['normalized_imitation_return']:.3f} |")
     tasks = [r for r in rows if "goal_heading_err" in r]
     if tasks:
         print("\n| skill | heading err [rad] | time within 1 rad | speed along target / target [m/s] | falls "

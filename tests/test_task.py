@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from conftest import DEVICE, assert_close
+from conftest import DEEPMIMIC, DEVICE, assert_close, needs_deepmimic
 
 from wmimic import quat
 from wmimic.env import EnvConfig, ImitationEnv
@@ -383,3 +383,19 @@ def test_cli_train_eval_and_play_with_the_strike_task(tmp_path):
     r = _cli("train", "--task", "strike", "--effector", "nose", "--iterations", "1", "--device", "cpu", "--out",
              str(tmp_path / "bad"))
     assert r.returncode != 0 and "task_options.effector: no body 'nose'" in r.stderr
+
+
+@needs_deepmimic
+def test_strike_on_deepmimic_punch_restarts_before_the_strike():
+    env = ImitationEnv(EnvConfig(num_envs=64, task="strike", motion=str(DEEPMIMIC / "motions" / "humanoid3d_punch.txt")),
+                       device=DEVICE, seed=0)
+    assert env.task.effector == "right_wrist" and env.motion.loop == "none"
+    limit = env.task.table["time"] - 0.2
+    assert 0.3 < limit < env.motion.duration
+    env.reset()
+    t0 = env._t0.cpu().numpy()
+    assert t0.max() <= limit + 1e-6 and t0.min() >= 0.0 and np.ptp(t0) > 0.5 * limit
+    spin = ImitationEnv(EnvConfig(num_envs=2, task="strike", motion=str(DEEPMIMIC / "motions" /
+                                                                            "humanoid3d_spinkick.txt")),
+                        device=DEVICE)
+    assert spin.task.start_limit() is None and spin.task.effector in ("left_ankle", "right_ankle")

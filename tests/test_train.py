@@ -98,6 +98,7 @@ def test_eval_metrics(tmp_path):
               "normalized_return"):
         assert np.isfinite(res[k]), k
     assert 0 <= res["normalized_return"] <= 1 and 0 <= res["fall_rate"] <= 1
+    assert res["normalized_imitation_return"] == pytest.approx(res["normalized_return"], abs=1e-6)  # no task
     assert res["episode_length_steps"] <= 9
 
 

@@ -11,7 +11,8 @@ Normalized return, as DeepMimic's paper defines it: the episode's (undiscounted)
 and maximum possible return of that episode, (R - R_min) / (R_max - R_min), averaged over episodes. The imitation
 reward of a step lies in [0, 1] and is 0 from a fall on, so R_min = 0 and R_max is the number of control steps the
 episode can last (``seconds`` over the control step, or the steps to the end of a clip that does not loop), times
-the largest reward of a step with a task (w_I + w_G, 1 by default).
+the largest reward of a step with a task (w_I + w_G, 1 by default). ``normalized_imitation_return`` is the same
+for the imitation reward alone, which compares a task's policy with an imitation-only one of the same clip.
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
     joints = [j for j in range(env.m.njnt) if env.m.host["jnt_type"][j] != 0]  # all but the free root
     alive = np.ones(n, dtype=bool)
     ret = np.zeros(n)
+    ret_imitation = np.zeros(n)
     length = np.zeros(n)
     fell = np.zeros(n, dtype=bool)
     last_root_err = np.zeros(n)
@@ -101,6 +103,8 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
                     task_sums[k] = task_sums.get(k, 0.0) + float(v[sel].double().sum())
             task_samples += int(sel.sum())
         ret += reward * alive
+        imitation = info["terms"]["imitation"].cpu().numpy().astype(np.float64)
+        ret_imitation += np.where(info["fall"].cpu().numpy(), 0.0, imitation) * alive
         length += alive
         fell |= info["fall"].cpu().numpy() & alive
         alive &= ~done
@@ -115,6 +119,7 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
         "episode_length_steps": float(length.mean()),
         "episode_length_s": float(length.mean()) * env.dt,
         "normalized_return": float((ret / (max_steps * env.reward_max)).mean()),
+        "normalized_imitation_return": float((ret_imitation / max_steps).mean()),
         **{k: v / max(task_samples, 1) for k, v in task_sums.items()},
         **{f"{k}_rate": float((first >= 0).mean()) for k, first in events.items()},
         **{f"{k}_time_s": float((first[first >= 0].mean() + 1) * env.dt) if (first >= 0).any() else float("nan")

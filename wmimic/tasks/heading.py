@@ -134,12 +134,11 @@ class HeadingTask(Task):
         r = torch.rand(self.env.num_envs, generator=self._gen, device=self.env.torch_device)
         return lo + (hi - lo) * r
 
-    def _scheduled(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """The schedule's heading (N,) at each world's episode time, and its entry index (N,)."""
+    def _scheduled(self) -> torch.Tensor:
+        """The schedule's heading (N,) at each world's episode time."""
         times, headings = self._schedule
         idx = torch.searchsorted(times, self.env._episode_time.contiguous() + 1e-6, right=True) - 1
-        idx = idx.clamp(min=0)
-        return headings.gather(1, idx[:, None])[:, 0], idx
+        return headings.gather(1, idx.clamp(min=0)[:, None])[:, 0]
 
     def _goal_yaw(self) -> torch.Tensor:
         return _wrap(self.heading - self.clip_heading)
@@ -150,7 +149,7 @@ class HeadingTask(Task):
         speed = self._uniform(*self.speed_range)
         timer = self._uniform(*self.change_range)
         if self._schedule is not None:
-            heading = self._scheduled()[0]  # the restarting worlds' episode time is 0 here
+            heading = self._scheduled()  # the restarting worlds' episode time is 0 here
         self.heading.copy_(torch.where(mask, heading, self.heading))
         self.speed.copy_(torch.where(mask, speed, self.speed))
         self.timer.copy_(torch.where(mask, timer, self.timer))
@@ -175,7 +174,7 @@ class HeadingTask(Task):
             self.speed.copy_(torch.where(change, speed, self.speed))
             self.timer.copy_(torch.where(change, timer, self.timer))
         else:
-            new, _ = self._scheduled()
+            new = self._scheduled()
             change = torch.abs(_wrap(new - self.heading)) > 1e-6
             self.heading.copy_(new)
         self.since.masked_fill_(change, 0.0)
