@@ -399,3 +399,29 @@ def test_strike_on_deepmimic_punch_restarts_before_the_strike():
                                                                             "humanoid3d_spinkick.txt")),
                         device=DEVICE)
     assert spin.task.start_limit() is None and spin.task.effector in ("left_ankle", "right_ankle")
+
+
+def test_shipped_heading_policy_turns_around(tmp_path):
+    """The README's command for the shipped heading policy: replayed on the CPU (MuJoCo C physics), it walks along
+    +x, is told to turn back at 3 s, and walks along -x without falling; eval's direction metrics agree."""
+    from pxr import Usd, UsdGeom
+
+    usd = tmp_path / "turn.usda"
+    r = _cli("play", "--checkpoint", "walk_heading", "--usd", str(usd), "--seconds", "7", "--heading-schedule",
+             "0:0,3:180", "--device", "cpu")
+    assert r.returncode == 0, r.stderr
+    assert "(0 fell)" in r.stdout
+    stage = Usd.Stage.Open(str(usd))
+    root = stage.GetPrimAtPath("/World/env_0/sim/root")
+    x = [UsdGeom.XformCache(float(k)).GetLocalToWorldTransform(root).ExtractTranslation()[0] for k in (0, 90, 150,
+                                                                                                       210)]
+    assert x[1] - x[0] > 1.0, f"walked {x[1] - x[0]:.2f} m along +x in the first 3 s"
+    assert x[3] - x[2] < -1.0, f"walked {x[3] - x[2]:.2f} m along +x in the last 2 s, after the reversal"
+    res_path = tmp_path / "eval.json"
+    r = _cli("eval", "--checkpoint", "walk_heading", "--episodes", "4", "--seconds", "9", "--device", "cpu",
+             "--json", str(res_path))
+    assert r.returncode == 0, r.stderr
+    import json
+
+    res = json.loads(res_path.read_text())
+    assert res["fall_rate"] == 0.0 and res["goal_within_1rad"] > 0.9 and res["goal_heading_err"] < 0.4

@@ -379,7 +379,7 @@ def eval_cmd(args: argparse.Namespace) -> int:
     with open(out, "w") as f:
         json.dump(res, f, indent=2)
     for k, v in res.items():
-        print(f"{k:>22}: {v:.4f}" if isinstance(v, float) else f"{k:>22}: {v}")
+        print(f"{k:>27}: {v:.4f}" if isinstance(v, float) else f"{k:>27}: {v}")
     print(f"written to {out}")
     return 0
 
