@@ -1,5 +1,5 @@
 """Kernels of the tasks that sit on top of imitation (wmimic.tasks): the target-heading task's reward, goal
-features and turned reference."""
+features and turned reference; the strike task's hit test and reward, goal features and target placement."""
 
 from __future__ import annotations
 
@@ -225,3 +225,46 @@ def strike_observation(
     for k in range(3):
         obs[worldid, col0 + k] = p[k]
     obs[worldid, col0 + 3] = float(hit[worldid])
+
+
+@wp.kernel
+def place_strike_targets(
+    # Task:
+    wrap: int,
+    radius: float,
+    frame_times: wp.array[float],
+    strike_rel: wp.array[wp.vec3],
+    offset: wp.array[wp.vec3],
+    # Data in:
+    clip_time: wp.array[float],
+    qpos: wp.array2d[float],
+    # In and out:
+    place: wp.array[int],
+    # Out:
+    target: wp.array[wp.vec3],
+):
+    """Places the strike target of each world flagged in ``place`` (and clears the flag): the clip's next strike
+    point from the frame at ``clip_time`` (``strike_rel``: forward, left and height in that frame's root heading
+    frame; the first frame at or after the time), its distance from the root and bearing moved by ``offset``
+    [0] [m] and [1] [rad] and its height by [2] [m] (at least ``radius``), about the root of ``qpos`` (the
+    reference, as reference_state wrote it). Launch dim: nworld."""
+    worldid = wp.tid()
+    if place[worldid] == 0:
+        return
+    nframe = frame_times.shape[0]
+    duration = frame_times[nframe - 1]
+    t = clip_time[worldid]
+    if wrap != 0:
+        t = t - wp.floor(t / duration) * duration
+    else:
+        t = wp.clamp(t, 0.0, duration)
+    k = int(0)
+    while k < nframe - 1 and frame_times[k] < t:
+        k += 1
+    rel = strike_rel[k]
+    off = offset[worldid]
+    dist = wp.max(wp.sqrt(rel[0] * rel[0] + rel[1] * rel[1]) + off[0], 0.0)
+    bearing = wp.atan2(rel[1], rel[0]) + off[1] + heading(qpos_quat(qpos, worldid, 3))
+    target[worldid] = wp.vec3(qpos[worldid, 0] + dist * wp.cos(bearing), qpos[worldid, 1] + dist * wp.sin(bearing),
+                              wp.max(rel[2] + off[2], radius))
+    place[worldid] = 0

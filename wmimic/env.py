@@ -63,7 +63,7 @@ from wmimic.motion import Termination, load_motion
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
-from wmimic.tasks import TASKS, make_task
+from wmimic.tasks import make_task
 
 
 @dataclasses.dataclass
@@ -143,12 +143,6 @@ class ImitationEnv:
         self.action_dim = m.nact
         self.d_target = [make_data(m, n) for _ in targets]
         self._target_steps = tuple(targets)
-        self.termination = self._termination(cfg, m)
-        names = m.body_names
-        falls = self.termination.fall_contacts
-        self.fall_bodies = np.array([b > 0 and names[b] in falls for b in range(m.nbody)])
-        """Bodies whose ground contact is a fall (nbody,) bool."""
-        self._fall = wp.array(self.fall_bodies.astype(np.int32), dtype=int, device=m.device)
         self._root = root_body(m)
         self._clip_end = 0.0 if self.motion.loop == "wrap" else float(self.motion.duration)
         self._gen = torch.Generator(device=self.torch_device).manual_seed(seed)
@@ -163,6 +157,12 @@ class ImitationEnv:
         self.obs_dim = self._goal_col + self.task.goal_dim
         self.reward_max = 1.0 if cfg.task == "none" else cfg.imitation_weight + cfg.task_weight
         """The largest reward of a step (normalized returns divide by it)."""
+        self.termination = self._termination(cfg, m)
+        names = m.body_names
+        falls = self.termination.fall_contacts
+        self.fall_bodies = np.array([b > 0 and names[b] in falls for b in range(m.nbody)])
+        """Bodies whose ground contact is a fall (nbody,) bool."""
+        self._fall = wp.array(self.fall_bodies.astype(np.int32), dtype=int, device=m.device)
         self._clip_time = torch.zeros(n, device=td)
         self._phase = torch.zeros(n, device=td)
         self._steps = torch.zeros(n, dtype=torch.int64, device=td)
@@ -195,7 +195,8 @@ class ImitationEnv:
     # -- helpers -------------------------------------------------------------------------------------------
 
     def _termination(self, cfg: EnvConfig, m) -> Termination:
-        """The clip's termination settings with the config's overrides, fall bodies resolved to names."""
+        """The clip's termination settings with the task's and the config's overrides, fall bodies resolved to
+        names."""
         clip = self.motion.termination
         contacts = cfg.fall_contacts if cfg.fall_contacts is not None else clip.fall_contacts
         names = m.body_names
@@ -207,8 +208,7 @@ class ImitationEnv:
             raise ValueError(f"fall_contacts: no bodies {unknown} in the character; it has {names[1:]}")
         rot = cfg.root_rot_fail
         if rot is None:
-            task = TASKS[cfg.task].ROOT_ROT_FAIL if cfg.task in TASKS else None
-            rot = clip.root_rot_fail if task is None else task
+            rot = clip.root_rot_fail if self.task.ROOT_ROT_FAIL is None else self.task.ROOT_ROT_FAIL
         return Termination(fall_contacts=tuple(contacts), root_rot_fail=bool(rot))
 
     def _set_clip_time(self):

@@ -29,6 +29,10 @@ class Task:
     (the fraction of episodes in which it happened) and ``<name>_time_s`` (the mean time of its first occurrence,
     over those episodes) instead of a mean."""
 
+    STATE: tuple[str, ...] = ()
+    """The attributes (tensors) that hold the task's per-world state; :meth:`state_dict` saves them, with the
+    random generator ``_gen`` of a task that draws goals."""
+
     def __init__(self, env, options: dict):
         unknown = sorted(set(options) - set(self.OPTIONS))
         if unknown:
@@ -36,6 +40,7 @@ class Task:
                              f"{sorted(self.OPTIONS) or 'none'}")
         self.env = env
         self.options = {**self.OPTIONS, **options}
+        self._gen: torch.Generator | None = None
 
     @property
     def goal_dim(self) -> int:
@@ -86,7 +91,14 @@ class Task:
 
     def state_dict(self) -> dict:
         """Everything that continues the goals exactly (host copies)."""
-        return {}
+        state = {k: getattr(self, k).cpu().clone() for k in self.STATE}
+        if self._gen is not None:
+            state["generator"] = self._gen.get_state()
+        return state
 
     def load_state_dict(self, state: dict):
         """Restores a :meth:`state_dict`."""
+        for k in self.STATE:
+            getattr(self, k).copy_(state[k])
+        if self._gen is not None:
+            self._gen.set_state(state["generator"])

@@ -77,6 +77,7 @@ class HeadingTask(Task):
     EVAL_TURNS = (math.pi, math.pi / 2, -3 * math.pi / 4, -math.pi / 2)
     """Turns of the evaluation schedule, one every EVAL_CHANGE_S, starting from a different one in each world."""
     EVAL_CHANGE_S = 4.0
+    STATE = ("heading", "speed", "timer", "since", "ref_yaw", "_clip_anchor", "_world_anchor", "_anchor_flag")
 
     def __init__(self, env, options: dict):
         super().__init__(env, options)
@@ -248,14 +249,3 @@ class HeadingTask(Task):
     def goal_frames(self) -> dict[str, torch.Tensor]:
         return {"target_heading": self.heading.clone(), "target_speed": self.speed.clone()}
 
-    # -- checkpoints ---------------------------------------------------------------------------------------
-
-    def state_dict(self) -> dict:
-        return {k: getattr(self, k).cpu().clone() for k in ("heading", "speed", "timer", "since", "ref_yaw",
-                                                            "_clip_anchor", "_world_anchor", "_anchor_flag")} | {
-            "generator": self._gen.get_state()}
-
-    def load_state_dict(self, state: dict):
-        for k in ("heading", "speed", "timer", "since", "ref_yaw", "_clip_anchor", "_world_anchor", "_anchor_flag"):
-            getattr(self, k).copy_(state[k])
-        self._gen.set_state(state["generator"])

@@ -96,6 +96,7 @@ class StrikeTask(Task):
     }
     METRICS = ("goal_distance",)
     EVENTS = ("goal_hit",)
+    STATE = ("target", "hit", "_offset", "_place")
 
     def __init__(self, env, options: dict):
         super().__init__(env, options)
@@ -109,18 +110,21 @@ class StrikeTask(Task):
         self.table = table = strike_table(env.mjm, env.m.body_endeff.numpy(), env.motion, o["effector"])
         self.effector = table["name"]
         n, td = env.num_envs, env.torch_device
-        self._rel = torch.tensor(table["rel"], dtype=torch.float32, device=td)
-        self._frame_times = torch.tensor(env.motion.frame_times, dtype=torch.float32, device=td)
         self.target = torch.zeros(n, 3, device=td)
         self.hit = torch.zeros(n, dtype=torch.int32, device=td)
         self._offset = torch.zeros(n, 3, device=td)  # distance, bearing, height offsets of the next placement
-        self._place = torch.zeros(n, dtype=torch.bool, device=td)
+        self._offset_scale = torch.tensor([o["distance_offset"], o["bearing_offset"], o["height_offset"]], device=td)
+        self._place = torch.zeros(n, dtype=torch.int32, device=td)  # 1: place the target at the next reference
         self._out = {k: torch.zeros(n, device=td) for k in ("reward", "distance")}
         self._hit_now = torch.zeros(n, dtype=torch.int32, device=td)
         self._gen = torch.Generator(device=td)
         self.seed(env.base_seed)
         self._wp = {"target": wp.from_torch(self.target, dtype=wp.vec3), "hit": wp.from_torch(self.hit),
-                    "hit_now": wp.from_torch(self._hit_now), **{k: wp.from_torch(v) for k, v in self._out.items()}}
+                    "hit_now": wp.from_torch(self._hit_now), "place": wp.from_torch(self._place),
+                    "offset": wp.from_torch(self._offset, dtype=wp.vec3),
+                    "rel": wp.array(table["rel"], dtype=wp.vec3, device=env.device),
+                    "frame_times": wp.array(env.motion.frame_times, dtype=float, device=env.device),
+                    **{k: wp.from_torch(v) for k, v in self._out.items()}}
 
     @property
     def goal_dim(self) -> int:
@@ -141,11 +145,10 @@ class StrikeTask(Task):
     # -- goals ---------------------------------------------------------------------------------------------
 
     def _draw_offsets(self, mask: torch.Tensor):
-        o, n, td = self.options, self.env.num_envs, self.env.torch_device
+        n, td = self.env.num_envs, self.env.torch_device
         r = torch.rand(n, 3, generator=self._gen, device=td) * 2.0 - 1.0
-        scale = torch.tensor([o["distance_offset"], o["bearing_offset"], o["height_offset"]], device=td)
-        self._offset.copy_(torch.where(mask[:, None], r * scale, self._offset))
-        self._place |= mask
+        self._offset.copy_(torch.where(mask[:, None], r * self._offset_scale, self._offset))
+        self._place.masked_fill_(mask, 1)
 
     def reset(self, mask: torch.Tensor):
         self._draw_offsets(mask)
@@ -162,22 +165,11 @@ class StrikeTask(Task):
         is not changed)."""
         if not current:
             return
-        q = wp.to_torch(d.qpos)
-        env = self.env
-        clip_time = env._clip_time
-        dur = float(env.motion.duration)
-        t = torch.remainder(clip_time, dur) if env.motion.loop == "wrap" else clip_time.clamp(0.0, dur)
-        k = torch.searchsorted(self._frame_times, t.contiguous()).clamp(max=len(self._frame_times) - 1)
-        rel = self._rel[k]
-        w, x, y, z = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
-        heading = torch.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
-        dist = torch.linalg.norm(rel[:, :2], dim=1) + self._offset[:, 0]
-        bearing = torch.atan2(rel[:, 1], rel[:, 0]) + self._offset[:, 1] + heading
-        target = torch.stack([q[:, 0] + dist.clamp(min=0.0) * torch.cos(bearing),
-                              q[:, 1] + dist.clamp(min=0.0) * torch.sin(bearing),
-                              (rel[:, 2] + self._offset[:, 2]).clamp(min=float(self.options["radius"]))], 1)
-        self.target.copy_(torch.where(self._place[:, None], target, self.target))
-        self._place.zero_()
+        env, w = self.env, self._wp
+        wp.launch(_task.place_strike_targets, dim=env.num_envs,
+                  inputs=[int(env.motion.loop == "wrap"), float(self.options["radius"]), w["frame_times"], w["rel"],
+                          w["offset"], env._wp["clip_time"], d.qpos],
+                  outputs=[w["place"], w["target"]], device=env.device)
 
     # -- per step ------------------------------------------------------------------------------------------
 
@@ -204,15 +196,3 @@ class StrikeTask(Task):
 
     def goal_frames(self) -> dict[str, torch.Tensor]:
         return {"target_pos": self.target.clone(), "target_hit": self.hit.clone()}
-
-    # -- checkpoints ---------------------------------------------------------------------------------------
-
-    _STATE = ("target", "hit", "_offset", "_place")
-
-    def state_dict(self) -> dict:
-        return {**{k: getattr(self, k).cpu().clone() for k in self._STATE}, "generator": self._gen.get_state()}
-
-    def load_state_dict(self, state: dict):
-        for k in self._STATE:
-            getattr(self, k).copy_(state[k])
-        self._gen.set_state(state["generator"])
