@@ -130,6 +130,12 @@ def heading_quat_inv(q: wp.quat) -> wp.quat:
 
 
 @wp.func
+def rotate2(c: float, s: float, v: wp.vec2) -> wp.vec2:
+    """The planar vector ``v`` rotated by the angle of cosine ``c`` and sine ``s``."""
+    return wp.vec2(c * v[0] - s * v[1], s * v[0] + c * v[1])
+
+
+@wp.func
 def wrap_angle(a: float) -> float:
     """``a`` wrapped to [-pi, pi]."""
     return wp.atan2(wp.sin(a), wp.cos(a))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import JNT_BALL, JNT_FREE, qpos_quat, quat_normalize, quat_slerp, store_qpos_quat
+from .math import JNT_BALL, JNT_FREE, qpos_quat, quat_normalize, quat_slerp, rotate2, store_qpos_quat
 
 
 @wp.kernel
@@ -96,12 +96,12 @@ def reference_state(
         nrep = wp.abs(ncycle)
         for _ in range(nrep):
             if ncycle > 0:
-                p = wp.vec2(c * p[0] - s * p[1], s * p[0] + c * p[1]) + tr
-                v = wp.vec2(c * v[0] - s * v[1], s * v[0] + c * v[1])
+                p = rotate2(c, s, p) + tr
+                v = rotate2(c, s, v)
             else:
                 p = p - tr
-                p = wp.vec2(c * p[0] + s * p[1], -s * p[0] + c * p[1])
-                v = wp.vec2(c * v[0] + s * v[1], -s * v[0] + c * v[1])
+                p = rotate2(c, -s, p)
+                v = rotate2(c, -s, v)
         qpos[worldid, 0] = p[0]
         qpos[worldid, 1] = p[1]
         qvel[worldid, 0] = v[0]

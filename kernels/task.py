@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import heading, heading_quat_inv, qpos_quat, quat_from_wxyz, store_qpos_quat, wrap_angle
+from .math import heading, heading_quat_inv, qpos_quat, quat_from_wxyz, rotate2, store_qpos_quat, wrap_angle
 from .reward import body_com_vel
 
 ANCHOR_KEEP = wp.constant(0)
@@ -14,11 +14,6 @@ ANCHOR_SELF = wp.constant(1)
 """turn_reference: the reference is turned about its own root (a restart: the character starts on it)."""
 ANCHOR_SIM = wp.constant(2)
 """turn_reference: the reference's root is moved to the simulated root (every control step)."""
-
-
-@wp.func
-def _rot2(c: float, s: float, v: wp.vec2) -> wp.vec2:
-    return wp.vec2(c * v[0] - s * v[1], s * v[0] + c * v[1])
 
 
 @wp.kernel
@@ -57,10 +52,10 @@ def turn_reference(
     a = yaw[worldid]
     c = wp.cos(a)
     s = wp.sin(a)
-    p = _rot2(c, s, p - clip_anchor[worldid]) + world_anchor[worldid]
+    p = rotate2(c, s, p - clip_anchor[worldid]) + world_anchor[worldid]
     qpos[worldid, 0] = p[0]
     qpos[worldid, 1] = p[1]
-    v = _rot2(c, s, wp.vec2(qvel[worldid, 0], qvel[worldid, 1]))
+    v = rotate2(c, s, wp.vec2(qvel[worldid, 0], qvel[worldid, 1]))
     qvel[worldid, 0] = v[0]
     qvel[worldid, 1] = v[1]
     q = wp.mul(wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), a), qpos_quat(qpos, worldid, 3))
