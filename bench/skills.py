@@ -6,7 +6,7 @@ bench/RESULTS.md and the README.
     python bench/skills.py --clips DIR --out runs/heading walk:--task=heading run:--task=heading
     python bench/skills.py --clips DIR --out runs/heading --resume --budget-s 500 walk:--task=heading ...
 
-Each skill is ``NAME`` (the clip ``DIR/humanoid3d_NAME.txt``) or ``NAME:ARG,ARG`` with extra ``wmimic train``
+Each skill is ``NAME`` (the clip ``DIR/humanoid3d_NAME.txt``, or ``DIR/NAME.npz``, e.g. a retargeted CMU take) or ``NAME:ARG,ARG`` with extra ``wmimic train``
 arguments (its run is then ``NAME-ARG...``). The trainings run concurrently, one process each (the GPU's time per
 iteration is mostly outside the physics kernels, so several runs overlap), for the same wall-clock budget: what is
 left of ``--budget-s`` after a one-iteration warm-up run that fills Warp's kernel cache and ``--eval-reserve-s``.
@@ -41,6 +41,13 @@ def _wmimic(*args: str) -> list[str]:
     return [sys.executable, "-m", "wmimic", *args]
 
 
+def _clip(folder: str, name: str) -> str:
+    """The clip of a skill: DeepMimic's ``humanoid3d_NAME.txt`` in ``folder``, else a wmimic clip ``NAME.npz``
+    there (``wmimic retarget``'s output)."""
+    txt = os.path.join(folder, f"humanoid3d_{name}.txt")
+    return txt if os.path.isfile(txt) else os.path.join(folder, f"{name}.npz")
+
+
 def _run_all(cmds: dict[str, list[str]], logs: pathlib.Path) -> dict[str, int]:
     """Runs the commands at once, each logging to ``logs/NAME.log``; returns their exit codes."""
     with contextlib.ExitStack() as stack:
@@ -53,7 +60,7 @@ def _run_all(cmds: dict[str, list[str]], logs: pathlib.Path) -> dict[str, int]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("skills", nargs="+")
-    ap.add_argument("--clips", required=True, help="folder of DeepMimic humanoid3d_*.txt clips")
+    ap.add_argument("--clips", required=True, help="folder of DeepMimic humanoid3d_*.txt clips or wmimic .npz clips")
     ap.add_argument("--out", default="runs/skills")
     ap.add_argument("--budget-s", type=float, default=560.0, help="wall-clock for everything [s]")
     ap.add_argument("--eval-reserve-s", type=float, default=75.0, help="kept for the evaluations [s]")
@@ -75,7 +82,7 @@ def main() -> int:
         skills[run] = (name, extra_args)
     first, first_extra = next(iter(skills.values()))
     if not args.resume:
-        warm = _wmimic("train", "--motion", f"{args.clips}/humanoid3d_{first}.txt", "--iterations", "1",
+        warm = _wmimic("train", "--motion", _clip(args.clips, first), "--iterations", "1",
                        "--num-envs", "64", "--eval-every", "1", "--eval-envs", "2", "--eval-seconds", "0.2", "--out",
                        str(out / "warmup"), "--no-progress", *first_extra)
         subprocess.run(warm, check=True, stdout=subprocess.DEVNULL)
@@ -83,7 +90,7 @@ def main() -> int:
     print(f"warm-up done after {time.time() - t0:.0f} s; training {len(skills)} runs for {minutes:.2f} min each",
           flush=True)
     train = {run: (["--out", str(out / run), "--resume"] if args.resume else
-                   ["--motion", f"{args.clips}/humanoid3d_{name}.txt", "--out", str(out / run),
+                   ["--motion", _clip(args.clips, name), "--out", str(out / run),
                     *args.train_args.split(), *extra])
              for run, (name, extra) in skills.items()}
     codes = _run_all({run: _wmimic("train", "--minutes", f"{minutes:.3f}", "--no-progress", *a)

@@ -10,7 +10,7 @@ import pytest
 from conftest import DEEPMIMIC, DEVICE, needs_deepmimic
 
 import wmimic
-from wmimic.cli import _lowest_point
+from wmimic.retarget import lowest_point
 from wmimic.motion import MotionError, shipped_motions
 
 CLIPS = sorted(p.name for p in (DEEPMIMIC / "motions").glob("*.txt")) if (DEEPMIMIC / "motions").is_dir() else []
@@ -41,7 +41,7 @@ def test_deepmimic_clip_plays_on_the_floor(model, clip):
     assert motion.qpos.shape == (motion.nframe, 43)
     d = _play(m, motion, motion.frame_times)
     feet = [m.geom_names.index("right_ankle"), m.geom_names.index("left_ankle")]
-    z = _lowest_point(np.asarray(mjm.geom_type)[feet], np.asarray(mjm.geom_size)[feet],
+    z = lowest_point(np.asarray(mjm.geom_type)[feet], np.asarray(mjm.geom_size)[feet],
                       d.geom_xpos.numpy()[:, feet], d.geom_xmat.numpy()[:, feet]).min(axis=1)
     contact = z < 0.05
     assert contact.any(), "no frame with a foot near the floor"
@@ -93,7 +93,7 @@ def test_shipped_walk_moves_forward_on_its_feet(model):
     walk = wmimic.load_motion("walk", m)
     d = _play(m, walk, np.linspace(0, 3 * walk.duration, 100))
     g = [i for i in range(m.ngeom) if i != m.geom_names.index("floor")]
-    z = _lowest_point(np.asarray(mjm.geom_type)[g], np.asarray(mjm.geom_size)[g], d.geom_xpos.numpy()[:, g],
+    z = lowest_point(np.asarray(mjm.geom_type)[g], np.asarray(mjm.geom_size)[g], d.geom_xpos.numpy()[:, g],
                       d.geom_xmat.numpy()[:, g])
     assert np.all(np.abs(z.min(axis=1)) < 0.01), "one foot on the floor in every frame"
     assert np.all(np.diff(d.qpos.numpy()[:, 0]) > 0)

@@ -48,25 +48,6 @@ class _HelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: %(default)s)"
 
 
-def _lowest_point(geom_type, geom_size, geom_xpos, geom_xmat):
-    """Height of the lowest point of each geom [m] (spheres, capsules, boxes; others give their centre)."""
-    import numpy as np
-
-    z = geom_xpos[..., 2].copy()
-    r = geom_size[:, 0]
-    sphere = geom_type == 2
-    capsule = geom_type == 3
-    box = geom_type == 6
-    z[..., sphere] -= r[sphere]
-    # Capsule: the lower cap's centre is half a length along the axis (the geom's z) from the centre.
-    axis_z = np.abs(geom_xmat[..., 2, 2])
-    z[..., capsule] -= (axis_z * geom_size[:, 1])[..., capsule] + r[capsule]
-    # Box: the support point extends |R e_i| * half size along each local axis.
-    ext = np.abs(geom_xmat[..., 2, :]) * geom_size
-    z[..., box] -= ext.sum(-1)[..., box]
-    return z
-
-
 def play_motion(args: argparse.Namespace) -> int:
     import mujoco
     import numpy as np
@@ -74,6 +55,7 @@ def play_motion(args: argparse.Namespace) -> int:
 
     wp.config.log_level = wp.LOG_WARNING
     import wmimic
+    from wmimic.retarget import lowest_point
 
     mjm = wmimic.load_mjcf(args.model or wmimic.character_path("humanoid"))
     m = wmimic.put_model(mjm, device=args.device)
@@ -92,7 +74,7 @@ def play_motion(args: argparse.Namespace) -> int:
         d.time.assign(offsets + i / args.fps)
         wmimic.reference_state(m, d, motion)
         wmimic.kinematics(m, d)
-        z = _lowest_point(gtype, gsize, d.geom_xpos.numpy()[:, bodies], d.geom_xmat.numpy()[:, bodies])
+        z = lowest_point(gtype, gsize, d.geom_xpos.numpy()[:, bodies], d.geom_xmat.numpy()[:, bodies])
         low = min(low, float(z.min()))
         if root0 is None:
             root0 = d.xpos.numpy()[:, 1].copy()
@@ -112,6 +94,65 @@ def play_motion(args: argparse.Namespace) -> int:
         res = write_usd(args.usd, mjm, args.fps, np.stack(frames_pos), np.stack(frames_quat), ground=m.ground_height)
         print(f"wrote {res['path']}: {res['frames']} frames, {res['worlds']} worlds of {res['bodies']} bodies")
     return 0
+
+
+def retarget_cmd(args: argparse.Namespace) -> int:
+    import json
+
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    wp.config.quiet = True
+    import wmimic
+    from wmimic.bvh import read_bvh
+    from wmimic.motion import save_motion
+    from wmimic.retarget import CONTACT_HEIGHT, best_cycle, load_joint_map, report, retarget
+
+    jmap = load_joint_map(args.map)
+    bvh = read_bvh(args.bvh, args.units if args.units is not None else jmap.units)
+    mjm = wmimic.load_mjcf(args.model or wmimic.character_path("humanoid"))
+    start, end, loop = args.start, args.end, args.loop
+    if args.cycle:
+        rough = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, refine=False)
+        first, last, mismatch = best_cycle(mjm, rough.motion.qpos, args.fps)
+        start, end, loop = start + first / args.fps, start + last / args.fps, True
+        print(f"cycle: {start:.3f} s to {end:.3f} s closes best (largest joint jump {mismatch:.3f} rad)")
+    result = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, loop=loop, refine=not args.no_refine,
+                      iterations=args.iterations, device=args.device)
+    result.motion.character = mujoco_model_name(mjm)
+    save_motion(result.motion, args.out)
+    rep = report(result, mjm)
+    rep.update(bvh=os.path.abspath(args.bvh), map=jmap.path, clip=os.path.abspath(args.out))
+    path = os.path.splitext(args.out)[0] + ".retarget.json"
+    with open(path, "w") as f:
+        json.dump(rep, f, indent=2)
+    print(f"wrote {args.out}: {result.motion.nframe} frames at {args.fps:g} fps, {result.motion.duration:.3f} s, "
+          f"loop {result.motion.loop}")
+    print(f"  {rep['source']}")
+    print(f"  keypoint error against the scaled source: mean {rep['keypoint_err_mean_m']:.3f} m, max "
+          f"{rep['keypoint_err_max_m']:.3f} m")
+    for name, e in rep["keypoints"].items():
+        print(f"    {name:<40} mean {e['mean_m']:.3f} m  max {e['max_m']:.3f} m")
+    for foot, v in rep["foot_skating_m_s"].items():
+        print(f"  {foot}: skating {v:.3f} m/s while within {100 * CONTACT_HEIGHT:g} cm of the floor "
+              f"({100 * rep['foot_contact_frac'][foot]:.0f} % of frames), within 3 cm "
+              f"{100 * rep['foot_within_3cm_frac'][foot]:.0f} % of frames")
+    print(f"  lowest point {rep['lowest_point_m']:+.4f} m; floor slope removed {rep['floor_tilt_deg']:.2f} deg")
+    print(f"  joint-limit violations {rep['joint_limit_violations']} (largest {rep['joint_limit_max_excess_rad']:.4f} "
+          f"rad)")
+    print(f"  root speed {rep['root_speed_m_s']:.3f} m/s, the scaled source's {rep['source_root_speed_m_s']:.3f} m/s")
+    if loop:
+        print(f"  loop: largest joint jump where the clip closes {rep['loop_mismatch_rad']:.3f} rad")
+    if rep["refine_loss"]:
+        print(f"  refinement objective {rep['refine_loss'][0]:.5f} -> {rep['refine_loss'][1]:.5f}")
+    print(f"wrote {path}")
+    return 0
+
+
+def mujoco_model_name(mjm) -> str:
+    import mujoco
+
+    return mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_MODEL, 0) or ""
 
 
 def play_cmd(args: argparse.Namespace) -> int:
@@ -403,6 +444,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); Warp's default if omitted")
     p.add_argument("--usd", default=None, help="also write the playback to this .usda / .usdc file")
     p.set_defaults(func=play_motion)
+
+    p = command("retarget", "retarget a BVH motion capture file onto the character as a wmimic clip, with a report")
+    p.add_argument("--bvh", required=True, help="the BVH file")
+    p.add_argument("--out", required=True, help="output clip (.npz); the report goes beside it as .retarget.json")
+    p.add_argument("--map", default="cmu", help="joint map: a shipped one (cmu, mixamo) or a JSON file")
+    p.add_argument("--units", default=None, help="metres per BVH unit, or m, cm, mm, inch, cmu (default: the map's)")
+    p.add_argument("--model", default=None, help="MJCF character (default: the shipped humanoid)")
+    p.add_argument("--start", type=_number(float, 0.0), default=0.0, help="start of the range [s]")
+    p.add_argument("--end", type=POSITIVE, default=None, help="end of the range [s] (default: the end)")
+    p.add_argument("--fps", type=POSITIVE, default=30.0, help="frame rate of the clip")
+    p.add_argument("--loop", action="store_true", help="the clip loops (wrap): pick a range that closes a cycle")
+    p.add_argument("--cycle", action="store_true",
+                   help="within the range, pick the segment that closes best as a loop, and loop it")
+    p.add_argument("--no-refine", action="store_true",
+                   help="skip the gradient refinement through the kinematics (direct joint mapping only)")
+    p.add_argument("--iterations", type=COUNT, default=300, help="refinement steps")
+    p.add_argument("--device", default=None, help="Warp device for the refinement (default: Warp's, CUDA if present)")
+    p.set_defaults(func=retarget_cmd)
 
     p = command("play", "roll out a trained policy and write it to USD, with the reference as a ghost")
     p.add_argument("--checkpoint", required=True, help=checkpoint_help)

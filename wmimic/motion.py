@@ -445,6 +445,9 @@ def save_motion(motion: Motion, path: str | os.PathLike):
                 **({} if motion.termination.fall_contacts is None
                    else {"fall_contacts": np.array(",".join(motion.termination.fall_contacts))}),
             )
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; a clip is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -59,3 +59,38 @@ def heading(q: np.ndarray) -> np.ndarray:
     """Yaw [rad] of the rotated +x axis about +z."""
     x = rotate(q, np.broadcast_to(np.array([1.0, 0.0, 0.0]), q.shape[:-1] + (3,)))
     return np.arctan2(x[..., 1], x[..., 0])
+
+
+def to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of unit quaternions ``(..., 4)``."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
+
+
+def from_matrix(r: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` (w >= 0) of rotation matrices ``(..., 3, 3)``, by Shepperd's method: the
+    largest of 1 + trace and the 1 + 2 r_ii - trace is the pivot, so no division by a small number."""
+    r = np.asarray(r, dtype=np.float64)
+    t = np.trace(r, axis1=-2, axis2=-1)
+    cand = np.stack([1 + t, 1 + 2 * r[..., 0, 0] - t, 1 + 2 * r[..., 1, 1] - t, 1 + 2 * r[..., 2, 2] - t], axis=-1)
+    k = np.argmax(cand, axis=-1)
+    p = np.take_along_axis(cand, k[..., None], -1)[..., 0]  # 4 q_k^2; each row below is 4 q_k q
+    q = np.empty(r.shape[:-2] + (4,))
+    wx, wy, wz = r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]
+    xy, xz, yz = r[..., 0, 1] + r[..., 1, 0], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 2] + r[..., 2, 1]
+    rows = [np.stack([p, wx, wy, wz], -1), np.stack([wx, p, xy, xz], -1),
+            np.stack([wy, xy, p, yz], -1), np.stack([wz, xz, yz, p], -1)]
+    for i, row in enumerate(rows):
+        q[k == i] = row[k == i]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Spherical interpolation from ``a`` to ``b`` (short arc) at fractions ``t`` (broadcast over ``(...)``)."""
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    return mul(a, exp(t * log(mul(conj(a), b))))

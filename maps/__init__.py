@@ -1,0 +1,1 @@
+"""Shipped joint maps for ``wmimic retarget`` (package data of wmimic; the format is in wmimic/retarget.py)."""

@@ -1,0 +1,319 @@
+"""Retargeting BVH onto the humanoid (wmimic.retarget, wmimic.refine, kernels/retarget.py).
+
+The round trip: a clip of the humanoid itself is written as a BVH file with a Mixamo-style skeleton (extra spine,
+clavicle and toe joints, a T-pose rest, centimetres, y up, ZXY channels), then retargeted back with the shipped
+``mixamo`` map; the joint angles must come back as MuJoCo poses them. The CMU walk and run check the floor contact
+and the speed against the source's own numbers."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import mujoco
+import numpy as np
+import pytest
+
+import wmimic
+from wmimic import quat
+from wmimic.bvh import read_bvh, write_bvh
+from wmimic.cli import main
+from wmimic.retarget import RetargetError, load_joint_map, report, retarget
+
+SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared")
+CMU = os.path.join(SHARED, "mocap", "cmu")
+DEEPMIMIC = os.path.join(SHARED, "deepmimic")
+needs_cmu = pytest.mark.skipif(not os.path.isdir(CMU), reason="CMU BVH takes not found in ../shared/mocap/cmu")
+
+TOE = 0.11 * np.array([1.0, 0.0, -0.2]) / np.linalg.norm([1.0, 0.0, -0.2])
+"""The toe point of the maps (along their foot ``char_aim``), in the ankle body's frame."""
+# Mixamo-style joints: name, parent, the body whose rotation the joint follows, the body its position is fixed in,
+# and the position in that body's frame.
+MIXAMO = [
+    ("Hips", None, "root", "root", (0, 0, 0)),
+    ("Spine", "Hips", "root", "root", (0, 0, 0.08)),
+    ("Spine1", "Spine", "root", "root", (0, 0, 0.16)),
+    ("Spine2", "Spine1", "chest", "chest", (0, 0, 0)),
+    ("Neck", "Spine2", "neck", "neck", (0, 0, 0)),
+    ("Head", "Neck", "neck", "neck", (0, 0, 0.175)),
+    ("HeadTop_End", "Head", "neck", "neck", (0, 0, 0.25)),  # a joint in Mixamo's files, with an End Site below
+    ("HeadTop_End_End", "HeadTop_End", "neck", "neck", (0, 0, 0.3)),
+] + [
+    row
+    for side in ("Left", "Right")
+    for s, y in ((side.lower(), 1 if side == "Left" else -1),)
+    for row in (
+        (f"{side}Shoulder", "Spine2", "chest", "chest", (0, 0.05 * y, 0.2)),
+        (f"{side}Arm", f"{side}Shoulder", f"{s}_shoulder", f"{s}_shoulder", (0, 0, 0)),
+        (f"{side}ForeArm", f"{side}Arm", f"{s}_elbow", f"{s}_elbow", (0, 0, 0)),
+        (f"{side}Hand", f"{side}ForeArm", f"{s}_elbow", f"{s}_wrist", (0, 0, 0)),
+        (f"{side}Hand_End", f"{side}Hand", f"{s}_elbow", f"{s}_wrist", (0, 0, -0.08)),
+        (f"{side}UpLeg", "Hips", f"{s}_hip", f"{s}_hip", (0, 0, 0)),
+        (f"{side}Leg", f"{side}UpLeg", f"{s}_knee", f"{s}_knee", (0, 0, 0)),
+        (f"{side}Foot", f"{side}Leg", f"{s}_ankle", f"{s}_ankle", (0, 0, 0)),
+        (f"{side}ToeBase", f"{side}Foot", f"{s}_ankle", f"{s}_ankle", tuple(TOE)),
+        (f"{side}Toe_End", f"{side}ToeBase", f"{s}_ankle", f"{s}_ankle", tuple(TOE + [0.05, 0, 0])),
+    )
+]
+Y_UP = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])
+"""Character axes from Mixamo's (x left, y up, z forward): v_char = Y_UP v_src."""
+
+
+def _poses(mjm, qpos):
+    d = mujoco.MjData(mjm)
+    xpos, xmat = [], []
+    for q in qpos:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(mjm, d)
+        xpos.append(d.xpos.copy())
+        xmat.append(d.xmat.reshape(-1, 3, 3).copy())
+    return np.array(xpos), np.array(xmat)
+
+
+def _tpose(mjm):
+    q = mjm.qpos0.copy()
+    for name, angle in (("left_shoulder", np.pi / 2), ("right_shoulder", -np.pi / 2)):
+        adr = mjm.jnt_qposadr[mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_JOINT, name)]
+        q[adr : adr + 4] = quat.exp(np.array([angle, 0.0, 0.0]))
+    return q
+
+
+def write_mixamo_bvh(path, mjm, qpos, frame_time):
+    """The humanoid's frames ``qpos`` as a Mixamo-style BVH (see the module docstring)."""
+    names = [r[0] for r in MIXAMO]
+    parents = [-1 if r[1] is None else names.index(r[1]) for r in MIXAMO]
+    body = {r[0]: mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, r[2]) for r in MIXAMO}
+    at = {r[0]: (mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, r[3]), np.array(r[4], float)) for r in MIXAMO}
+    tpos, tmat = _poses(mjm, _tpose(mjm)[None])
+    xpos, xmat = _poses(mjm, qpos)
+
+    def point(p, m, name):
+        b, off = at[name]
+        return p[:, b] + np.einsum("nij,j->ni", m[:, b], off)
+
+    rest = {n: point(tpos, tmat, n)[0] for n in names}
+    offsets = np.array([Y_UP.T @ (rest[n] - (rest[names[p]] if p >= 0 else 0 * rest[n]))
+                        for n, p in zip(names, parents)])
+    offsets[0] = 0
+    glob = {n: Y_UP.T @ xmat[:, body[n]] @ tmat[0, body[n]].T @ Y_UP for n in names}
+    local = np.stack([glob[n] if p < 0 else np.swapaxes(glob[names[p]], -1, -2) @ glob[n]
+                      for n, p in zip(names, parents)], axis=1)
+    root = point(xpos, xmat, "Hips") @ Y_UP
+    write_bvh(path, names, parents, offsets, root, local, frame_time, order="ZXY", units=0.01)
+
+
+def _joint_errors(mjm, a, b):
+    """Largest difference per joint between two qpos arrays: rotation angle for balls [rad], hinge angle."""
+    out = {}
+    for j in range(1, mjm.njnt):
+        adr = mjm.jnt_qposadr[j]
+        name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_JOINT, j)
+        if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL:
+            dq = quat.mul(quat.conj(a[:, adr : adr + 4]), b[:, adr : adr + 4])
+            out[name] = float(np.linalg.norm(quat.log(dq), axis=-1).max())
+        else:
+            out[name] = float(np.abs(a[:, adr] - b[:, adr]).max())
+    return out
+
+
+def _clips():
+    clips = [("walk", None)]
+    path = os.path.join(DEEPMIMIC, "motions", "humanoid3d_run.txt")
+    clips.append(("deepmimic_run", path if os.path.isfile(path) else None))
+    return clips
+
+
+@pytest.fixture(scope="module")
+def humanoid():
+    return wmimic.load_mjcf(wmimic.character_path("humanoid"))
+
+
+@pytest.mark.parametrize("clip,path", _clips())
+def test_round_trip_recovers_joint_angles(tmp_path, humanoid, clip, path):
+    if clip != "walk" and path is None:
+        pytest.skip("DeepMimic's humanoid3d_run.txt not found in ../shared/deepmimic/motions")
+    mjm = humanoid
+    m = wmimic.put_model(mjm, device="cpu")
+    motion = wmimic.load_motion(path or clip, m)
+    step = np.diff(motion.frame_times)
+    assert np.allclose(step, step[0])
+    # Keep the ball joints inside their cones: the retarget clamps to them, the source may not.
+    for j in range(mjm.njnt):
+        if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL:
+            adr = mjm.jnt_qposadr[j]
+            angle = np.linalg.norm(quat.log(motion.qpos[:, adr : adr + 4]), axis=-1)
+            assert angle.max() < mjm.jnt_range[j][1], mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_JOINT, j)
+    bvh_path = str(tmp_path / f"{clip}.bvh")
+    write_mixamo_bvh(bvh_path, mjm, motion.qpos, float(step[0]))
+    jmap = load_joint_map("mixamo")
+    bvh = read_bvh(bvh_path, jmap.units)
+    res = retarget(bvh, mjm, jmap, fps=1.0 / float(step[0]), refine=False, level=False)
+    got = res.motion.qpos
+    assert got.shape == motion.qpos.shape
+    assert res.scale == pytest.approx(1.0, abs=1e-6)
+    errs = _joint_errors(mjm, got, motion.qpos)
+    assert max(errs.values()) < 1e-4, errs
+    # The root: the same path, turned and moved to start at the origin facing +x (yaw and start measured here).
+    q0 = motion.qpos[0, 3:7]
+    yaw = np.arctan2(2 * (q0[0] * q0[3] + q0[1] * q0[2]), 1 - 2 * (q0[2] ** 2 + q0[3] ** 2))
+    c, s = np.cos(yaw), np.sin(yaw)
+    xy = (motion.qpos[:, :2] - motion.qpos[0, :2]) @ np.array([[c, -s], [s, c]])
+    np.testing.assert_allclose(got[:, :2], xy, atol=1e-5)
+    dz = got[:, 2] - motion.qpos[:, 2]
+    assert np.ptp(dz) < 1e-5  # up to the constant lift onto the floor
+    tilt = quat.mul(quat.yaw(-yaw), motion.qpos[:, 3:7])
+    root_err = np.linalg.norm(quat.log(quat.mul(quat.conj(tilt), got[:, 3:7])), axis=-1)
+    assert root_err.max() < 1e-4
+    rep = report(res, mjm)
+    assert rep["keypoint_err_max_m"] < 0.006 and rep["joint_limit_violations"] == 0
+    assert rep["lowest_point_m"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_floor_slope_taken_out(tmp_path, humanoid):
+    """The shipped walk (a level floor) captured on a 2-degree slope: the clip walks uphill, and leveling takes the
+    slope out again."""
+    mjm = humanoid
+    motion = wmimic.load_motion("walk", wmimic.put_model(mjm, device="cpu"))
+    nrep = 4  # four cycles, so that the clip travels a few metres
+    dyaw, trans = motion.cycle_transform()
+    assert dyaw == pytest.approx(0.0, abs=1e-6)
+    qpos = np.concatenate([motion.qpos[:-1] + np.r_[trans * k, np.zeros(mjm.nq - 2)] for k in range(nrep)])
+    slope = np.radians(2.0)
+    uphill = quat.exp(np.array([0.0, -slope, 0.0]))  # pitch about +y: walking along +x goes up
+    q = qpos.copy()
+    q[:, 0:3] = quat.rotate(np.broadcast_to(uphill, (len(q), 4)), qpos[:, 0:3])
+    q[:, 3:7] = quat.mul(np.broadcast_to(uphill, (len(q), 4)), qpos[:, 3:7])
+    ft = float(motion.frame_times[1])
+    path = str(tmp_path / "uphill.bvh")
+    write_mixamo_bvh(path, mjm, q, ft)
+    jmap = load_joint_map("mixamo")
+    bvh = read_bvh(path, jmap.units)
+    tilted = report(retarget(bvh, mjm, jmap, fps=1 / ft, refine=False, level=False), mjm)
+    level = retarget(bvh, mjm, jmap, fps=1 / ft, refine=False)
+    assert np.degrees(level.floor_tilt) == pytest.approx(2.0, abs=0.3)
+    rep = report(level, mjm)
+    # Uphill, the feet are lifted off the floor as the clip goes on; level, they are down as in the shipped clip.
+    for foot in ("left_ankle", "right_ankle"):
+        assert tilted["foot_within_3cm_frac"][foot] < 0.35
+        assert rep["foot_within_3cm_frac"][foot] > 0.5
+    assert rep["lowest_point_m"] > -0.02
+
+
+def test_round_trip_refined_stays_close(tmp_path, humanoid):
+    mjm = humanoid
+    motion = wmimic.load_motion("walk", wmimic.put_model(mjm, device="cpu"))
+    path = str(tmp_path / "walk.bvh")
+    ft = float(motion.frame_times[1])
+    write_mixamo_bvh(path, mjm, motion.qpos, ft)
+    jmap = load_joint_map("mixamo")
+    res = retarget(read_bvh(path, jmap.units), mjm, jmap, fps=1 / ft, refine=True, iterations=50, device="cpu")
+    assert res.refine_loss[1] <= res.refine_loss[0]
+    assert max(_joint_errors(mjm, res.motion.qpos, motion.qpos).values()) < 0.05
+    assert report(res, mjm)["keypoint_err_max_m"] < 0.01
+
+
+@pytest.fixture(scope="module")
+def cmu_walk(humanoid):
+    if not os.path.isdir(CMU):
+        pytest.skip("CMU BVH takes not found in ../shared/mocap/cmu")
+    jmap = load_joint_map("cmu")
+    bvh = read_bvh(os.path.join(CMU, "08_02.bvh"), jmap.units)
+    direct = retarget(bvh, humanoid, jmap, refine=False)
+    refined = retarget(bvh, humanoid, jmap, refine=True, device="cpu")
+    return bvh, direct, refined
+
+
+def _scaled_source_speed(bvh, fps=30.0):
+    """The scaled source's root speed from the file's own numbers: the hips' X/Z position channels (y up),
+    scaled by the ratio of the humanoid's leg (thigh 0.421546 m + shin 0.40987 m) to the source's (its LeftLeg and
+    LeftFoot offsets), over the frames after cgspeed's T-pose, at the clip's rate."""
+    leg = np.linalg.norm(bvh.offsets[bvh.index("LeftLeg")]) + np.linalg.norm(bvh.offsets[bvh.index("LeftFoot")])
+    leg_r = np.linalg.norm(bvh.offsets[bvh.index("RightLeg")]) + np.linalg.norm(bvh.offsets[bvh.index("RightFoot")])
+    k = (0.421546 + 0.40987) / (0.5 * (leg + leg_r))
+    xz = bvh.values[1:, [0, 2]] * k
+    t = np.arange(len(xz)) * bvh.frame_time
+    t_out = np.arange(int(t[-1] * fps) + 1) / fps
+    path = np.stack([np.interp(t_out, t, xz[:, 0]), np.interp(t_out, t, xz[:, 1])], axis=1)
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).mean() * fps)
+
+
+@needs_cmu
+def test_cmu_walk_feet_on_floor(cmu_walk, humanoid):
+    bvh, direct, refined = cmu_walk
+    for res in (direct, refined):
+        rep = report(res, humanoid)
+        assert rep["lowest_point_m"] > -0.02
+        assert rep["joint_limit_violations"] == 0
+        if res is refined:  # the default; the direct mapping's rigid feet dip at toe-off and lift the whole clip
+            for foot, frac in rep["foot_within_3cm_frac"].items():
+                assert frac >= 0.3, (foot, frac)
+        assert rep["root_speed_m_s"] == pytest.approx(_scaled_source_speed(bvh), rel=0.2)
+        assert 1.2 < rep["root_speed_m_s"] < 2.0  # a brisk walk
+
+
+@needs_cmu
+def test_refinement_lowers_keypoint_error(cmu_walk, humanoid):
+    _, direct, refined = cmu_walk
+    before, after = report(direct, humanoid), report(refined, humanoid)
+    assert after["keypoint_err_mean_m"] < 0.7 * before["keypoint_err_mean_m"]
+    for name in ("right_ankle<-RightFoot", "left_ankle<-LeftFoot"):
+        assert after["keypoints"][name]["mean_m"] < before["keypoints"][name]["mean_m"]
+
+
+@needs_cmu
+def test_cmu_run_speed(humanoid):
+    jmap = load_joint_map("cmu")
+    bvh = read_bvh(os.path.join(CMU, "35_17.bvh"), jmap.units)
+    rep = report(retarget(bvh, humanoid, jmap, refine=False), humanoid)
+    assert rep["root_speed_m_s"] == pytest.approx(_scaled_source_speed(bvh), rel=0.2)
+    assert rep["root_speed_m_s"] > 2.5 and rep["lowest_point_m"] > -0.02
+
+
+def test_joint_map_errors(tmp_path, humanoid):
+    doc = json.loads(open(load_joint_map("mixamo").path).read())
+    bad = dict(doc, bodies=dict(doc["bodies"], pelvis={"joint": "Hips", "aim": ["Hips", "Spine"], "char_aim": "x"}))
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(bad))
+    motion = np.tile(humanoid.qpos0, (3, 1))
+    bvh_path = str(tmp_path / "m.bvh")
+    write_mixamo_bvh(bvh_path, humanoid, motion, 1 / 30)
+    bvh = read_bvh(bvh_path, "cm")
+    with pytest.raises(RetargetError, match=r"bad\.json: bodies: 'pelvis' is not a body of the character"):
+        retarget(bvh, humanoid, load_joint_map(str(path)), refine=False)
+    renamed = dict(doc, bodies=dict(doc["bodies"], neck=dict(doc["bodies"]["neck"], joint="Skull")))
+    path.write_text(json.dumps(renamed))
+    with pytest.raises(RetargetError, match=r"the source .*m\.bvh has no joint 'Skull'"):
+        retarget(bvh, humanoid, load_joint_map(str(path)), refine=False)
+    path.write_text(json.dumps({k: v for k, v in doc.items() if k != "legs"}))
+    with pytest.raises(RetargetError, match=r"bad\.json: missing field 'legs'"):
+        load_joint_map(str(path))
+    path.write_text(json.dumps(dict(doc, up="y")))
+    with pytest.raises(RetargetError, match=r"field 'up' is 'y', expected an axis such as '\+y'"):
+        load_joint_map(str(path))
+    with pytest.raises(FileNotFoundError, match="shipped maps are"):
+        load_joint_map("nope")
+
+
+def test_cli_retarget_then_play_and_train(tmp_path, humanoid, capsys):
+    motion = wmimic.load_motion("walk", wmimic.put_model(humanoid, device="cpu"))
+    bvh = str(tmp_path / "walk.bvh")
+    write_mixamo_bvh(bvh, humanoid, motion.qpos, float(motion.frame_times[1]))
+    clip = str(tmp_path / "walk_rt.npz")
+    assert main(["retarget", "--bvh", bvh, "--map", "mixamo", "--out", clip, "--loop", "--iterations", "20",
+                 "--device", "cpu"]) == 0
+    out = capsys.readouterr().out
+    assert "keypoint error against the scaled source" in out and "joint-limit violations 0" in out
+    rep = json.loads(open(str(tmp_path / "walk_rt.retarget.json")).read())
+    assert rep["loop"] == "wrap" and rep["bvh"] == os.path.abspath(bvh)
+    assert rep["keypoint_err_max_m"] < 0.01
+    usd = str(tmp_path / "clip.usda")
+    assert main(["play-motion", "--motion", clip, "--usd", usd, "--seconds", "1", "--device", "cpu"]) == 0
+    assert os.path.isfile(usd)
+    run = str(tmp_path / "run")
+    assert main(["train", "--motion", clip, "--iterations", "1", "--num-envs", "4", "--device", "cpu",
+                 "--eval-every", "0", "--out", run, "--no-progress"]) == 0
+    assert os.path.isfile(os.path.join(run, "last.pt"))
+    with pytest.raises(SystemExit):
+        main(["retarget", "--bvh", bvh])
+    assert main(["retarget", "--bvh", str(tmp_path / "missing.bvh"), "--out", clip]) == 2
+    assert "missing.bvh" in capsys.readouterr().err
