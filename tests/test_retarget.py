@@ -316,4 +316,7 @@ def test_cli_retarget_then_play_and_train(tmp_path, humanoid, capsys):
     with pytest.raises(SystemExit):
         main(["retarget", "--bvh", bvh])
     assert main(["retarget", "--bvh", str(tmp_path / "missing.bvh"), "--out", clip]) == 2
-    assert "missing.bvh" in capsys.readouterr().err
+    assert "missing.bvh: no such BVH file" in capsys.readouterr().err
+    chain = os.path.join(os.path.dirname(__file__), "models", "chain.xml")
+    assert main(["retarget", "--bvh", bvh, "--map", "mixamo", "--out", clip, "--model", chain]) == 2
+    assert "chain.xml: character" in capsys.readouterr().err

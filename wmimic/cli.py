@@ -106,19 +106,23 @@ def retarget_cmd(args: argparse.Namespace) -> int:
     import wmimic
     from wmimic.bvh import read_bvh
     from wmimic.motion import save_motion
-    from wmimic.retarget import CONTACT_HEIGHT, best_cycle, load_joint_map, report, retarget
+    from wmimic.retarget import CONTACT_HEIGHT, RetargetError, best_cycle, load_joint_map, report, retarget
 
     jmap = load_joint_map(args.map)
     bvh = read_bvh(args.bvh, args.units if args.units is not None else jmap.units)
-    mjm = wmimic.load_mjcf(args.model or wmimic.character_path("humanoid"))
+    model = args.model or wmimic.character_path("humanoid")
+    mjm = wmimic.load_mjcf(model)
     start, end, loop = args.start, args.end, args.loop
-    if args.cycle:
-        rough = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, refine=False)
-        first, last, mismatch = best_cycle(mjm, rough.motion.qpos, args.fps)
-        start, end, loop = start + first / args.fps, start + last / args.fps, True
-        print(f"cycle: {start:.3f} s to {end:.3f} s closes best (largest joint jump {mismatch:.3f} rad)")
-    result = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, loop=loop, refine=not args.no_refine,
-                      iterations=args.iterations, device=args.device)
+    try:
+        if args.cycle:
+            rough = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, refine=False)
+            first, last, mismatch = best_cycle(mjm, rough.motion.qpos, args.fps)
+            start, end, loop = start + first / args.fps, start + last / args.fps, True
+            print(f"cycle: {start:.3f} s to {end:.3f} s closes best (largest joint jump {mismatch:.3f} rad)")
+        result = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, loop=loop, refine=not args.no_refine,
+                          iterations=args.iterations, device=args.device)
+    except RetargetError as e:
+        raise (RetargetError(f"{model}: {e}") if str(e).startswith("character ") else e) from None
     result.motion.character = mujoco_model_name(mjm)
     save_motion(result.motion, args.out)
     rep = report(result, mjm)

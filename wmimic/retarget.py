@@ -226,6 +226,7 @@ class _Character:
 
     def __init__(self, mjm: mujoco.MjModel):
         self.mjm = mjm
+        model = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_MODEL, 0) or "unnamed"
         self.names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(mjm.nbody)]
         d = mujoco.MjData(mjm)
         mujoco.mj_kinematics(mjm, d)
@@ -234,14 +235,14 @@ class _Character:
         self.body_rot = quat.to_matrix(np.asarray(mjm.body_quat))
         free = [j for j in range(mjm.njnt) if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
         if len(free) != 1 or mjm.jnt_qposadr[free[0]] != 0:
-            raise RetargetError("the character needs one free joint at qpos[0:7] (its root) to retarget onto")
+            raise RetargetError(f"character {model!r}: needs one free joint at qpos[0:7] (its root) to retarget onto")
         self.root = int(mjm.jnt_bodyid[free[0]])
         for b in range(1, mjm.nbody):
             if mjm.body_jntnum[b] > 1:
-                raise RetargetError(f"body {self.names[b]!r} has {mjm.body_jntnum[b]} joints; retargeting supports "
-                                    f"one joint per body (free, ball or hinge)")
+                raise RetargetError(f"character {model!r}: body {self.names[b]!r} has {mjm.body_jntnum[b]} joints; "
+                                    f"retargeting supports one joint per body (free, ball or hinge)")
             if mjm.body_jntnum[b] == 1 and mjm.jnt_type[mjm.body_jntadr[b]] == mujoco.mjtJoint.mjJNT_SLIDE:
-                raise RetargetError(f"body {self.names[b]!r}: slide joints are not retargeted")
+                raise RetargetError(f"character {model!r}: body {self.names[b]!r}: slide joints are not retargeted")
 
     def body(self, name: str, where: str) -> int:
         if name not in self.names:
