@@ -15,7 +15,7 @@ Semantics used here (those of the format's common readers):
   ``(1 / 0.45) * 2.54 / 100 = 0.056444`` m (ASF ``length 0.45``, inches): :data:`UNITS` ``"cmu"``.
 - End sites become joints without channels, named ``<parent>_End``.
 
-:func:`write_bvh` writes the same format (used to export clips and in tests).
+:func:`write_bvh` writes the same format (the tests build sources with a known answer with it).
 """
 
 from __future__ import annotations

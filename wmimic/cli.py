@@ -118,7 +118,7 @@ def retarget_cmd(args: argparse.Namespace) -> int:
             rough = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, refine=False)
             first, last, mismatch = best_cycle(mjm, rough.motion.qpos, args.fps)
             start, end, loop = start + first / args.fps, start + last / args.fps, True
-            print(f"cycle: {start:.3f} s to {end:.3f} s closes best (largest joint jump {mismatch:.3f} rad)")
+            print(f"cycle: {start:.4f} s to {end:.4f} s closes best (largest joint jump {mismatch:.3f} rad)")
         result = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, loop=loop, refine=not args.no_refine,
                           iterations=args.iterations, device=args.device)
     except RetargetError as e:

@@ -407,7 +407,7 @@ def retarget(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, 
     src_root = k * root_src
 
     # 4. Resampling to the clip rate over [start, end].
-    t_out = np.arange(int(np.floor((end - start) * fps + 1e-4)) + 1) / fps  # 1e-4: frame times of 7 digits
+    t_out = np.arange(int(np.floor((end - start) * fps + 0.01)) + 1) / fps  # 0.01: times given to the millisecond
     qpos, targets, src_root = _resample(mjm, src_t - start, qpos, targets, src_root, t_out)
 
     # Heading and start position: the root starts at the origin facing +x.
