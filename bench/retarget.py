@@ -16,9 +16,9 @@ import warp as wp
 
 wp.config.quiet = True
 
-import wmimic  # noqa: E402
-from wmimic.bvh import read_bvh  # noqa: E402
-from wmimic.retarget import load_joint_map, report, retarget  # noqa: E402
+import wmimic
+from wmimic.bvh import read_bvh
+from wmimic.retarget import load_joint_map, report, retarget
 
 
 def main() -> int:
@@ -42,8 +42,8 @@ def main() -> int:
             rep = report(res, mjm)
             kp = rep["keypoints"]
 
-            def mean(*words):
-                vals = [v["mean_m"] for k, v in kp.items() if any(w in k for w in words)]
+            def mean(word, kp=kp):
+                vals = [v["mean_m"] for k, v in kp.items() if word in k]
                 return sum(vals) / len(vals)
 
             within = "/".join(f"{100 * v:.0f}" for v in rep["foot_within_3cm_frac"].values())

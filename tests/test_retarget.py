@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 
 import mujoco
 import numpy as np
@@ -270,7 +271,7 @@ def test_cmu_run_speed(humanoid):
 
 
 def test_joint_map_errors(tmp_path, humanoid):
-    doc = json.loads(open(load_joint_map("mixamo").path).read())
+    doc = json.loads(pathlib.Path(load_joint_map("mixamo").path).read_text())
     bad = dict(doc, bodies=dict(doc["bodies"], pelvis={"joint": "Hips", "aim": ["Hips", "Spine"], "char_aim": "x"}))
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(bad))
@@ -303,7 +304,7 @@ def test_cli_retarget_then_play_and_train(tmp_path, humanoid, capsys):
                  "--device", "cpu"]) == 0
     out = capsys.readouterr().out
     assert "keypoint error against the scaled source" in out and "joint-limit violations 0" in out
-    rep = json.loads(open(str(tmp_path / "walk_rt.retarget.json")).read())
+    rep = json.loads((tmp_path / "walk_rt.retarget.json").read_text())
     assert rep["loop"] == "wrap" and rep["bvh"] == os.path.abspath(bvh)
     assert rep["keypoint_err_max_m"] < 0.01
     usd = str(tmp_path / "clip.usda")
