@@ -67,6 +67,67 @@ def _character(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
     }
 
 
+_ENABLE_IGNORED = ("mjENBL_ENERGY", "mjENBL_FWDINV", "mjENBL_INVDISCRETE")
+"""Enable flags that do not change what ``mj_step`` computes for the models wmimic accepts (energy, the
+forward-inverse comparison and the inverse's integrator); every other enable flag is refused."""
+
+
+def _check_model(mjm: mujoco.MjModel):
+    """Refuses, naming each element and option, what wmimic would simulate differently from MuJoCo.
+
+    Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp) and the
+    Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
+    stiffness and armature; motor, position, velocity and general actuators with a joint transmission, a fixed gain
+    and no or an affine bias; plane contacts with spheres, capsules and boxes; the disable flags that
+    ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not change the dynamics.
+    Refused here: the other integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`,
+    tendons, equality constraints, joint friction loss, gravity compensation, flex objects and plugins. Actuators
+    and contacts are checked where they are read.
+    """
+    problems = []
+    opt = mjm.opt
+    if opt.integrator != int(mujoco.mjtIntegrator.mjINT_EULER):
+        spelled = {"RK4": "RK4", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}
+        kind = mujoco.mjtIntegrator(opt.integrator).name[6:]
+        problems.append(f"option integrator=\"{spelled.get(kind, kind.lower())}\": wmimic steps with the Euler "
+                        "integrator only (integrator=\"Euler\")")
+    fluid = {"density": opt.density, "viscosity": opt.viscosity, "wind": float(np.abs(opt.wind).max())}
+    for key, value in fluid.items():
+        if value:
+            problems.append(f"option {key}={value:g}: fluid forces are not simulated (expected 0)")
+    if opt.noslip_iterations:
+        problems.append(f"option noslip_iterations={opt.noslip_iterations}: the noslip solver is not simulated")
+    for flag, bit in mujoco.mjtEnableBit.__members__.items():
+        if flag != "mjNENABLE" and flag not in _ENABLE_IGNORED and opt.enableflags & int(bit):
+            problems.append(f"option flag {flag[7:].lower()}=\"enable\": not simulated")
+
+    def name(obj, i):
+        return mujoco.mj_id2name(mjm, obj, i) or f"#{i}"
+
+    for t in range(mjm.ntendon):
+        problems.append(f"tendon {name(mujoco.mjtObj.mjOBJ_TENDON, t)!r}: tendons are not simulated")
+    if not opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EQUALITY):
+        for e in range(mjm.neq):
+            kind = mujoco.mjtEq(mjm.eq_type[e]).name[5:].lower()
+            problems.append(f"equality {name(mujoco.mjtObj.mjOBJ_EQUALITY, e)!r} ({kind}): equality constraints are "
+                            "not simulated")
+    if not opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS):
+        for dof in np.flatnonzero(np.asarray(mjm.dof_frictionloss) > 0):
+            joint = name(mujoco.mjtObj.mjOBJ_JOINT, int(mjm.dof_jntid[dof]))
+            problems.append(f"joint {joint!r}: frictionloss={mjm.dof_frictionloss[dof]:g} is not simulated "
+                            "(expected 0)")
+    for b in np.flatnonzero(np.asarray(mjm.body_gravcomp) != 0):
+        problems.append(f"body {name(mujoco.mjtObj.mjOBJ_BODY, int(b))!r}: gravcomp={mjm.body_gravcomp[b]:g} is not "
+                        "simulated (expected 0)")
+    if mjm.nflex:
+        problems.append(f"{mjm.nflex} flex object(s): not simulated")
+    if mjm.nplugin:
+        problems.append(f"{mjm.nplugin} plugin instance(s): not simulated")
+    if problems:
+        seen = list(dict.fromkeys(problems))
+        raise ValueError("the model uses what wmimic does not simulate as MuJoCo does: " + "; ".join(seen))
+
+
 def _actuators(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
     """Actuator constants, checking that each is one wmimic supports: a joint transmission, no activation
     dynamics, a fixed gain and no or affine bias (MuJoCo's motor, position and velocity actuators)."""
@@ -329,9 +390,11 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
       device: Warp device ("cpu", "cuda", "cuda:0"); Warp's default device when None.
 
     Raises:
-      ValueError: for model features wmimic does not support, naming the model element.
+      ValueError: for model features wmimic does not support, naming the model element and option
+        (:func:`_check_model` lists what is accepted).
     """
     device = str(wp.get_device(device))
+    _check_model(mjm)
     if mjm.nmocap:
         raise ValueError(f"model {mjm.names[:20]!r}...: mocap bodies are not supported")
     jntnum = np.asarray(mjm.body_jntnum)

@@ -1,0 +1,129 @@
+"""put_model refuses, naming the element and option, every model feature that wmimic would simulate differently
+from MuJoCo (wmimic.io._check_model); each accepted feature is matched against MuJoCo in its stage's tests."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+import wmimic
+
+BODY = '<body name="arm" pos="0 0 1"><joint name="hinge" {joint}/><geom size="0.1" fromto="0 0 0 0.3 0 0" ' \
+       'type="capsule" {geom}/></body>'
+
+
+def _model(option="", joint="", body="", extra="", geom=""):
+    arm = BODY.format(joint=joint, geom=geom).replace('name="arm"', f'name="arm" {body}')
+    return mujoco.MjModel.from_xml_string(f"<mujoco><option {option}/><worldbody>{arm}</worldbody>{extra}</mujoco>")
+
+
+REFUSED = [
+    ({"option": 'integrator="implicitfast"'}, 'option integrator="implicitfast": wmimic steps with the Euler'),
+    ({"option": 'integrator="implicit"'}, 'option integrator="implicit"'),
+    ({"option": 'integrator="RK4"'}, 'option integrator="RK4"'),
+    ({"option": 'density="1.2"'}, "option density=1.2: fluid forces are not simulated"),
+    ({"option": 'viscosity="0.001"'}, "option viscosity=0.001: fluid forces"),
+    ({"option": 'wind="1 0 0"'}, "option wind=1: fluid forces"),
+    ({"option": 'noslip_iterations="3"'}, "option noslip_iterations=3"),
+    ({"option": '><flag override="enable"/></option><option'}, 'option flag override="enable": not simulated'),
+    ({"joint": 'frictionloss="0.5"'}, "joint 'hinge': frictionloss=0.5 is not simulated"),
+    ({"body": 'gravcomp="1"'}, "body 'arm': gravcomp=1 is not simulated"),
+    ({"extra": '<tendon><fixed name="t"><joint joint="hinge" coef="1"/></fixed></tendon>'},
+     "tendon 't': tendons are not simulated"),
+    ({"extra": '<equality><joint name="lock" joint1="hinge"/></equality>'},
+     "equality 'lock' \\(joint\\): equality constraints are not simulated"),
+    ({"extra": '<worldbody><body name="b2"><freejoint/><geom size=".1"/></body></worldbody>'
+               '<equality><connect name="pin" body1="arm" body2="b2" anchor="0 0 0"/></equality>'},
+     "equality 'pin' \\(connect\\)"),
+]
+
+
+@pytest.mark.parametrize("parts,message", REFUSED, ids=[m.split(":")[0][:40] for _, m in REFUSED])
+def test_refused(parts, message):
+    mjm = _model(**parts)
+    with pytest.raises(ValueError, match=message):
+        wmimic.put_model(mjm, device="cpu")
+
+
+def test_all_problems_in_one_message():
+    mjm = _model(option='integrator="RK4" density="1"', joint='frictionloss="0.1"')
+    with pytest.raises(ValueError, match='integrator="RK4".*density=1.*frictionloss=0.1'):
+        wmimic.put_model(mjm, device="cpu")
+
+
+@pytest.mark.parametrize("parts", [
+    {},
+    {"option": '><flag energy="enable" fwdinv="enable"/></option><option'},
+    {"option": '><flag frictionloss="disable"/></option><option', "joint": 'frictionloss="0.5"'},
+    {"option": '><flag equality="disable"/></option><option',
+     "extra": '<equality><joint joint1="hinge"/></equality>'},
+    {"extra": '<sensor><jointpos joint="hinge"/></sensor>'},
+    {"option": 'integrator="Euler" solver="CG"', "joint": 'damping="1" stiffness="2" armature="0.1"'},
+])
+def test_accepted(parts):
+    wmimic.put_model(_model(**parts), device="cpu")
+
+
+def test_shipped_character_accepted():
+    wmimic.put_model(wmimic.load_mjcf(wmimic.character_path("humanoid")), device="cpu")
+
+
+SOLVER_XML = """<mujoco><option timestep="0.002" solver="{solver}"/>
+<worldbody><geom type="plane" size="0 0 1"/>
+  <body name="arm" pos="0 0 1"><joint name="shoulder" type="hinge" axis="0 1 0" range="-1 1" damping="0.5"/>
+    <geom type="capsule" fromto="0 0 0 0.4 0 0" size="0.04" contype="0" conaffinity="0"/>
+    <body pos="0.4 0 0"><joint name="elbow" type="hinge" axis="0 1 0" range="-2 0.5"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" contype="0" conaffinity="0"/></body></body>
+  <body name="box" pos="1 0 0.3" euler="0.3 0.2 0.1"><freejoint/>
+    <geom type="box" size="0.1 0.08 0.05" conaffinity="0"/></body>
+  <body name="ball" pos="-0.6 0 0.2"><freejoint/><geom type="sphere" size="0.07" conaffinity="0"/></body>
+</worldbody>
+<actuator><position joint="shoulder" kp="40" kv="2" ctrlrange="-1 1"/><velocity joint="elbow" kv="3"/>
+  <general joint="elbow" gainprm="2" biasprm="0 -1 -0.5" biastype="affine" gear="1.5"/></actuator>
+</mujoco>"""
+
+
+@pytest.mark.parametrize("solver", ["Newton", "CG", "PGS"])
+def test_accepted_solvers_and_actuators_step_as_mujoco(solver):
+    """Position, velocity and general (affine) actuators, joint limits and a box and a ball landing on the floor,
+    for 300 steps (0.6 s) next to mj_step with each of MuJoCo's solvers (the problem has one solution, which
+    wmimic's Newton solver finds)."""
+    mjm = mujoco.MjModel.from_xml_string(SOLVER_XML.format(solver=solver))
+    m = wmimic.put_model(mjm, device="cpu")
+    d = wmimic.make_data(m, 1)
+    x = mujoco.MjData(mjm)
+    x.qvel[:] = np.random.default_rng(0).normal(size=mjm.nv) * 0.5
+    x.ctrl[:] = [0.8, -1.0, 0.5]
+    d.qpos.assign(x.qpos[None])
+    d.qvel.assign(x.qvel[None])
+    d.ctrl.assign(x.ctrl[None])
+    worst = 0.0
+    for _ in range(300):
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)
+        worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
+    assert x.ncon >= 4  # the box and the ball rest on the floor
+    assert worst < 1e-4, f"{solver}: qpos {worst:.2e} from MuJoCo's"
+
+
+@pytest.mark.parametrize("flag", [f for f in mujoco.mjtDisableBit.__members__ if f != "mjNDISABLE"])
+def test_disable_flags_step_as_mujoco(flag):
+    """Every disable flag, set alone on the model above: 100 steps next to mj_step (the flags wmimic reads change
+    its step as MuJoCo's; the others, about features it refuses or collision algorithms for shapes it does not
+    have, change neither)."""
+    mjm = mujoco.MjModel.from_xml_string(SOLVER_XML.format(solver="Newton"))
+    mjm.opt.disableflags |= int(mujoco.mjtDisableBit.__members__[flag])
+    m = wmimic.put_model(mjm, device="cpu")
+    d = wmimic.make_data(m, 1)
+    x = mujoco.MjData(mjm)
+    x.qvel[:] = np.random.default_rng(1).normal(size=mjm.nv) * 0.5
+    x.ctrl[:] = [2.0, -1.0, 0.5]  # the position actuator's target is beyond the shoulder's range (clampctrl)
+    d.qpos.assign(x.qpos[None])
+    d.qvel.assign(x.qvel[None])
+    d.ctrl.assign(x.ctrl[None])
+    for _ in range(100):
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)
+    err = float(np.abs(d.qpos.numpy()[0] - x.qpos).max())
+    assert err < 1e-4, f"{flag}: qpos {err:.2e} from MuJoCo's"
