@@ -21,13 +21,9 @@ from typing import Any
 
 import warp as wp
 
-from .math import JNT_BALL, qpos_quat, quat_log, quat_normalize
+from .math import GEOM_BOX, GEOM_CAPSULE, GEOM_SPHERE, JNT_BALL, qpos_quat, quat_log, quat_normalize
 
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
-
-GEOM_SPHERE = wp.constant(2)
-GEOM_CAPSULE = wp.constant(3)
-GEOM_BOX = wp.constant(6)
 
 MINVAL = wp.constant(1.0e-15)
 LS_ITERATIONS = wp.constant(40)

@@ -20,6 +20,11 @@ JNT_BALL = wp.constant(1)
 JNT_SLIDE = wp.constant(2)
 JNT_HINGE = wp.constant(3)
 
+# Geom types, numbered as mjtGeom (those wmimic's kernels handle).
+GEOM_SPHERE = wp.constant(2)
+GEOM_CAPSULE = wp.constant(3)
+GEOM_BOX = wp.constant(6)
+
 vec10 = wp.types.vector(length=10, dtype=wp.float32)
 """Composite inertia 10-vector (see the module docstring)."""
 

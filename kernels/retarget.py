@@ -9,8 +9,18 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import JNT_BALL, JNT_FREE, JNT_HINGE, qpos_quat, quat_exp, quat_normalize, store_qpos_quat
-from .task import GEOM_BOX, GEOM_CAPSULE, GEOM_SPHERE
+from .math import (
+    GEOM_BOX,
+    GEOM_CAPSULE,
+    GEOM_SPHERE,
+    JNT_BALL,
+    JNT_FREE,
+    JNT_HINGE,
+    qpos_quat,
+    quat_exp,
+    quat_normalize,
+    store_qpos_quat,
+)
 
 
 @wp.kernel

@@ -5,7 +5,18 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import heading, heading_quat_inv, qpos_quat, quat_from_wxyz, rotate2, store_qpos_quat, wrap_angle
+from .math import (
+    GEOM_BOX,
+    GEOM_CAPSULE,
+    GEOM_SPHERE,
+    heading,
+    heading_quat_inv,
+    qpos_quat,
+    quat_from_wxyz,
+    rotate2,
+    store_qpos_quat,
+    wrap_angle,
+)
 from .reward import body_com_vel
 
 ANCHOR_KEEP = wp.constant(0)
@@ -132,11 +143,6 @@ def heading_observation(
     obs[worldid, col0] = wp.cos(rel)
     obs[worldid, col0 + 1] = wp.sin(rel)
     obs[worldid, col0 + 2] = target_speed[worldid]
-
-
-GEOM_SPHERE = wp.constant(2)
-GEOM_CAPSULE = wp.constant(3)
-GEOM_BOX = wp.constant(6)
 
 
 @wp.func

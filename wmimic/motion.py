@@ -44,6 +44,7 @@ import numpy as np
 import warp as wp
 
 from wmimic import quat
+from wmimic.kernels.math import JNT_BALL, JNT_FREE
 from wmimic.types import Model
 
 FORMAT = "wmimic.motion"
@@ -72,7 +73,6 @@ DEEPMIMIC_JOINTS = (
 )
 DEEPMIMIC_FRAME = 1 + 3 + 4 + sum(n for _, n in DEEPMIMIC_JOINTS)
 
-_JNT_FREE, _JNT_BALL = 0, 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -184,9 +184,9 @@ def _layout(m: Model) -> list[tuple[str, int, int, int]]:
 def _check_quats(qpos: np.ndarray, m: Model, where: str, tol: float):
     """Validates and renormalizes the quaternions of free and ball joints in place."""
     for name, jtype, qadr, _ in _layout(m):
-        if jtype not in (_JNT_FREE, _JNT_BALL):
+        if jtype not in (JNT_FREE, JNT_BALL):
             continue
-        a = qadr + 3 if jtype == _JNT_FREE else qadr
+        a = qadr + 3 if jtype == JNT_FREE else qadr
         n = np.linalg.norm(qpos[:, a : a + 4], axis=1)
         bad = np.flatnonzero(~(np.abs(n - 1.0) <= tol))
         if bad.size:
@@ -216,11 +216,11 @@ def differentiate_pos(m: Model, qpos0: np.ndarray, qpos1: np.ndarray, dt: np.nda
     qvel = np.zeros((qpos0.shape[0], m.nv))
     dt = np.asarray(dt, dtype=np.float64)[:, None]
     for _, jtype, qadr, dadr in _layout(m):
-        if jtype == _JNT_FREE:
+        if jtype == JNT_FREE:
             qvel[:, dadr : dadr + 3] = (qpos1[:, qadr : qadr + 3] - qpos0[:, qadr : qadr + 3]) / dt
             dq = quat.mul(quat.conj(qpos0[:, qadr + 3 : qadr + 7]), qpos1[:, qadr + 3 : qadr + 7])
             qvel[:, dadr + 3 : dadr + 6] = quat.log(dq) / dt
-        elif jtype == _JNT_BALL:
+        elif jtype == JNT_BALL:
             dq = quat.mul(quat.conj(qpos0[:, qadr : qadr + 4]), qpos1[:, qadr : qadr + 4])
             qvel[:, dadr : dadr + 3] = quat.log(dq) / dt
         else:
@@ -271,7 +271,7 @@ def _finish(motion: Motion, m: Model, where: str, quat_tol: float = QUAT_TOL) ->
         raise MotionError(f"{where}: frame {f}: duration {steps[f]} s, expected a positive frame duration")
     _check_quats(motion.qpos, m, where, quat_tol)
     layout = _layout(m)
-    motion.free_root = bool(layout) and layout[0][1] == _JNT_FREE and layout[0][2] == 0
+    motion.free_root = bool(layout) and layout[0][1] == JNT_FREE and layout[0][2] == 0
     motion.qvel = frame_velocities(motion, m)
     return motion
 
@@ -279,7 +279,7 @@ def _finish(motion: Motion, m: Model, where: str, quat_tol: float = QUAT_TOL) ->
 def _deepmimic_to_qpos(frames: np.ndarray, m: Model, where: str) -> np.ndarray:
     """DeepMimic frames (nframe, 44) to qpos (nframe, nq) of a model with DeepMimic's joint names."""
     layout = {name: (jtype, qadr) for name, jtype, qadr, _ in _layout(m)}
-    if "root" not in layout or layout["root"][0] != _JNT_FREE:
+    if "root" not in layout or layout["root"][0] != JNT_FREE:
         raise MotionError(f"{where}: the model has no free joint named 'root' to receive a DeepMimic motion")
     qpos = np.tile(m.host["qpos0"], (frames.shape[0], 1))
     pos = frames[:, 1:4]
@@ -291,7 +291,7 @@ def _deepmimic_to_qpos(frames: np.ndarray, m: Model, where: str) -> np.ndarray:
         jtype, qadr = layout[name]
         values = frames[:, col : col + n]
         if n == 4:
-            adr = qadr + 3 if jtype == _JNT_FREE else qadr
+            adr = qadr + 3 if jtype == JNT_FREE else qadr
             qpos[:, adr : adr + 4] = np.stack([values[:, 0], values[:, 1], -values[:, 3], values[:, 2]], axis=1)
         else:
             qpos[:, qadr] = values[:, 0]

@@ -6,6 +6,7 @@ import numpy as np
 import warp as wp
 
 from wmimic.kernels import metrics as _metrics
+from wmimic.kernels.math import JNT_FREE
 from wmimic.kernels import reward as _reward
 from wmimic.smooth import com_pos, com_vel
 from wmimic.types import Data, Model
@@ -20,7 +21,7 @@ ERROR_TERMS = ("pose_err", "vel_err", "end_eff_err", "root_err", "com_err")
 def root_body(m: Model) -> int:
     """The body of the model's first free joint (the character's root), else body 1."""
     for j in range(m.njnt):
-        if m.host["jnt_type"][j] == 0:
+        if m.host["jnt_type"][j] == JNT_FREE:
             return int(m.host["jnt_bodyid"][j])
     return 1
 
