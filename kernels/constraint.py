@@ -1,10 +1,11 @@
-"""Contacts against planes, joint limits and MuJoCo's soft-constraint problem solved by Newton's method
+"""Contacts between primitives, joint limits and MuJoCo's soft-constraint problem solved by Newton's method
 (MuJoCo's engine_collision_primitive, engine_core_constraint and engine_solver, reimplemented).
 
 Layout. Every world has the same fixed rows: first one per joint-limit slot (two per limited hinge or slide, one
 per limited ball joint), then the rows of each contact slot (four for a pyramidal condim-3 contact, one for a
-frictionless condim-1 contact). A contact slot is one of the contacts a plane-geom pair can produce (a sphere 1,
-a capsule 2, a box 4), so the buffers hold every contact the model can make and cannot overflow. A row that is not
+frictionless condim-1 contact). A contact slot is one of the contacts a geom pair can produce (``PAIR_SLOTS`` in
+wmimic/io.py: a plane with a sphere 1, a capsule 2, a box 4; two spheres, or a sphere and a capsule, 1; two
+capsules 2), so the buffers hold every contact the model can make and cannot overflow. A row that is not
 instantiated this step (limit not reached, contact slot empty) has ``efc_D = 0`` and adds nothing to the problem;
 its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A row's Jacobian is zero outside the
 dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit the row's dofs only.
@@ -21,11 +22,13 @@ from typing import Any
 
 import warp as wp
 
-from .math import GEOM_BOX, GEOM_CAPSULE, GEOM_SPHERE, JNT_BALL, qpos_quat, quat_log, quat_normalize
+from .math import GEOM_BOX, GEOM_CAPSULE, GEOM_PLANE, GEOM_SPHERE, JNT_BALL, qpos_quat, quat_log, quat_normalize
 
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
 
 MINVAL = wp.constant(1.0e-15)
+PARALLEL_SIN2 = wp.constant(1.0e-6)
+"""Capsule axes closer than 1e-3 rad are parallel for the capsule-capsule test (see ``_capsule_capsule``)."""
 LS_ITERATIONS = wp.constant(40)
 SOLVER_BLOCK_DIM = 32
 """Threads per world of the solver's block kernels (warm start, gradient, line search) on CUDA: one warp, which
@@ -59,44 +62,17 @@ def _store_contact(
     contact_active[worldid, slot] = 1
 
 
-@wp.kernel
-def collide_plane(
-    # Model:
-    pair_geom1: wp.array[int],
-    pair_geom2: wp.array[int],
-    pair_slot: wp.array[int],
-    pair_nslot: wp.array[int],
-    pair_margin: wp.array[float],
-    geom_type: wp.array[int],
-    geom_size: wp.array[wp.vec3],
-    # Data in:
-    geom_xpos: wp.array2d[wp.vec3],
-    geom_xmat: wp.array2d[wp.mat33],
-    # Data out:
-    contact_dist: wp.array2d[float],
-    contact_pos: wp.array2d[wp.vec3],
-    contact_frame: wp.array2d[wp.mat33],
-    contact_active: wp.array2d[int],
+@wp.func
+def _plane_geom(
+    slot: int, worldid: int, margin: float, p1: wp.vec3, mat1: wp.mat33, gtype: int, size: wp.vec3, p2: wp.vec3,
+    mat2: wp.mat33, contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3],
+    contact_frame: wp.array2d[wp.mat33], contact_active: wp.array2d[int],
 ):
-    """Plane (geom1) against sphere, capsule or box (geom2), as mjc_PlaneSphere, mjc_PlaneCapsule and
-    mjc_PlaneBox: the normal is the plane's z axis, ``dist`` the signed distance, the position midway between the
-    two surfaces. A capsule's two cap centres fill its two slots in order (+axis, -axis) and its frame's first
-    tangent is the capsule axis; a box's corners below the plane fill its four slots in corner order.
-    Launch dim: (nworld, npair)."""
-    worldid, pairid = wp.tid()
-    g1 = pair_geom1[pairid]
-    g2 = pair_geom2[pairid]
-    slot = pair_slot[pairid]
-    margin = pair_margin[pairid]
-    for k in range(pair_nslot[pairid]):
-        contact_active[worldid, slot + k] = 0
-    mat1 = geom_xmat[worldid, g1]
+    """Plane against sphere, capsule or box, as mjc_PlaneSphere, mjc_PlaneCapsule and mjc_PlaneBox: the normal is
+    the plane's z axis, ``dist`` the signed distance, the position midway between the two surfaces. A capsule's two
+    cap centres fill its two slots in order (+axis, -axis) and its frame's first tangent is the capsule axis; a
+    box's corners below the plane fill its four slots in corner order."""
     normal = wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2])
-    p1 = geom_xpos[worldid, g1]
-    p2 = geom_xpos[worldid, g2]
-    mat2 = geom_xmat[worldid, g2]
-    size = geom_size[g2]
-    gtype = geom_type[g2]
     if gtype == GEOM_SPHERE:
         cdist = wp.dot(p2 - p1, normal)
         if cdist <= margin + size[0]:
@@ -137,9 +113,145 @@ def collide_plane(
                     cnt += 1
 
 
+@wp.func
+def _sphere_sphere(
+    slot: int, worldid: int, margin: float, p1: wp.vec3, r1: float, mat1: wp.mat33, p2: wp.vec3, r2: float,
+    mat2: wp.mat33, contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3],
+    contact_frame: wp.array2d[wp.mat33], contact_active: wp.array2d[int],
+) -> int:
+    """Two spheres (or the nearest points of two segments with radii), as MuJoCo's sphere-sphere test: the normal
+    from the first centre to the second (for coincident centres the cross product of the geoms' z axes, or +x),
+    the position on it at the first radius plus half the distance. Returns the contacts stored (0 or 1)."""
+    dif = p2 - p1
+    reach = margin + r1 + r2
+    d2 = wp.dot(dif, dif)
+    if d2 > reach * reach:
+        return 0
+    length = wp.sqrt(d2)
+    dist = length - r1 - r2
+    normal = wp.vec3(1.0, 0.0, 0.0)
+    if length >= MINVAL:
+        normal = dif / length
+    else:
+        n = wp.cross(wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2]), wp.vec3(mat2[0, 2], mat2[1, 2], mat2[2, 2]))
+        if wp.length(n) >= MINVAL:
+            normal = wp.normalize(n)
+    _store_contact(slot, worldid, dist, p1 + normal * (r1 + 0.5 * dist), make_frame(normal, wp.vec3(0.0)),
+                   contact_dist, contact_pos, contact_frame, contact_active)
+    return 1
+
+
+@wp.func
+def _capsule_capsule(
+    slot: int, worldid: int, margin: float, p1: wp.vec3, size1: wp.vec3, mat1: wp.mat33, p2: wp.vec3,
+    size2: wp.vec3, mat2: wp.mat33, contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3],
+    contact_frame: wp.array2d[wp.mat33], contact_active: wp.array2d[int],
+):
+    """Two capsules as MuJoCo 4.0's capsule-capsule test: the nearest points of the two segments (clipped to them)
+    as two spheres; for parallel axes two contacts at the ends of the segments' overlap along capsule 1's axis
+    (the behaviour of MuJoCo 4.0.1, measured: tests/test_collision.py). Parallel here is sin^2 of the angle between
+    the axes below ``PARALLEL_SIN2`` (1e-3 rad): float32 cannot resolve MuJoCo's own threshold (between 2e-5 and
+    2e-4 rad), so between the two the branches differ."""
+    a1 = wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2]) * size1[1]
+    a2 = wp.vec3(mat2[0, 2], mat2[1, 2], mat2[2, 2]) * size2[1]
+    dif = p1 - p2
+    ma = wp.dot(a1, a1)
+    mb = -wp.dot(a1, a2)
+    mc = wp.dot(a2, a2)
+    u = -wp.dot(a1, dif)
+    v = wp.dot(a2, dif)
+    det = ma * mc - mb * mb
+    if det >= PARALLEL_SIN2 * ma * mc:
+        x1 = (mc * u - mb * v) / det
+        x2 = (ma * v - mb * u) / det
+        if x1 > 1.0:
+            x1 = 1.0
+            x2 = (v - mb) / mc
+        elif x1 < -1.0:
+            x1 = -1.0
+            x2 = (v + mb) / mc
+        if x2 > 1.0:
+            x2 = 1.0
+            x1 = wp.clamp((u - mb) / ma, -1.0, 1.0)
+        elif x2 < -1.0:
+            x2 = -1.0
+            x1 = wp.clamp((u + mb) / ma, -1.0, 1.0)
+        _sphere_sphere(slot, worldid, margin, p1 + a1 * x1, size1[0], mat1, p2 + a2 * x2, size2[0], mat2,
+                       contact_dist, contact_pos, contact_frame, contact_active)
+    else:
+        # Parallel: the two ends of the segments' overlap along capsule 1's axis (ascending), each as the point of
+        # segment 1 there and the nearest point of segment 2 to it; disjoint segments give their nearest ends twice.
+        n1 = wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2])
+        e2a = wp.dot(p2 - a2 - p1, n1)
+        e2b = wp.dot(p2 + a2 - p1, n1)
+        lo = wp.max(-size1[1], wp.min(e2a, e2b))
+        hi = wp.min(size1[1], wp.max(e2a, e2b))
+        n = int(0)
+        for k in range(2):
+            q1 = p1 + n1 * wp.clamp(wp.where(k == 0, lo, hi), -size1[1], size1[1])
+            q2 = p2 + a2 * wp.clamp(wp.dot(q1 - p2, a2) / mc, -1.0, 1.0)
+            n += _sphere_sphere(slot + n, worldid, margin, q1, size1[0], mat1, q2, size2[0], mat2, contact_dist,
+                                contact_pos, contact_frame, contact_active)
+
+
+@wp.kernel
+def collide(
+    # Model:
+    pair_geom1: wp.array[int],
+    pair_geom2: wp.array[int],
+    pair_slot: wp.array[int],
+    pair_nslot: wp.array[int],
+    pair_margin: wp.array[float],
+    geom_type: wp.array[int],
+    geom_size: wp.array[wp.vec3],
+    # Data in:
+    geom_xpos: wp.array2d[wp.vec3],
+    geom_xmat: wp.array2d[wp.mat33],
+    # Data out:
+    contact_dist: wp.array2d[float],
+    contact_pos: wp.array2d[wp.vec3],
+    contact_frame: wp.array2d[wp.mat33],
+    contact_active: wp.array2d[int],
+):
+    """As mj_collision's narrow phase for the model's geom pairs (geom1 of the lower type, as MuJoCo orders them),
+    dispatched on the pair's types: plane against sphere, capsule or box; sphere-sphere; sphere-capsule (the
+    capsule's nearest segment point as a sphere); capsule-capsule. A pair's slots are cleared, then filled in
+    order. Launch dim: (nworld, npair)."""
+    worldid, pairid = wp.tid()
+    g1 = pair_geom1[pairid]
+    g2 = pair_geom2[pairid]
+    slot = pair_slot[pairid]
+    margin = pair_margin[pairid]
+    for k in range(pair_nslot[pairid]):
+        contact_active[worldid, slot + k] = 0
+    t1 = geom_type[g1]
+    t2 = geom_type[g2]
+    p1 = geom_xpos[worldid, g1]
+    p2 = geom_xpos[worldid, g2]
+    mat1 = geom_xmat[worldid, g1]
+    mat2 = geom_xmat[worldid, g2]
+    size1 = geom_size[g1]
+    size2 = geom_size[g2]
+    if t1 == GEOM_PLANE:
+        _plane_geom(slot, worldid, margin, p1, mat1, t2, size2, p2, mat2, contact_dist, contact_pos, contact_frame,
+                    contact_active)
+    elif t1 == GEOM_SPHERE and t2 == GEOM_SPHERE:
+        _sphere_sphere(slot, worldid, margin, p1, size1[0], mat1, p2, size2[0], mat2, contact_dist, contact_pos,
+                       contact_frame, contact_active)
+    elif t1 == GEOM_SPHERE and t2 == GEOM_CAPSULE:
+        axis = wp.vec3(mat2[0, 2], mat2[1, 2], mat2[2, 2])
+        x = wp.clamp(wp.dot(axis, p1 - p2), -size2[1], size2[1])
+        _sphere_sphere(slot, worldid, margin, p1, size1[0], mat1, p2 + axis * x, size2[0], mat2, contact_dist,
+                       contact_pos, contact_frame, contact_active)
+    elif t1 == GEOM_CAPSULE and t2 == GEOM_CAPSULE:
+        _capsule_capsule(slot, worldid, margin, p1, size1, mat1, p2, size2, mat2, contact_dist, contact_pos,
+                         contact_frame, contact_active)
+
+
 @wp.kernel
 def contact_count(
     # Model:
+    con_geom1: wp.array[int],
     con_geom2: wp.array[int],
     geom_bodyid: wp.array[int],
     # Data in:
@@ -148,12 +260,15 @@ def contact_count(
     ncon: wp.array[int],
     body_contact: wp.array2d[int],
 ):
-    """``ncon`` per world and the per-body ground-contact flag. Launch dim: (nworld, nconmax); both zeroed."""
+    """``ncon`` per world and the per-body ground-contact flag (a contact with a geom of the world body: the
+    floor, for the early termination; contacts between two bodies do not count). Launch dim: (nworld, nconmax);
+    both zeroed."""
     worldid, slot = wp.tid()
     if contact_active[worldid, slot] == 0:
         return
     wp.atomic_add(ncon, worldid, 1)
-    body_contact[worldid, geom_bodyid[con_geom2[slot]]] = 1
+    if geom_bodyid[con_geom1[slot]] == 0:
+        body_contact[worldid, geom_bodyid[con_geom2[slot]]] = 1
 
 
 @wp.kernel
@@ -552,8 +667,8 @@ def solver_init(
 @wp.kernel
 def solver_hessian(
     # Model:
-    m_pair_i: wp.array[int],
-    m_pair_j: wp.array[int],
+    h_pair_i: wp.array[int],
+    h_pair_j: wp.array[int],
     # Data in:
     qM: wp.array3d[float],
     solver_active: wp.array2d[int],
@@ -564,15 +679,15 @@ def solver_hessian(
     # Data out:
     solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over active rows) J on the mass matrix's nonzeros (dof, ancestor dof), the rows those of
-    ``solver_active``; the other entries stay 0 from allocation. J' D J has no others: a plane is static in
-    MuJoCo, so every contact row spans the dofs of one body's ancestors (a joint limit those of one joint), all
-    pairs of which are the mass matrix's. Launch dim: (nworld, nmpair)."""
+    """H = M + J' diag(D over active rows) J on the lower triangle's pairs (i, j) that can be nonzero (``h_pair``:
+    the mass matrix's (dof, ancestor dof), and the dof pairs of the two bodies of a contact between two moving
+    bodies), the rows those of ``solver_active``; the other entries stay 0 from allocation. Launch dim:
+    (nworld, nhpair)."""
     worldid, pairid = wp.tid()
     if solver_done[worldid] != 0:
         return
-    i = m_pair_i[pairid]
-    j = m_pair_j[pairid]
+    i = h_pair_i[pairid]
+    j = h_pair_j[pairid]
     h = f64(qM[worldid, i, j])
     for k in range(solver_nactive[worldid]):
         r = solver_active[worldid, k]

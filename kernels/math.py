@@ -21,6 +21,7 @@ JNT_SLIDE = wp.constant(2)
 JNT_HINGE = wp.constant(3)
 
 # Geom types, numbered as mjtGeom (those wmimic's kernels handle).
+GEOM_PLANE = wp.constant(0)
 GEOM_SPHERE = wp.constant(2)
 GEOM_CAPSULE = wp.constant(3)
 GEOM_BOX = wp.constant(6)

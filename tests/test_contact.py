@@ -15,6 +15,8 @@ from conftest import DEVICE, MODELS, TESTS, random_qpos
 import wmimic
 
 DROP = str(TESTS / "models" / "drop.xml")
+SELF = {"pile": str(TESTS / "models" / "pile.xml"), "fold": str(TESTS / "models" / "fold.xml")}
+"""Models whose bodies collide with each other: sphere-sphere, sphere-capsule and capsule-capsule pairs."""
 CONTACT_ATOL = 1e-5
 """Contact positions, normals and dist."""
 QACC_RTOL = 1e-3
@@ -79,7 +81,28 @@ def _random_states(name, n, seed):
     return mjm, states
 
 
+def _self_states(name, n, seed):
+    """Random states of a self-colliding model: the free bodies near their MJCF positions (pile: 3 cm apart at
+    random; fold: the torso lowered by up to 0.4 m so that the limbs reach the floor), random orientations and joint
+    angles, so that bodies overlap each other and the floor."""
+    mjm = mujoco.MjModel.from_xml_path(SELF[name])
+    rng = np.random.default_rng(seed)
+    states = []
+    for _ in range(n):
+        qpos = random_qpos(mjm, rng, 1.5)
+        for j in range(mjm.njnt):
+            if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+                adr = mjm.jnt_qposadr[j]
+                qpos[adr:adr + 3] = mjm.qpos0[adr:adr + 3] + rng.normal(size=3) * 0.03
+                if name == "fold":
+                    qpos[adr + 2] -= rng.uniform(0.0, 0.4)
+        states.append((qpos, rng.normal(size=mjm.nv) * 0.3, np.zeros(mjm.nu), np.zeros(mjm.nv)))
+    return mjm, states
+
+
 def _states(case):
+    if case in SELF:
+        return _self_states(case, 4, {"pile": 11, "fold": 12}[case])
     if case.startswith("humanoid/"):
         return mujoco.MjModel.from_xml_path(MODELS["humanoid"]), _humanoid_states()[case.split("/")[1]]
     if case == "hinge_humanoid":
@@ -136,7 +159,8 @@ def _match(m, d, w, x):
     return pairs, (pos, frame, dist, slots)
 
 
-CASES = ["humanoid/standing", "humanoid/one_foot", "humanoid/falling", "humanoid/lying", "hinge_humanoid", "drop"]
+CASES = ["humanoid/standing", "humanoid/one_foot", "humanoid/falling", "humanoid/lying", "hinge_humanoid", "drop",
+         "pile", "fold"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -154,11 +178,15 @@ def test_contacts_match_mujoco(case):
             np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL, err_msg=f"{case} frame")
             np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL, err_msg=f"{case} world {w} dist")
         total += x.ncon
-        touch = np.zeros(mjm.nbody, dtype=int)
-        touch[mjm.geom_bodyid[x.contact.geom2]] = 1
+        touch = np.zeros(mjm.nbody, dtype=int)  # ground contact: with a geom of the world body
+        ground = mjm.geom_bodyid[x.contact.geom1] == 0
+        touch[mjm.geom_bodyid[x.contact.geom2[ground]]] = 1
         np.testing.assert_array_equal(d.body_contact.numpy()[w], touch)
     np.testing.assert_array_equal(d.ncon.numpy(), [x.ncon for x in mjds])
     assert total > 0, f"{case}: the states should touch the ground"
+    if case in SELF:
+        between = sum(int(np.sum(mjm.geom_bodyid[x.contact.geom1] > 0)) for x in mjds)
+        assert between > 0, f"{case}: the states should have contacts between bodies"
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -298,11 +326,11 @@ def test_contact_buffers_hold_every_possible_contact():
 
 @pytest.mark.parametrize("xml,match", [
     ("""<worldbody><geom type="plane" size="1 1 1"/><body><freejoint/><geom name="c" type="cylinder"
-        size="0.1 0.1"/></body></worldbody>""", "geoms '#0' and 'c' may collide"),
+        size="0.1 0.1"/></body></worldbody>""", r"geoms '#0' and 'c' \(plane and cylinder\) may collide"),
     ("""<worldbody><geom name="floor" type="plane" size="1 1 1"/><body><freejoint/><geom name="b" size="0.1"
         condim="4"/></body></worldbody>""", "condim 4 is not supported"),
     ("""<worldbody><body><freejoint/><geom name="a" size="0.1"/></body><body pos="1 0 0"><freejoint/>
-        <geom name="b" size="0.1"/></body></worldbody>""", "geoms 'a' and 'b' may collide"),
+        <geom name="b" type="box" size="0.1 0.1 0.1"/></body></worldbody>""", r"geoms 'a' and 'b' \(sphere and box\) may collide"),
     ("""<option cone="elliptic"/><worldbody><geom type="plane" size="1 1 1"/><body><freejoint/>
         <geom size="0.1"/></body></worldbody>""", "pyramidal"),
 ])

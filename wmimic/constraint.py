@@ -15,16 +15,18 @@ from wmimic.types import Data, Model
 
 
 def collision(m: Model, d: Data):
-    """As mj_collision for plane pairs: ``contact_*``, ``ncon`` and ``body_contact``; needs kinematics."""
+    """As mj_collision for the model's geom pairs: ``contact_*``, ``ncon`` and ``body_contact``; needs
+    kinematics."""
     d.ncon.zero_()
     d.body_contact.zero_()
     if m.npair == 0:
         return
-    wp.launch(_c.collide_plane, dim=(d.nworld, m.npair),
+    wp.launch(_c.collide, dim=(d.nworld, m.npair),
               inputs=[m.pair_geom1, m.pair_geom2, m.pair_slot, m.pair_nslot, m.pair_margin, m.geom_type,
                       m.geom_size, d.geom_xpos, d.geom_xmat],
               outputs=[d.contact_dist, d.contact_pos, d.contact_frame, d.contact_active], device=m.device)
-    wp.launch(_c.contact_count, dim=(d.nworld, m.nconmax), inputs=[m.con_geom2, m.geom_bodyid, d.contact_active],
+    wp.launch(_c.contact_count, dim=(d.nworld, m.nconmax),
+              inputs=[m.con_geom1, m.con_geom2, m.geom_bodyid, d.contact_active],
               outputs=[d.ncon, d.body_contact], device=m.device)
 
 
@@ -54,8 +56,8 @@ def make_constraint(m: Model, d: Data):
 
 def _solver_search(m: Model, d: Data):
     """The Newton direction of the worlds still running: the Hessian, then its Cholesky solve with M p and J p."""
-    wp.launch(_c.solver_hessian, dim=(d.nworld, m.m_pair_i.shape[0]),
-              inputs=[m.m_pair_i, m.m_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
+    wp.launch(_c.solver_hessian, dim=(d.nworld, m.h_pair_i.shape[0]),
+              inputs=[m.h_pair_i, m.h_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
                       d.solver_done],
               outputs=[d.solver_H], device=m.device)
     wp.launch_tiled(_c.newton_kernel(m.nv), dim=d.nworld,

@@ -78,7 +78,7 @@ def _check_model(mjm: mujoco.MjModel):
     Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp) and the
     Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
     stiffness and armature; motor, position, velocity and general actuators with a joint transmission, a fixed gain
-    and no or an affine bias; plane contacts with spheres, capsules and boxes; the disable flags that
+    and no or an affine bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that
     ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not change the dynamics.
     Refused here: the other integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`,
     tendons, equality constraints, joint friction loss, gravity compensation, flex objects and plugins. Actuators
@@ -201,9 +201,18 @@ MJMINVAL = 1e-15
 MJMINMU = 1e-5
 MJMINIMP = 1e-4
 MJMAXIMP = 0.9999
-PLANE_SLOTS = {int(mujoco.mjtGeom.mjGEOM_SPHERE): 1, int(mujoco.mjtGeom.mjGEOM_CAPSULE): 2,
-               int(mujoco.mjtGeom.mjGEOM_BOX): 4}
-"""Contacts a plane can make with each supported geom type (mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneBox)."""
+_G = mujoco.mjtGeom
+PAIR_SLOTS = {
+    (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_SPHERE)): 1,
+    (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_CAPSULE)): 2,
+    (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_BOX)): 4,
+    (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_SPHERE)): 1,
+    (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE)): 1,
+    (int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CAPSULE)): 2,
+}
+"""The geom-type pairs wmimic collides (lower type first, as MuJoCo orders a pair) and the most contacts each can
+make (mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneBox, mjc_SphereSphere, mjc_SphereCapsule, mjc_CapsuleCapsule);
+``kernels/constraint.collide`` dispatches on the same pairs."""
 
 
 def _geom_name(mjm: mujoco.MjModel, g: int) -> str:
@@ -282,10 +291,10 @@ def _contact_params(mjm: mujoco.MjModel, g1: int, g2: int):
 
 def _constraint_layout(mjm: mujoco.MjModel) -> dict:
     """The fixed constraint rows of every world: joint-limit slots first, then the contact slots of each
-    plane-geom pair (see kernels/constraint.py), with each row's constant parameters.
+    geom pair that may collide (see kernels/constraint.py), with each row's constant parameters.
 
     Raises:
-      ValueError: for contacts wmimic does not support (a pair other than plane against sphere, capsule or box;
+      ValueError: for contacts wmimic does not support (a pair not in :data:`PAIR_SLOTS`;
         condim other than 1 or 3; elliptic cones; explicit <pair> elements), naming the geoms.
     """
     flags = int(mjm.opt.disableflags)
@@ -326,17 +335,18 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
         for sig in np.asarray(mjm.exclude_signature).reshape(-1):
             b1, b2 = int(sig) >> 16, int(sig) & 0xFFFF
             excluded.add((min(b1, b2), max(b1, b2)))
-        plane = int(mujoco.mjtGeom.mjGEOM_PLANE)
         for g1 in range(mjm.ngeom):
             for g2 in range(g1 + 1, mjm.ngeom):
                 if not _collides(mjm, g1, g2, excluded):
                     continue
-                a, b = (g1, g2) if mjm.geom_type[g1] == plane else (g2, g1)
-                if mjm.geom_type[a] != plane or mjm.geom_type[b] not in PLANE_SLOTS:
+                a, b = (g1, g2) if mjm.geom_type[g1] <= mjm.geom_type[g2] else (g2, g1)
+                kind = (int(mjm.geom_type[a]), int(mjm.geom_type[b]))
+                if kind not in PAIR_SLOTS:
+                    names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
                     raise ValueError(
-                        f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} may collide, but wmimic supports "
-                        "contacts between a plane and a sphere, capsule or box only (exclude the pair with "
-                        "contype/conaffinity or <exclude>)")
+                        f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} ({names}) may collide, but "
+                        "wmimic collides a plane with spheres, capsules and boxes, and spheres and capsules with "
+                        "each other, only (exclude the pair with contype/conaffinity or <exclude>)")
                 condim, friction, solref, solimp, margin, gap = _contact_params(mjm, a, b)
                 if condim not in (1, 3):
                     raise ValueError(f"geoms {_geom_name(mjm, a)!r} and {_geom_name(mjm, b)!r}: condim {condim} is "
@@ -347,9 +357,9 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                 pairs["geom1"].append(a)
                 pairs["geom2"].append(b)
                 pairs["slot"].append(len(con["geom1"]))
-                pairs["nslot"].append(PLANE_SLOTS[int(mjm.geom_type[b])])
+                pairs["nslot"].append(PAIR_SLOTS[kind])
                 pairs["margin"].append(margin)
-                for _ in range(PLANE_SLOTS[int(mjm.geom_type[b])]):
+                for _ in range(PAIR_SLOTS[kind]):
                     con["geom1"].append(a)
                     con["geom2"].append(b)
                     con["efcadr"].append(len(rows["type"]))
@@ -448,6 +458,15 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             mpair_i.append(i)
             mpair_j.append(j)
             j = mjm.dof_parentid[j]
+    # The Newton Hessian's pairs: the mass matrix's, and every pair of dofs that move the two bodies of a contact
+    # between two moving bodies (J' D J couples them; a contact with the world spans one body's ancestors only).
+    hpairs = set(zip(mpair_i, mpair_j))
+    for g1, g2 in zip(pairs["geom1"], pairs["geom2"]):
+        b1, b2 = mjm.geom_bodyid[g1], mjm.geom_bodyid[g2]
+        if b1 and b2:
+            dofs = np.flatnonzero(cl["dofmask"][b1] | cl["dofmask"][b2])
+            hpairs.update((int(i), int(j)) for i in dofs for j in dofs if j <= i)
+    hpair_i, hpair_j = (list(x) for x in zip(*sorted(hpairs))) if hpairs else ([], [])
     flags = int(mjm.opt.disableflags)
     dsbl = mujoco.mjtDisableBit
 
@@ -536,6 +555,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         tree_pair_ancestor=iarr(pair_anc),
         m_pair_i=iarr(mpair_i),
         m_pair_j=iarr(mpair_j),
+        h_pair_i=iarr(hpair_i),
+        h_pair_j=iarr(hpair_j),
         actuator_trnid=iarr(act["trnid"]),
         actuator_gear=arr(act["gear"], wp.vec3),
         actuator_gain=arr(act["gain"]),

@@ -127,6 +127,10 @@ class Model:
     """(dof, ancestor dof) pairs of the mass matrix's nonzeros: the dof (nmpair,); ancestors include the dof."""
     m_pair_j: wp.array
     """The ancestor dof of each mass-matrix pair (nmpair,)."""
+    h_pair_i: wp.array
+    h_pair_j: wp.array
+    """The Newton Hessian's lower-triangle pairs (i >= j) (nhpair,): the mass matrix's and those coupled by contacts
+    between two moving bodies."""
     actuator_trnid: wp.array
     """Joint driven by each actuator (nu,)."""
     actuator_gear: wp.array
@@ -152,12 +156,12 @@ class Model:
     nlimit: int
     """Joint-limit slots (two per limited hinge or slide, one per limited ball joint): efc rows 0..nlimit-1."""
     nconmax: int
-    """Contact slots per world: every contact the model's plane-geom pairs can produce (see
+    """Contact slots per world: every contact the model's geom pairs can produce (see
     kernels/constraint.py), so contacts cannot overflow."""
     njmax: int
     """Constraint rows per world (limit rows, then 4 rows per pyramidal contact slot, 1 per frictionless)."""
     npair: int
-    """Plane-geom pairs that can collide."""
+    """Geom pairs that can collide."""
     opt_iterations: int
     """Newton solver iterations at most (opt.iterations)."""
     opt_tolerance: float
@@ -177,17 +181,17 @@ class Model:
     lim_side: wp.array
     """Side of each limit slot: -1 lower, +1 upper, 0 a ball joint's cone (nlimit,)."""
     pair_geom1: wp.array
-    """Plane geom of each collision pair (npair,)."""
+    """First geom of each collision pair, the one of the lower type (a plane, sphere or capsule) (npair,)."""
     pair_geom2: wp.array
-    """Sphere, capsule or box geom of each collision pair (npair,)."""
+    """Second geom of each collision pair (npair,)."""
     pair_slot: wp.array
     """First contact slot of each pair (npair,)."""
     pair_nslot: wp.array
-    """Contact slots of each pair: 1 sphere, 2 capsule, 4 box (npair,)."""
+    """Contact slots of each pair (wmimic.io.PAIR_SLOTS) (npair,)."""
     pair_margin: wp.array
     """Collision margin of each pair, the larger geom margin (npair,)."""
     con_geom1: wp.array
-    """Plane geom of each contact slot (nconmax,)."""
+    """First geom of each contact slot (nconmax,)."""
     con_geom2: wp.array
     """Other geom of each contact slot (nconmax,)."""
     con_efcadr: wp.array
@@ -347,11 +351,11 @@ class Data:
     contact_pos: wp.array
     """Contact positions, midway between the surfaces [m] (nworld, nconmax) vec3."""
     contact_frame: wp.array
-    """Contact frames, rows normal (from the plane to the other geom) and two tangents (nworld, nconmax) mat33."""
+    """Contact frames, rows normal (from geom1 to geom2) and two tangents (nworld, nconmax) mat33."""
     contact_active: wp.array
     """1 where a contact slot holds a contact this step (nworld, nconmax)."""
     body_contact: wp.array
-    """1 where a body touches a plane (has a contact) (nworld, nbody)."""
+    """1 where a body touches a geom of the world body, e.g. the floor (nworld, nbody)."""
     nefc: wp.array
     """Number of instantiated constraint rows (nworld,)."""
     efc_J: wp.array
@@ -393,7 +397,7 @@ class Data:
     solver_search: wp.array
     """H^-1 grad, the negative Newton direction (nworld, nv) (solver scratch)."""
     solver_H: wp.array
-    """Newton Hessian M + J' D J over active rows, on the mass matrix's pairs ``m_pair_*`` (zeros elsewhere), float64
+    """Newton Hessian M + J' D J over active rows, on the pairs ``h_pair_*`` (zeros elsewhere), float64
     (nworld, nv, nv)."""
     solver_qacc: wp.array
     """The solver's iterate, float64 (nworld, nv)."""
