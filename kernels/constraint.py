@@ -149,7 +149,7 @@ def _capsule_capsule(
 ):
     """Two capsules as MuJoCo 4.0's capsule-capsule test: the nearest points of the two segments (clipped to them)
     as two spheres; for parallel axes two contacts at the ends of the segments' overlap along capsule 1's axis
-    (the behaviour of MuJoCo 4.0.1, measured: tests/test_collision.py). Parallel here is sin^2 of the angle between
+    (the behaviour of MuJoCo 4.0.1, measured: tests/test_contact.py). Parallel here is sin^2 of the angle between
     the axes below ``PARALLEL_SIN2`` (1e-3 rad): float32 cannot resolve MuJoCo's own threshold (between 2e-5 and
     2e-4 rad), so between the two the branches differ."""
     a1 = wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2]) * size1[1]

@@ -379,3 +379,36 @@ def test_block_kernels_with_many_threads(tmp_path):
     np.testing.assert_array_equal(blocks["niter"], d.solver_niter.numpy())
     np.testing.assert_allclose(blocks["qpos"], d.qpos.numpy(), atol=1e-5)
     assert _rel(blocks["qacc"], d.qacc.numpy()) < 1e-4
+
+
+@pytest.mark.parametrize("z1,h1,e1,z2,h2,e2", [
+    (0.3, 0.2, "0 0 0", 0.38, 0.15, "0 0 0"),  # overlapping along the axis
+    (0.3, 0.2, "0 0 0", 0.25, 0.05, "0 0 0"),  # one inside the other's span
+    (0.3, 0.2, "0 0 0", 0.22, 0.15, "0 0 0"),
+    (0.3, 0.2, "0 0 0", 0.38, 0.15, "3.14159265 0 0"),  # the second turned end for end
+    (0.3, 0.2, "3.14159265 0 0", 0.38, 0.15, "0 0 0"),  # the first turned end for end
+    (0.3, 0.05, "0 0 0", 0.3, 0.2, "0 0 0"),
+    (0.3, 0.2, "0 0 0", 0.6, 0.15, "0 0 0"),  # overlapping over 5 cm
+    (0.3, 0.2, "0 0 0", 0.62, 0.1, "0 0 0"),  # end to end: the nearest ends, twice
+    (0.3, 0.2, "0 0 0", 0.38, 0.15, "1e-6 0 0"),  # parallel to 1e-6 rad: MuJoCo's parallel branch too
+    (0.3, 0.2, "0 0 0", 0.38, 0.15, "0.0035 0 0"),  # 0.2 degrees: the general branch in both
+    (0.3, 0.2, "0 0 0", 0.38, 0.15, "0.3 0.2 0"),
+])
+def test_capsule_pairs_match_mujoco(z1, h1, e1, z2, h2, e2):
+    """Two capsules 2 cm apart sideways, parallel or nearly (MuJoCo 4.0.1's parallel capsules make two contacts
+    at the ends of their overlap), against MuJoCo's contacts."""
+    xml = f"""<mujoco><compiler angle="radian"/><worldbody>
+      <body pos="0 0 {z1}" euler="{e1}"><freejoint/><geom type="capsule" size="0.04 {h1}"/></body>
+      <body pos="0 0.02 {z2}" euler="{e2}"><freejoint/><geom type="capsule" size="0.04 {h2}"/></body>
+    </worldbody></mujoco>"""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    m, d, (x,) = _load(mjm, [(mjm.qpos0.copy(), np.zeros(mjm.nv), np.zeros(0), np.zeros(mjm.nv))])
+    wmimic.forward(m, d)
+    mujoco.mj_forward(mjm, x)
+    assert x.ncon >= 1
+    pairs, (pos, frame, dist, _) = _match(m, d, 0, x)
+    for i, k in pairs:
+        c = x.contact[i]
+        np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL)
+        np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL)
+        np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL)
