@@ -15,6 +15,7 @@ from .math import (
     JNT_FREE,
     JNT_HINGE,
     JNT_SLIDE,
+    MINVAL,
     motion_cross,
     qpos_quat,
     quat_from_wxyz,
@@ -26,8 +27,6 @@ from .math import (
 MAX_BODY_JNT = 4
 """The most joints one body may carry (checked by ``wmimic.put_model``)."""
 
-MINVAL = wp.constant(1.0e-15)
-"""MuJoCo's mjMINVAL: a smaller subtree mass counts as massless."""
 
 
 @wp.kernel

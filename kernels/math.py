@@ -29,6 +29,9 @@ GEOM_BOX = wp.constant(6)
 vec10 = wp.types.vector(length=10, dtype=wp.float32)
 """Composite inertia 10-vector (see the module docstring)."""
 
+MINVAL = wp.constant(1.0e-15)
+"""MuJoCo's mjMINVAL."""
+
 # Below this squared norm a rotation vector is treated as zero (first-order expansions are used instead).
 SMALL_SQ = wp.constant(1.0e-12)
 

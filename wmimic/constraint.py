@@ -1,5 +1,6 @@
 """Collision, constraint construction and the constraint solver, stage by stage as MuJoCo's (mj_collision,
-mj_makeConstraint with mj_referenceConstraint, mj_fwdConstraint). Kernels and layout: kernels/constraint.py.
+mj_makeConstraint with mj_referenceConstraint, mj_fwdConstraint). Kernels: kernels/collision.py,
+kernels/constraint.py (and the row layout), kernels/solver.py.
 
 The solver loop is ``wp.capture_while`` on a device flag: on CUDA it is a conditional node of the captured graph
 (no host synchronization), on the CPU a loop that reads the flag.
@@ -9,8 +10,10 @@ from __future__ import annotations
 
 import warp as wp
 
+from wmimic.kernels import collision as _col
 from wmimic.kernels import constraint as _c
 from wmimic.kernels import dynamics as _dyn
+from wmimic.kernels import solver as _sol
 from wmimic.types import Data, Model
 
 
@@ -21,11 +24,11 @@ def collision(m: Model, d: Data):
     d.body_contact.zero_()
     if m.npair == 0:
         return
-    wp.launch(_c.collide, dim=(d.nworld, m.npair),
+    wp.launch(_col.collide, dim=(d.nworld, m.npair),
               inputs=[m.pair_geom1, m.pair_geom2, m.pair_slot, m.pair_nslot, m.pair_margin, m.geom_type,
                       m.geom_size, d.geom_xpos, d.geom_xmat],
               outputs=[d.contact_dist, d.contact_pos, d.contact_frame, d.contact_active], device=m.device)
-    wp.launch(_c.contact_count, dim=(d.nworld, m.nconmax),
+    wp.launch(_col.contact_count, dim=(d.nworld, m.nconmax),
               inputs=[m.con_geom1, m.con_geom2, m.geom_bodyid, d.contact_active],
               outputs=[d.ncon, d.body_contact], device=m.device)
 
@@ -56,11 +59,11 @@ def make_constraint(m: Model, d: Data):
 
 def _solver_search(m: Model, d: Data):
     """The Newton direction of the worlds still running: the Hessian, then its Cholesky solve with M p and J p."""
-    wp.launch(_c.solver_hessian, dim=(d.nworld, m.h_pair_i.shape[0]),
+    wp.launch(_sol.solver_hessian, dim=(d.nworld, m.h_pair_i.shape[0]),
               inputs=[m.h_pair_i, m.h_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
                       d.solver_done],
               outputs=[d.solver_H], device=m.device)
-    wp.launch_tiled(_c.newton_kernel(m.nv), dim=d.nworld,
+    wp.launch_tiled(_sol.newton_kernel(m.nv), dim=d.nworld,
                     inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qM, d.efc_rows, d.nefc, d.efc_J, d.solver_grad,
                             d.solver_done, d.solver_H],
                     outputs=[d.solver_search, d.solver_Mp, d.efc_Jp], block_dim=_dyn.TILE_BLOCK_DIM,
@@ -76,7 +79,7 @@ def _newton_iteration(m: Model, d: Data):
     """One iteration in MuJoCo's order: line search and move, the new point's gradient and the convergence test,
     then the next direction for the worlds that go on."""
     d.solver_continue.zero_()
-    wp.launch_tiled(_c.solver_update, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+    wp.launch_tiled(_sol.solver_update, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), d.efc_rows, d.nefc, d.qfrc_smooth,
                             d.qacc_smooth, d.efc_J, d.efc_D, d.efc_Jp, d.solver_Mp, d.solver_search, d.efc_Jaref,
                             d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done],
@@ -92,7 +95,7 @@ def fwd_constraint(m: Model, d: Data):
     ill-conditioned for a float32 solve to reach the problem's own precision)."""
     if m.njmax == 0:
         return
-    wp.launch_tiled(_c.solver_init, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+    wp.launch_tiled(_sol.solver_init, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, int(not m.disable_warmstart), m.opt_iterations, m.efc_dofadr, m.efc_dofnum,
                             m.efc_dof, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart, d.efc_rows, d.nefc,
                             d.efc_J, d.efc_D, d.efc_aref],
@@ -102,7 +105,7 @@ def fwd_constraint(m: Model, d: Data):
     _solver_search(m, d)
     d.solver_continue.fill_(int(m.opt_iterations > 0))
     wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
-    wp.launch_tiled(_c.solver_finish, dim=d.nworld, block_dim=_c.SOLVER_BLOCK_DIM,
+    wp.launch_tiled(_sol.solver_finish, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, m.njmax, d.efc_D, d.efc_J, d.solver_active, d.solver_nactive, d.solver_qacc],
                     outputs=[d.efc_Jaref, d.efc_state, d.efc_force, d.qacc, d.qfrc_constraint, d.qacc_warmstart],
                     device=m.device)

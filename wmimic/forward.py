@@ -12,8 +12,8 @@ import warp as wp
 import warp._src.context as _wp_context
 
 from wmimic.constraint import collision, fwd_constraint, make_constraint
-from wmimic.kernels import constraint as _con
 from wmimic.kernels import dynamics as _dyn
+from wmimic.kernels import solver as _sol
 from wmimic.smooth import com_pos, com_vel, kinematics
 from wmimic.types import Data, Model
 
@@ -156,7 +156,7 @@ def euler(m: Model, d: Data, out: Data | None = None):
     if m.implicit_damping:
         rhs = d.qfrc_smooth
         if m.njmax:
-            wp.launch(_con.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
+            wp.launch(_sol.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
                       outputs=[d.qfrc_total], device=m.device)
             rhs = d.qfrc_total
         factor_solve_m(m, d, d.qacc_euler, rhs, dt_damping=m.opt_timestep, factor=d.qH)

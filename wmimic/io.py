@@ -212,7 +212,7 @@ PAIR_SLOTS = {
 }
 """The geom-type pairs wmimic collides (lower type first, as MuJoCo orders a pair) and the most contacts each can
 make (mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneBox, mjc_SphereSphere, mjc_SphereCapsule, mjc_CapsuleCapsule);
-``kernels/constraint.collide`` dispatches on the same pairs."""
+``kernels/collision.collide`` dispatches on the same pairs."""
 
 
 def _geom_name(mjm: mujoco.MjModel, g: int) -> str:

@@ -1,0 +1,430 @@
+"""MuJoCo's soft-constraint problem solved by Newton's method with an exact line search (MuJoCo's engine_solver,
+reimplemented); the problem and the row layout are in kernels/constraint.py.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import warp as wp
+
+f64 = wp.float64
+LS_ITERATIONS = wp.constant(40)
+SOLVER_BLOCK_DIM = 32
+"""Threads per world of the solver's block kernels (warm start, gradient, line search) on CUDA: one warp, which
+timed faster than 64 threads (bench/RESULTS.md, H200, 2026-12-13)."""
+
+@wp.func
+def _row_cost(dr: f64, x: f64) -> f64:
+    """A row's constraint cost 1/2 D min(0, x)^2 at x = J qacc - aref."""
+    return f64(0.5) * dr * wp.min(x, f64(0.0)) * x
+
+
+@wp.func
+def _gauss_cost(ma: f64, qfrc_smooth: float, qacc: f64, qacc_smooth: float) -> f64:
+    """A dof's Gauss term 1/2 (M qacc - qfrc_smooth)_i (qacc - qacc_smooth)_i, with ma = (M qacc)_i."""
+    return f64(0.5) * (ma - f64(qfrc_smooth)) * (qacc - f64(qacc_smooth))
+
+
+@wp.func
+def _row_dot(
+    x0: f64, worldid: int, row: int, efc_dofadr: wp.array[int], efc_dofnum: wp.array[int], efc_dof: wp.array[int],
+    efc_J: wp.array3d[float], v: wp.array2d[f64],
+) -> f64:
+    """x0 + J_row v in float64, over the dofs the row can touch (``efc_dof``)."""
+    x = x0
+    adr = efc_dofadr[row]
+    for t in range(efc_dofnum[row]):
+        i = efc_dof[adr + t]
+        x += f64(efc_J[worldid, row, i]) * v[worldid, i]
+    return x
+
+
+@wp.func
+def _m_row_dot(worldid: int, i: int, nv: int, qM: wp.array3d[float], v: wp.array2d[Any]) -> f64:
+    """Row i of qM times v, in float64 (v float32 or float64)."""
+    x = f64(0.0)
+    for j in range(nv):
+        x += f64(qM[worldid, i, j]) * f64(v[worldid, j])
+    return x
+
+
+@wp.func
+def _block_sum(x: f64) -> f64:
+    """Sum over the threads of the block (every thread gets it; on the CPU the block is one thread)."""
+    return wp.tile_sum(wp.tile(x))[0]
+
+
+@wp.func_native("WP_TILE_SYNC();")
+def _block_sync():
+    """Barrier of the block's threads: what any of them wrote before it, all of them read after it (nothing to do
+    when the block is one thread)."""
+    ...
+
+
+@wp.func
+def _active_list(
+    worldid: int, lane: int, nthread: int, efc_rows: wp.array2d[int], nefc: wp.array[int],
+    efc_state: wp.array2d[int], solver_active: wp.array2d[int], solver_nactive: wp.array[int],
+) -> int:
+    """Lists the world's active rows in row order (``solver_active``, the first ``solver_nactive``) and returns
+    their count to every thread of the block. The block's last thread builds the list between two barriers: the
+    last, so that the CPU's cooperative blocks, which run their threads in order between barriers, would show a
+    missing barrier."""
+    _block_sync()
+    if lane == nthread - 1:
+        n = int(0)
+        for k in range(nefc[worldid]):
+            r = efc_rows[worldid, k]
+            if efc_state[worldid, r] != 0:
+                solver_active[worldid, n] = r
+                n += 1
+        solver_nactive[worldid] = n
+    _block_sync()
+    return solver_nactive[worldid]
+
+
+@wp.func
+def _gradient(
+    worldid: int, lane: int, nthread: int, nv: int, nactive: int, qfrc_smooth: wp.array2d[float],
+    solver_Ma: wp.array2d[f64], solver_active: wp.array2d[int], efc_J: wp.array3d[float], efc_D: wp.array2d[float],
+    efc_Jaref: wp.array2d[f64], solver_grad: wp.array2d[f64],
+) -> f64:
+    """The cost gradient Ma - qfrc_smooth + J' (D Jaref over the active rows) on this thread's dofs; returns the
+    block's squared norm of it."""
+    g2 = f64(0.0)
+    for i in range(lane, nv, nthread):
+        g = solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i])
+        for k in range(nactive):
+            r = solver_active[worldid, k]
+            g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+        solver_grad[worldid, i] = g
+        g2 += g * g
+    return _block_sum(g2)
+
+
+@wp.kernel
+def solver_init(
+    # Model:
+    nv: int,
+    warmstart: int,
+    iterations: int,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
+    # Data in:
+    qM: wp.array3d[float],
+    qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
+    # Data out:
+    solver_qacc: wp.array2d[f64],
+    solver_cost: wp.array[f64],
+    solver_niter: wp.array[int],
+    solver_done: wp.array[int],
+    efc_Jaref: wp.array2d[f64],
+    efc_Jp: wp.array2d[f64],
+    efc_state: wp.array2d[int],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
+    solver_Ma: wp.array2d[f64],
+    solver_grad: wp.array2d[f64],
+):
+    """The solver's starting point: the warm start (the previous step's qacc) when its cost is lower than
+    qacc_smooth's, as MuJoCo does (done at once when ``iterations`` is 0). The costs: the rows' (:func:`_row_cost`)
+    at both points, and the Gauss term 1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) at the warm start (0 at
+    qacc_smooth). Then, at the start: Jaref = J qacc - aref (``efc_Jp`` holds the warm start's meanwhile), the row
+    states (active, quadratic, where Jaref < 0), the active rows' list, Ma = M qacc and the gradient. One block per
+    world, its threads sharing rows and dofs. Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
+    nthread = wp.block_dim()
+    nrow = nefc[worldid]
+    cost = f64(0.0)
+    warm = f64(0.0)
+    for k in range(lane, nrow, nthread):
+        row = efc_rows[worldid, k]
+        dr = f64(efc_D[worldid, row])
+        xs = -f64(efc_aref[worldid, row])
+        xw = xs
+        adr = efc_dofadr[row]
+        for t in range(efc_dofnum[row]):
+            i = efc_dof[adr + t]
+            jval = f64(efc_J[worldid, row, i])
+            xs += jval * f64(qacc_smooth[worldid, i])
+            xw += jval * f64(qacc_warmstart[worldid, i])
+        efc_Jaref[worldid, row] = xs
+        efc_Jp[worldid, row] = xw
+        cost += _row_cost(dr, xs)
+        warm += _row_cost(dr, xw)
+    for i in range(lane, nv, nthread):
+        ma = _m_row_dot(worldid, i, nv, qM, qacc_warmstart)
+        solver_Ma[worldid, i] = ma
+        warm += _gauss_cost(ma, qfrc_smooth[worldid, i], f64(qacc_warmstart[worldid, i]), qacc_smooth[worldid, i])
+    cost = _block_sum(cost)
+    warm = _block_sum(warm)
+    use_warm = warmstart != 0 and warm < cost
+    for k in range(lane, nrow, nthread):
+        row = efc_rows[worldid, k]
+        x = wp.where(use_warm, efc_Jp[worldid, row], efc_Jaref[worldid, row])
+        efc_Jaref[worldid, row] = x
+        efc_state[worldid, row] = wp.where(x < f64(0.0), 1, 0)
+    for i in range(lane, nv, nthread):
+        solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
+        if not use_warm:
+            solver_Ma[worldid, i] = _m_row_dot(worldid, i, nv, qM, qacc_smooth)
+    nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
+    _gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J, efc_D, efc_Jaref,
+              solver_grad)
+    if lane == 0:
+        solver_cost[worldid] = wp.where(use_warm, warm, cost)
+        solver_niter[worldid] = 0
+        solver_done[worldid] = wp.where(iterations > 0, 0, 1)
+
+
+@wp.kernel
+def solver_hessian(
+    # Model:
+    h_pair_i: wp.array[int],
+    h_pair_j: wp.array[int],
+    # Data in:
+    qM: wp.array3d[float],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    solver_done: wp.array[int],
+    # Data out:
+    solver_H: wp.array3d[f64],
+):
+    """H = M + J' diag(D over active rows) J on the lower triangle's pairs (i, j) that can be nonzero (``h_pair``:
+    the mass matrix's (dof, ancestor dof), and the dof pairs of the two bodies of a contact between two moving
+    bodies), the rows those of ``solver_active``; the other entries stay 0 from allocation. Launch dim:
+    (nworld, nhpair)."""
+    worldid, pairid = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    i = h_pair_i[pairid]
+    j = h_pair_j[pairid]
+    h = f64(qM[worldid, i, j])
+    for k in range(solver_nactive[worldid]):
+        r = solver_active[worldid, k]
+        h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
+    solver_H[worldid, i, j] = h
+
+
+@functools.cache
+def newton_kernel(nv: int) -> wp.Kernel:
+    """The Newton direction for ``nv`` dofs (the tile shape is a compile-time constant, hence a kernel per ``nv``):
+    search = H^-1 grad by a tiled float64 Cholesky of H's lower triangle (cuSolverDx on CUDA), then, with
+    p = -search, M p and J p of the instantiated rows, for the worlds not done. One block per world.
+    Launch: ``wp.launch_tiled``, dim nworld."""
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def solver_newton(
+        # Model:
+        efc_dofadr: wp.array[int],
+        efc_dofnum: wp.array[int],
+        efc_dof: wp.array[int],
+        # Data in:
+        qM: wp.array3d[float],
+        efc_rows: wp.array2d[int],
+        nefc: wp.array[int],
+        efc_J: wp.array3d[float],
+        solver_grad: wp.array2d[f64],
+        solver_done: wp.array[int],
+        solver_H: wp.array3d[f64],
+        # Data out:
+        solver_search: wp.array2d[f64],
+        solver_Mp: wp.array2d[f64],
+        efc_Jp: wp.array2d[f64],
+    ):
+        worldid, lane = wp.tid()
+        if solver_done[worldid] != 0:
+            return
+        nthread = wp.block_dim()
+        h = wp.tile_load(solver_H[worldid], shape=(nv, nv))
+        wp.tile_cholesky_inplace(h)
+        wp.tile_store(solver_search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(solver_grad[worldid], shape=nv)))
+        _block_sync()
+        for i in range(lane, nv, nthread):
+            solver_Mp[worldid, i] = -_m_row_dot(worldid, i, nv, qM, solver_search)
+        for k in range(lane, nefc[worldid], nthread):
+            row = efc_rows[worldid, k]
+            efc_Jp[worldid, row] = -_row_dot(f64(0.0), worldid, row, efc_dofadr, efc_dofnum, efc_dof, efc_J,
+                                             solver_search)
+
+    return solver_newton
+
+
+@wp.kernel
+def solver_update(
+    # Model:
+    nv: int,
+    iterations: int,
+    tolerance: float,
+    scale: float,
+    # Data in:
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_Jp: wp.array2d[f64],
+    solver_Mp: wp.array2d[f64],
+    solver_search: wp.array2d[f64],
+    # Data in/out:
+    efc_Jaref: wp.array2d[f64],
+    solver_Ma: wp.array2d[f64],
+    solver_qacc: wp.array2d[f64],
+    solver_cost: wp.array[f64],
+    solver_niter: wp.array[int],
+    solver_done: wp.array[int],
+    # Data out:
+    efc_state: wp.array2d[int],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
+    solver_grad: wp.array2d[f64],
+    solver_continue: wp.array[int],
+):
+    """One iteration's move, as MuJoCo's Newton solver makes it. Exact line search along p = -search: the cost is
+    a convex piecewise quadratic in the step alpha, whose derivative is found to vanish by safeguarded Newton
+    iterations in a bracket. Then qacc += alpha p, Ma += alpha M p and Jaref += alpha J p (updated, not recomputed,
+    as MuJoCo does), the row states and the active rows' list, the new cost and the gradient. Last MuJoCo's
+    convergence test: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the
+    iteration limit; otherwise the loop's flag is raised. The rows visited are the instantiated ones
+    (``efc_rows``), whose D is positive. One block per world: the threads share the dofs and rows, sums are block
+    reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    nthread = wp.block_dim()
+    zero = f64(0.0)
+    c1 = zero
+    c2 = zero
+    for i in range(lane, nv, nthread):
+        p = -solver_search[worldid, i]
+        c1 += p * (solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i]))
+        c2 += p * solver_Mp[worldid, i]
+    c1 = _block_sum(c1)
+    c2 = _block_sum(c2)
+    lo = zero
+    hi = f64(-1.0)
+    alpha = f64(1.0)
+    nrow = nefc[worldid]
+    for _ in range(LS_ITERATIONS):
+        g = zero
+        h = zero
+        for k in range(lane, nrow, nthread):
+            r = efc_rows[worldid, k]
+            dr = f64(efc_D[worldid, r])
+            jp = efc_Jp[worldid, r]
+            x = efc_Jaref[worldid, r] + alpha * jp
+            if x < zero:
+                g += dr * jp * x
+                h += dr * jp * jp
+        g = c1 + alpha * c2 + _block_sum(g)
+        h = c2 + _block_sum(h)
+        if g < zero:
+            lo = alpha
+        else:
+            hi = alpha
+        if wp.abs(g) <= f64(1.0e-12) * wp.abs(c1) or h <= zero:
+            break
+        step = alpha - g / h
+        if hi >= zero and (step <= lo or step >= hi):
+            step = f64(0.5) * (lo + hi)
+        if wp.abs(step - alpha) <= f64(1.0e-12) * wp.abs(alpha):
+            alpha = step
+            break
+        alpha = step
+    cost = zero
+    for i in range(lane, nv, nthread):
+        a = solver_qacc[worldid, i] - alpha * solver_search[worldid, i]
+        ma = solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i]
+        solver_qacc[worldid, i] = a
+        solver_Ma[worldid, i] = ma
+        cost += _gauss_cost(ma, qfrc_smooth[worldid, i], a, qacc_smooth[worldid, i])
+    for k in range(lane, nrow, nthread):
+        r = efc_rows[worldid, k]
+        x = efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r]
+        efc_Jaref[worldid, r] = x
+        efc_state[worldid, r] = wp.where(x < zero, 1, 0)
+        cost += _row_cost(f64(efc_D[worldid, r]), x)
+    cost = _block_sum(cost)
+    improvement = f64(scale) * (solver_cost[worldid] - cost)
+    niter = solver_niter[worldid] + 1
+    nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
+    gnorm = f64(scale) * wp.sqrt(_gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma,
+                                           solver_active, efc_J, efc_D, efc_Jaref, solver_grad))
+    if lane == 0:
+        solver_cost[worldid] = cost
+        solver_niter[worldid] = niter
+        if improvement < f64(tolerance) or gnorm < f64(tolerance) or niter >= iterations:
+            solver_done[worldid] = 1
+        else:
+            solver_continue[0] = 1
+
+
+@wp.kernel
+def solver_finish(
+    # Model:
+    nv: int,
+    njmax: int,
+    # Data in:
+    efc_D: wp.array2d[float],
+    efc_J: wp.array3d[float],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
+    solver_qacc: wp.array2d[f64],
+    # Data in/out:
+    efc_Jaref: wp.array2d[f64],
+    efc_state: wp.array2d[int],
+    # Data out:
+    efc_force: wp.array2d[float],
+    qacc: wp.array2d[float],
+    qfrc_constraint: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+):
+    """The solution: efc_force = -D Jaref on the active rows (0 elsewhere; Jaref and state zeroed on the rows not
+    instantiated), qfrc_constraint = J' efc_force, qacc from the solver, kept as the next step's warm start. One
+    block per world. Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
+    nthread = wp.block_dim()
+    for r in range(lane, njmax, nthread):
+        dr = efc_D[worldid, r]
+        if dr == 0.0:
+            efc_Jaref[worldid, r] = f64(0.0)
+            efc_state[worldid, r] = 0
+        efc_force[worldid, r] = wp.where(efc_state[worldid, r] != 0, float(-f64(dr) * efc_Jaref[worldid, r]), 0.0)
+    _block_sync()
+    nactive = solver_nactive[worldid]
+    for i in range(lane, nv, nthread):
+        f = float(0.0)
+        for k in range(nactive):
+            r = solver_active[worldid, k]
+            f += efc_J[worldid, r, i] * efc_force[worldid, r]
+        qfrc_constraint[worldid, i] = f
+        a = float(solver_qacc[worldid, i])
+        qacc[worldid, i] = a
+        qacc_warmstart[worldid, i] = a
+
+
+@wp.kernel
+def total_force(
+    # Data in:
+    qfrc_smooth: wp.array2d[float],
+    qfrc_constraint: wp.array2d[float],
+    # Data out:
+    qfrc_total: wp.array2d[float],
+):
+    """qfrc_smooth + qfrc_constraint, the right-hand side of Euler's implicit-damping solve.
+    Launch dim: (nworld, nv)."""
+    worldid, i = wp.tid()
+    qfrc_total[worldid, i] = qfrc_smooth[worldid, i] + qfrc_constraint[worldid, i]
