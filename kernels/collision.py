@@ -120,6 +120,46 @@ def _sphere_sphere(
 
 
 @wp.func
+def _sphere_box(
+    slot: int, worldid: int, margin: float, p1: wp.vec3, r1: float, p2: wp.vec3, size2: wp.vec3, mat2: wp.mat33,
+    contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3], contact_frame: wp.array2d[wp.mat33],
+    contact_active: wp.array2d[int],
+):
+    """A sphere and a box, as MuJoCo's sphere-box test, in the box's frame: the box point nearest the sphere's
+    centre; the normal from the centre to it, the position halfway between it and the sphere's deepest point. A
+    centre inside the box takes the nearest face: the normal into the box through it, dist minus that face's
+    distance and the radius."""
+    center = wp.transpose(mat2) @ (p1 - p2)
+    clamped = wp.vec3(wp.clamp(center[0], -size2[0], size2[0]), wp.clamp(center[1], -size2[1], size2[1]),
+                      wp.clamp(center[2], -size2[2], size2[2]))
+    gap = clamped - center
+    dist = wp.length(gap)
+    if dist - r1 > margin:
+        return
+    local = wp.vec3(0.0)
+    nrm = wp.vec3(1.0, 0.0, 0.0)
+    if dist <= MINVAL:
+        closest = 2.0 * (size2[0] + size2[1] + size2[2])
+        k = int(0)
+        for i in range(6):
+            face = wp.where(i % 2 == 1, 1.0, -1.0) * size2[i // 2] - center[i // 2]
+            if closest > wp.abs(face):
+                closest = wp.abs(face)
+                k = i
+        nearest = wp.vec3(0.0)
+        nearest[k // 2] = wp.where(k % 2 == 1, -1.0, 1.0)
+        local = center + nearest * (0.5 * (r1 - closest))
+        nrm = nearest
+        dist = -closest
+    else:
+        nrm = gap / dist
+        local = 0.5 * clamped + 0.5 * (center + nrm * r1)
+    normal = mat2 @ nrm
+    _store_contact(slot, worldid, dist - r1, mat2 @ local + p2, make_frame(normal, wp.vec3(0.0)), contact_dist,
+                   contact_pos, contact_frame, contact_active)
+
+
+@wp.func
 def _capsule_capsule(
     slot: int, worldid: int, margin: float, p1: wp.vec3, size1: wp.vec3, mat1: wp.mat33, p2: wp.vec3,
     size2: wp.vec3, mat2: wp.mat33, contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3],
@@ -193,7 +233,7 @@ def collide(
 ):
     """As mj_collision's narrow phase for the model's geom pairs (geom1 of the lower type, as MuJoCo orders them),
     dispatched on the pair's types: plane against sphere, capsule or box; sphere-sphere; sphere-capsule (the
-    capsule's nearest segment point as a sphere); capsule-capsule. A pair's slots are cleared, then filled in
+    capsule's nearest segment point as a sphere); sphere-box; capsule-capsule. A pair's slots are cleared, then filled in
     order. Launch dim: (nworld, npair)."""
     worldid, pairid = wp.tid()
     g1 = pair_geom1[pairid]
@@ -221,6 +261,9 @@ def collide(
         x = wp.clamp(wp.dot(axis, p1 - p2), -size2[1], size2[1])
         _sphere_sphere(slot, worldid, margin, p1, size1[0], mat1, p2 + axis * x, size2[0], mat2, contact_dist,
                        contact_pos, contact_frame, contact_active)
+    elif t1 == GEOM_SPHERE and t2 == GEOM_BOX:
+        _sphere_box(slot, worldid, margin, p1, size1[0], p2, size2, mat2, contact_dist, contact_pos, contact_frame,
+                    contact_active)
     elif t1 == GEOM_CAPSULE and t2 == GEOM_CAPSULE:
         _capsule_capsule(slot, worldid, margin, p1, size1, mat1, p2, size2, mat2, contact_dist, contact_pos,
                          contact_frame, contact_active)

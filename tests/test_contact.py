@@ -15,8 +15,10 @@ from conftest import DEVICE, MODELS, TESTS, random_qpos
 import wmimic
 
 DROP = str(TESTS / "models" / "drop.xml")
-SELF = {"pile": str(TESTS / "models" / "pile.xml"), "fold": str(TESTS / "models" / "fold.xml")}
-"""Models whose bodies collide with each other: sphere-sphere, sphere-capsule and capsule-capsule pairs."""
+SELF = {"pile": str(TESTS / "models" / "pile.xml"), "fold": str(TESTS / "models" / "fold.xml"),
+        "blocks": str(TESTS / "models" / "blocks.xml")}
+"""Models whose bodies collide with each other: sphere-sphere, sphere-capsule, sphere-box and capsule-capsule
+pairs."""
 CONTACT_ATOL = 1e-5
 """Contact positions, normals and dist."""
 QACC_RTOL = 1e-3
@@ -82,7 +84,7 @@ def _random_states(name, n, seed):
 
 
 def _self_states(name, n, seed):
-    """Random states of a self-colliding model: the free bodies near their MJCF positions (pile: 3 cm apart at
+    """Random states of a self-colliding model: the free bodies near their MJCF positions (pile, blocks: 3 cm apart at
     random; fold: the torso lowered by up to 0.4 m so that the limbs reach the floor), random orientations and joint
     angles, so that bodies overlap each other and the floor."""
     mjm = mujoco.MjModel.from_xml_path(SELF[name])
@@ -102,7 +104,7 @@ def _self_states(name, n, seed):
 
 def _states(case):
     if case in SELF:
-        return _self_states(case, 4, {"pile": 11, "fold": 12}[case])
+        return _self_states(case, 4, {"pile": 11, "fold": 12, "blocks": 13}[case])
     if case.startswith("humanoid/"):
         return mujoco.MjModel.from_xml_path(MODELS["humanoid"]), _humanoid_states()[case.split("/")[1]]
     if case == "hinge_humanoid":
@@ -160,7 +162,7 @@ def _match(m, d, w, x):
 
 
 CASES = ["humanoid/standing", "humanoid/one_foot", "humanoid/falling", "humanoid/lying", "hinge_humanoid", "drop",
-         "pile", "fold"]
+         "pile", "fold", "blocks"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -329,8 +331,9 @@ def test_contact_buffers_hold_every_possible_contact():
         size="0.1 0.1"/></body></worldbody>""", r"geoms '#0' and 'c' \(plane and cylinder\) may collide"),
     ("""<worldbody><geom name="floor" type="plane" size="1 1 1"/><body><freejoint/><geom name="b" size="0.1"
         condim="4"/></body></worldbody>""", "condim 4 is not supported"),
-    ("""<worldbody><body><freejoint/><geom name="a" size="0.1"/></body><body pos="1 0 0"><freejoint/>
-        <geom name="b" type="box" size="0.1 0.1 0.1"/></body></worldbody>""", r"geoms 'a' and 'b' \(sphere and box\) may collide"),
+    ("""<worldbody><body><freejoint/><geom name="a" type="capsule" size="0.1 0.1"/></body><body pos="1 0 0">
+        <freejoint/><geom name="b" type="box" size="0.1 0.1 0.1"/></body></worldbody>""",
+     r"geoms 'a' and 'b' \(capsule and box\) may collide"),
     ("""<option cone="elliptic"/><worldbody><geom type="plane" size="1 1 1"/><body><freejoint/>
         <geom size="0.1"/></body></worldbody>""", "pyramidal"),
 ])
@@ -406,6 +409,32 @@ def test_capsule_pairs_match_mujoco(z1, h1, e1, z2, h2, e2):
     wmimic.forward(m, d)
     mujoco.mj_forward(mjm, x)
     assert x.ncon >= 1
+    pairs, (pos, frame, dist, _) = _match(m, d, 0, x)
+    for i, k in pairs:
+        c = x.contact[i]
+        np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL)
+        np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL)
+        np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL)
+
+
+@pytest.mark.parametrize("local", [(0.03, 0.05, 0.02), (0.23, 0.02, 0.0), (0.22, 0.17, 0.11), (0.0, 0.0, 0.14)],
+                         ids=["centre_inside", "near_face", "near_corner", "above"])
+def test_sphere_box_matches_mujoco(local):
+    """A sphere against a turned box, placed in the box's frame: the centre inside it (the nearest face), near a
+    face, near a corner, and touching the top, against MuJoCo's contact."""
+    quat = np.array([0.9, 0.2, 0.3, 0.25]) / np.linalg.norm([0.9, 0.2, 0.3, 0.25])
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    pos = np.array([0, 0, 1.0]) + rot.reshape(3, 3) @ np.array(local)
+    xml = f"""<mujoco><worldbody>
+      <body pos="0 0 1" quat="{' '.join(map(str, quat))}"><freejoint/><geom type="box" size="0.2 0.15 0.1"/></body>
+      <body pos="{' '.join(map(str, pos))}"><freejoint/><geom type="sphere" size="0.05"/></body>
+    </worldbody></mujoco>"""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    m, d, (x,) = _load(mjm, [(mjm.qpos0.copy(), np.zeros(mjm.nv), np.zeros(0), np.zeros(mjm.nv))])
+    wmimic.forward(m, d)
+    mujoco.mj_forward(mjm, x)
+    assert x.ncon == 1
     pairs, (pos, frame, dist, _) = _match(m, d, 0, x)
     for i, k in pairs:
         c = x.contact[i]
