@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import GEOM_BOX, GEOM_CAPSULE, GEOM_PLANE, GEOM_SPHERE, MINVAL
+from .math import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_PLANE, GEOM_SPHERE, MINVAL
 
 PARALLEL_SIN2 = wp.constant(1.0e-6)
 """Capsule axes closer than 1e-3 rad are parallel for the capsule-capsule test (see ``_capsule_capsule``)."""
@@ -41,13 +41,59 @@ def _store_contact(
 
 
 @wp.func
+def _plane_cylinder(
+    slot: int, worldid: int, margin: float, p1: wp.vec3, normal: wp.vec3, size: wp.vec3, p2: wp.vec3,
+    mat2: wp.mat33, contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3],
+    contact_frame: wp.array2d[wp.mat33], contact_active: wp.array2d[int],
+):
+    """Plane against cylinder, as mjc_PlaneCylinder: the rim point of the cap nearer the plane that reaches
+    deepest, then the same rim point of the other cap, then two more points of the nearer cap's rim 120 degrees to
+    either side; none when the deepest point is beyond the margin."""
+    axis = wp.vec3(mat2[0, 2], mat2[1, 2], mat2[2, 2])
+    prjaxis = wp.dot(normal, axis)
+    if prjaxis > 0.0:
+        axis = -axis
+        prjaxis = -prjaxis
+    dist0 = wp.dot(p2 - p1, normal)
+    vec = axis * prjaxis - normal
+    len_sqr = wp.dot(vec, vec)
+    if len_sqr >= MINVAL * MINVAL:
+        vec = vec * (size[0] / wp.sqrt(len_sqr))
+    else:  # the caps parallel to the plane: any rim point, the cylinder's x axis
+        vec = wp.vec3(mat2[0, 0], mat2[1, 0], mat2[2, 0]) * size[0]
+    prjvec = wp.dot(vec, normal)
+    axis = axis * size[1]
+    prjaxis = prjaxis * size[1]
+    frame = make_frame(normal, wp.vec3(0.0))
+    dist = dist0 + prjaxis + prjvec
+    if dist > margin:
+        return
+    _store_contact(slot, worldid, dist, p2 + vec + axis - normal * (0.5 * dist), frame, contact_dist, contact_pos,
+                   contact_frame, contact_active)
+    cnt = int(1)
+    dist = dist0 - prjaxis + prjvec
+    if dist <= margin:
+        _store_contact(slot + cnt, worldid, dist, p2 + vec - axis - normal * (0.5 * dist), frame, contact_dist,
+                       contact_pos, contact_frame, contact_active)
+        cnt += 1
+    dist = dist0 + prjaxis - 0.5 * prjvec
+    if dist <= margin:
+        side = wp.normalize(wp.cross(vec, axis)) * (size[0] * wp.sqrt(3.0) * 0.5)
+        for k in range(2):
+            sgn = 1.0 - 2.0 * float(k)
+            _store_contact(slot + cnt, worldid, dist, p2 + side * sgn + axis - vec * 0.5 - normal * (0.5 * dist),
+                           frame, contact_dist, contact_pos, contact_frame, contact_active)
+            cnt += 1
+
+
+@wp.func
 def _plane_geom(
     slot: int, worldid: int, margin: float, p1: wp.vec3, mat1: wp.mat33, gtype: int, size: wp.vec3, p2: wp.vec3,
     mat2: wp.mat33, contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3],
     contact_frame: wp.array2d[wp.mat33], contact_active: wp.array2d[int],
 ):
-    """Plane against sphere, capsule or box, as mjc_PlaneSphere, mjc_PlaneCapsule and mjc_PlaneBox: the normal is
-    the plane's z axis, ``dist`` the signed distance, the position midway between the two surfaces. A capsule's two
+    """Plane against sphere, capsule, cylinder or box, as mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneCylinder and
+    mjc_PlaneBox: the normal is the plane's z axis, ``dist`` the signed distance, the position midway between the two surfaces. A capsule's two
     cap centres fill its two slots in order (+axis, -axis) and its frame's first tangent is the capsule axis; a
     box's corners below the plane fill its four slots in corner order."""
     normal = wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2])
@@ -69,6 +115,9 @@ def _plane_geom(
                 dist = cdist - size[0]
                 _store_contact(slot + k, worldid, dist, c - normal * (0.5 * dist + size[0]), frame, contact_dist,
                                contact_pos, contact_frame, contact_active)
+    elif gtype == GEOM_CYLINDER:
+        _plane_cylinder(slot, worldid, margin, p1, normal, size, p2, mat2, contact_dist, contact_pos, contact_frame,
+                        contact_active)
     elif gtype == GEOM_BOX:
         center = wp.dot(p2 - p1, normal)
         frame = make_frame(normal, wp.vec3(0.0))

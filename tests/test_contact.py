@@ -327,8 +327,8 @@ def test_contact_buffers_hold_every_possible_contact():
 
 
 @pytest.mark.parametrize("xml,match", [
-    ("""<worldbody><geom type="plane" size="1 1 1"/><body><freejoint/><geom name="c" type="cylinder"
-        size="0.1 0.1"/></body></worldbody>""", r"geoms '#0' and 'c' \(plane and cylinder\) may collide"),
+    ("""<worldbody><geom type="plane" size="1 1 1"/><body><freejoint/><geom name="c" type="ellipsoid"
+        size="0.1 0.1 0.2"/></body></worldbody>""", r"geoms '#0' and 'c' \(plane and ellipsoid\) may collide"),
     ("""<worldbody><geom name="floor" type="plane" size="1 1 1"/><body><freejoint/><geom name="b" size="0.1"
         condim="4"/></body></worldbody>""", "condim 4 is not supported"),
     ("""<worldbody><body><freejoint/><geom name="a" type="capsule" size="0.1 0.1"/></body><body pos="1 0 0">
@@ -441,3 +441,48 @@ def test_sphere_box_matches_mujoco(local):
         np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL)
         np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL)
         np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL)
+
+
+@pytest.mark.parametrize("quat,height", [("1 0 0 0", 0.09), ("0.966 0.259 0 0", 0.1), ("0.707 0 0.707 0", 0.04),
+                                         ("0.9 0.1 0.4 0.2", 0.07), ("1 0 0 0", 0.2)],
+                         ids=["upright", "tilted_30", "on_its_side", "turned", "above"])
+def test_plane_cylinder_matches_mujoco(quat, height):
+    """A cylinder (radius 0.05, half-height 0.1) on the floor upright, tilted, on its side, turned, and just off
+    it, against MuJoCo's contacts (up to 4: the deepest rim point, the other cap's, two more on the near rim)."""
+    xml = f"""<mujoco><worldbody><geom type="plane" size="0 0 1"/>
+      <body pos="0 0 {height}" quat="{quat}"><freejoint/><geom type="cylinder" size="0.05 0.1"/></body>
+    </worldbody></mujoco>"""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    m, d, (x,) = _load(mjm, [(mjm.qpos0.copy(), np.zeros(mjm.nv), np.zeros(0), np.zeros(mjm.nv))])
+    assert m.nconmax == 4
+    wmimic.forward(m, d)
+    mujoco.mj_forward(mjm, x)
+    pairs, (pos, frame, dist, _) = _match(m, d, 0, x)
+    for i, k in pairs:
+        c = x.contact[i]
+        np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL)
+        np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL)
+        np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL)
+    if height < 0.2:
+        assert x.ncon >= 1
+        err = _rel(d.qacc.numpy()[0], x.qacc)
+        assert err < QACC_RTOL, f"qacc relative error {err:.2e}"
+
+
+def test_dropped_cylinder_follows_mujoco():
+    """A spinning cylinder dropped on the floor, 1 s (it lands, rolls and rests on its side): qpos within 1e-4 of
+    MuJoCo's all the way."""
+    xml = """<mujoco><option timestep="0.002"/><worldbody><geom type="plane" size="0 0 1"/>
+      <body pos="0 0 0.3" quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="cylinder" size="0.05 0.1"/></body>
+    </worldbody></mujoco>"""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    x = mujoco.MjData(mjm)
+    x.qvel[:] = [0.3, 0, 0, 2, 1, 0]
+    m, d, (x,) = _load(mjm, [(x.qpos.copy(), x.qvel.copy(), np.zeros(0), np.zeros(mjm.nv))])
+    worst = 0.0
+    for _ in range(500):
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)
+        worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
+    assert x.ncon == 2 and abs(x.qpos[2] - 0.05) < 1e-3  # resting on its side
+    assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"

@@ -205,6 +205,7 @@ _G = mujoco.mjtGeom
 PAIR_SLOTS = {
     (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_SPHERE)): 1,
     (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_CAPSULE)): 2,
+    (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_CYLINDER)): 4,
     (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_BOX)): 4,
     (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_SPHERE)): 1,
     (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE)): 1,
@@ -212,7 +213,7 @@ PAIR_SLOTS = {
     (int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CAPSULE)): 2,
 }
 """The geom-type pairs wmimic collides (lower type first, as MuJoCo orders a pair) and the most contacts each can
-make (mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneBox, mjc_SphereSphere, mjc_SphereCapsule, mjc_SphereBox,
+make (mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneCylinder, mjc_PlaneBox, mjc_SphereSphere, mjc_SphereCapsule, mjc_SphereBox,
 mjc_CapsuleCapsule);
 ``kernels/collision.collide`` dispatches on the same pairs."""
 
@@ -347,7 +348,8 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                     names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
                     raise ValueError(
                         f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} ({names}) may collide, but "
-                        "wmimic collides a plane with spheres, capsules and boxes, spheres with spheres, capsules "
+                        "wmimic collides a plane with spheres, capsules, cylinders and boxes, spheres with spheres, "
+                        "capsules "
                         "and boxes, and capsules with capsules, only (exclude the pair with contype/conaffinity or "
                         "<exclude>)")
                 condim, friction, solref, solimp, margin, gap = _contact_params(mjm, a, b)
