@@ -161,6 +161,26 @@ def _match(m, d, w, x):
     return pairs, (pos, frame, dist, slots)
 
 
+def _assert_contacts_match(m, d, w, x, where=""):
+    """World ``w``'s contacts equal MuJoCo's (``x`` after mj_forward): the same set (:func:`_match`), and each
+    contact's position, frame and dist within CONTACT_ATOL."""
+    pairs, (pos, frame, dist, _) = _match(m, d, w, x)
+    for i, k in pairs:
+        c = x.contact[i]
+        np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL, err_msg=f"{where} world {w} contact pos")
+        np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL, err_msg=f"{where} frame")
+        np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL, err_msg=f"{where} world {w} dist")
+
+
+def _rest_pair(xml):
+    """The model of ``xml`` at its MJCF pose and at rest, after one forward in wmimic and in MuJoCo."""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    m, d, (x,) = _load(mjm, [(mjm.qpos0.copy(), np.zeros(mjm.nv), np.zeros(0), np.zeros(mjm.nv))])
+    wmimic.forward(m, d)
+    mujoco.mj_forward(mjm, x)
+    return mjm, m, d, x
+
+
 CASES = ["humanoid/standing", "humanoid/one_foot", "humanoid/falling", "humanoid/lying", "hinge_humanoid", "drop",
          "pile", "fold", "blocks"]
 
@@ -173,12 +193,7 @@ def test_contacts_match_mujoco(case):
     total = 0
     for w, x in enumerate(mjds):
         mujoco.mj_forward(mjm, x)
-        pairs, (pos, frame, dist, _) = _match(m, d, w, x)
-        for i, k in pairs:
-            c = x.contact[i]
-            np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL, err_msg=f"{case} world {w} contact pos")
-            np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL, err_msg=f"{case} frame")
-            np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL, err_msg=f"{case} world {w} dist")
+        _assert_contacts_match(m, d, w, x, case)
         total += x.ncon
         touch = np.zeros(mjm.nbody, dtype=int)  # ground contact: with a geom of the world body
         ground = mjm.geom_bodyid[x.contact.geom1] == 0
@@ -404,17 +419,9 @@ def test_capsule_pairs_match_mujoco(z1, h1, e1, z2, h2, e2):
       <body pos="0 0 {z1}" euler="{e1}"><freejoint/><geom type="capsule" size="0.04 {h1}"/></body>
       <body pos="0 0.02 {z2}" euler="{e2}"><freejoint/><geom type="capsule" size="0.04 {h2}"/></body>
     </worldbody></mujoco>"""
-    mjm = mujoco.MjModel.from_xml_string(xml)
-    m, d, (x,) = _load(mjm, [(mjm.qpos0.copy(), np.zeros(mjm.nv), np.zeros(0), np.zeros(mjm.nv))])
-    wmimic.forward(m, d)
-    mujoco.mj_forward(mjm, x)
+    mjm, m, d, x = _rest_pair(xml)
     assert x.ncon >= 1
-    pairs, (pos, frame, dist, _) = _match(m, d, 0, x)
-    for i, k in pairs:
-        c = x.contact[i]
-        np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL)
-        np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL)
-        np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL)
+    _assert_contacts_match(m, d, 0, x)
 
 
 @pytest.mark.parametrize("local", [(0.03, 0.05, 0.02), (0.23, 0.02, 0.0), (0.22, 0.17, 0.11), (0.0, 0.0, 0.14)],
@@ -430,17 +437,9 @@ def test_sphere_box_matches_mujoco(local):
       <body pos="0 0 1" quat="{' '.join(map(str, quat))}"><freejoint/><geom type="box" size="0.2 0.15 0.1"/></body>
       <body pos="{' '.join(map(str, pos))}"><freejoint/><geom type="sphere" size="0.05"/></body>
     </worldbody></mujoco>"""
-    mjm = mujoco.MjModel.from_xml_string(xml)
-    m, d, (x,) = _load(mjm, [(mjm.qpos0.copy(), np.zeros(mjm.nv), np.zeros(0), np.zeros(mjm.nv))])
-    wmimic.forward(m, d)
-    mujoco.mj_forward(mjm, x)
+    mjm, m, d, x = _rest_pair(xml)
     assert x.ncon == 1
-    pairs, (pos, frame, dist, _) = _match(m, d, 0, x)
-    for i, k in pairs:
-        c = x.contact[i]
-        np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL)
-        np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL)
-        np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL)
+    _assert_contacts_match(m, d, 0, x)
 
 
 @pytest.mark.parametrize("quat,height", [("1 0 0 0", 0.09), ("0.966 0.259 0 0", 0.1), ("0.707 0 0.707 0", 0.04),
@@ -452,17 +451,9 @@ def test_plane_cylinder_matches_mujoco(quat, height):
     xml = f"""<mujoco><worldbody><geom type="plane" size="0 0 1"/>
       <body pos="0 0 {height}" quat="{quat}"><freejoint/><geom type="cylinder" size="0.05 0.1"/></body>
     </worldbody></mujoco>"""
-    mjm = mujoco.MjModel.from_xml_string(xml)
-    m, d, (x,) = _load(mjm, [(mjm.qpos0.copy(), np.zeros(mjm.nv), np.zeros(0), np.zeros(mjm.nv))])
+    mjm, m, d, x = _rest_pair(xml)
     assert m.nconmax == 4
-    wmimic.forward(m, d)
-    mujoco.mj_forward(mjm, x)
-    pairs, (pos, frame, dist, _) = _match(m, d, 0, x)
-    for i, k in pairs:
-        c = x.contact[i]
-        np.testing.assert_allclose(pos[k], c.pos, atol=CONTACT_ATOL)
-        np.testing.assert_allclose(frame[k].reshape(9), c.frame, atol=CONTACT_ATOL)
-        np.testing.assert_allclose(dist[k], c.dist, atol=CONTACT_ATOL)
+    _assert_contacts_match(m, d, 0, x)
     if height < 0.2:
         assert x.ncon >= 1
         err = _rel(d.qacc.numpy()[0], x.qacc)
