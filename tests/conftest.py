@@ -70,6 +70,20 @@ def setup(name: str, nworld: int = 4, seed: int = 0, requires_grad: bool = False
     return mjm, mjds, m, d
 
 
+def mujoco_kinematics(mjm: mujoco.MjModel, qpos: np.ndarray):
+    """MuJoCo's mj_kinematics of each configuration in ``qpos`` (T, nq): body positions (T, nbody, 3), quaternions
+    (w, x, y, z) (T, nbody, 4) and rotation matrices (T, nbody, 3, 3)."""
+    mjd = mujoco.MjData(mjm)
+    pos, quat, mat = [], [], []
+    for q in qpos:
+        mjd.qpos[:] = q
+        mujoco.mj_kinematics(mjm, mjd)
+        pos.append(mjd.xpos.copy())
+        quat.append(mjd.xquat.copy())
+        mat.append(mjd.xmat.reshape(-1, 3, 3).copy())
+    return np.stack(pos), np.stack(quat), np.stack(mat)
+
+
 def poison(*arrays: wp.array):
     """Fills outputs with NaN before a stage runs, so that an element it fails to write shows up."""
     for a in arrays:

@@ -14,6 +14,7 @@ import pathlib
 import mujoco
 import numpy as np
 import pytest
+from conftest import mujoco_kinematics
 
 import wmimic
 from wmimic import quat
@@ -60,17 +61,6 @@ Y_UP = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])
 """Character axes from Mixamo's (x left, y up, z forward): v_char = Y_UP v_src."""
 
 
-def _poses(mjm, qpos):
-    d = mujoco.MjData(mjm)
-    xpos, xmat = [], []
-    for q in qpos:
-        d.qpos[:] = q
-        mujoco.mj_kinematics(mjm, d)
-        xpos.append(d.xpos.copy())
-        xmat.append(d.xmat.reshape(-1, 3, 3).copy())
-    return np.array(xpos), np.array(xmat)
-
-
 def _tpose(mjm):
     q = mjm.qpos0.copy()
     for name, angle in (("left_shoulder", np.pi / 2), ("right_shoulder", -np.pi / 2)):
@@ -85,8 +75,8 @@ def write_mixamo_bvh(path, mjm, qpos, frame_time):
     parents = [-1 if r[1] is None else names.index(r[1]) for r in MIXAMO]
     body = {r[0]: mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, r[2]) for r in MIXAMO}
     at = {r[0]: (mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, r[3]), np.array(r[4], float)) for r in MIXAMO}
-    tpos, tmat = _poses(mjm, _tpose(mjm)[None])
-    xpos, xmat = _poses(mjm, qpos)
+    tpos, _, tmat = mujoco_kinematics(mjm, _tpose(mjm)[None])
+    xpos, _, xmat = mujoco_kinematics(mjm, qpos)
 
     def point(p, m, name):
         b, off = at[name]

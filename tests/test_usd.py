@@ -7,7 +7,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from conftest import DEVICE
+from conftest import DEVICE, mujoco_kinematics
 
 import wmimic
 from wmimic.usd import grid_offsets, write_usd
@@ -28,25 +28,13 @@ def _clip_qpos(name="walk"):
         return np.array(doc["qpos"]), np.array(doc["frame_times"])
 
 
-def _mj_kinematics(mjm, qpos):
-    """MuJoCo's xpos (T, nbody, 3) and xquat (T, nbody, 4) of each configuration in ``qpos`` (T, nq)."""
-    mjd = mujoco.MjData(mjm)
-    pos, quat = [], []
-    for q in qpos:
-        mjd.qpos[:] = q
-        mujoco.mj_kinematics(mjm, mjd)
-        pos.append(mjd.xpos.copy())
-        quat.append(mjd.xquat.copy())
-    return np.stack(pos), np.stack(quat)
-
-
 def _walk_frames(nworld=2, nframe=12):
     """Body poses (nframe, nworld, nbody, ...) of the shipped walk's first frames, world w starting w frames later,
     from MuJoCo's kinematics."""
     mjm = wmimic.load_mjcf(wmimic.character_path("humanoid"))
     qpos, _ = _clip_qpos()
-    per_world = [_mj_kinematics(mjm, qpos[w : w + nframe]) for w in range(nworld)]
-    return mjm, np.stack([p for p, _ in per_world], 1), np.stack([q for _, q in per_world], 1)
+    per_world = [mujoco_kinematics(mjm, qpos[w : w + nframe]) for w in range(nworld)]
+    return mjm, np.stack([p for p, _, _ in per_world], 1), np.stack([q for _, q, _ in per_world], 1)
 
 
 def _usd_positions(path, mjm, layer="sim", world=0):
@@ -171,7 +159,7 @@ def test_play_motion_cli_writes_usd(tmp_path, capsys):
     mjm = wmimic.load_mjcf(wmimic.character_path("humanoid"))
     qpos, times = _clip_qpos()
     np.testing.assert_allclose(times[:28], np.arange(28) / 30.0, atol=1e-9)
-    expected, _ = _mj_kinematics(mjm, qpos[:28])
+    expected, _, _ = mujoco_kinematics(mjm, qpos[:28])
     got = _usd_positions(path, mjm)
     _assert_moves(got, str(path))
     for k in range(28):
@@ -199,7 +187,7 @@ def test_play_rollout_usd_follows_the_simulated_states(tmp_path, capsys):
     mjm = res["mjm"]
     for layer, key in (("sim", "qpos"), ("ref", "ref_qpos")):
         got = _usd_positions(path, mjm, layer)
-        expected, _ = _mj_kinematics(mjm, res[key][:, 0])
+        expected, _, _ = mujoco_kinematics(mjm, res[key][:, 0])
         _assert_moves(got, f"{path} {layer}")
         for k in range(got.shape[0]):
             np.testing.assert_allclose(got[k, 1:], expected[k, 1:], atol=POS_TOL, err_msg=f"{layer}, frame {k}")
