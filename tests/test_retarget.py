@@ -294,6 +294,8 @@ def test_cli_retarget_then_play_and_train(tmp_path, humanoid, capsys):
                  "--device", "cpu"]) == 0
     out = capsys.readouterr().out
     assert "keypoint error against the scaled source" in out and "joint-limit violations 0" in out
+    with np.load(clip) as saved:
+        assert str(saved["character"]) == "humanoid"
     rep = json.loads((tmp_path / "walk_rt.retarget.json").read_text())
     assert rep["loop"] == "wrap" and rep["bvh"] == os.path.abspath(bvh)
     assert rep["keypoint_err_max_m"] < 0.01
@@ -310,4 +312,4 @@ def test_cli_retarget_then_play_and_train(tmp_path, humanoid, capsys):
     assert "missing.bvh: no such BVH file" in capsys.readouterr().err
     chain = os.path.join(os.path.dirname(__file__), "models", "chain.xml")
     assert main(["retarget", "--bvh", bvh, "--map", "mixamo", "--out", clip, "--model", chain]) == 2
-    assert "chain.xml: character" in capsys.readouterr().err
+    assert "chain.xml: character 'chain'" in capsys.readouterr().err

@@ -123,7 +123,6 @@ def retarget_cmd(args: argparse.Namespace) -> int:
                           iterations=args.iterations, device=args.device)
     except RetargetError as e:
         raise (RetargetError(f"{model}: {e}") if str(e).startswith("character ") else e) from None
-    result.motion.character = mujoco_model_name(mjm)
     save_motion(result.motion, args.out)
     rep = report(result, mjm)
     rep.update(bvh=os.path.abspath(args.bvh), map=jmap.path, clip=os.path.abspath(args.out))
@@ -151,12 +150,6 @@ def retarget_cmd(args: argparse.Namespace) -> int:
         print(f"  refinement objective {rep['refine_loss'][0]:.5f} -> {rep['refine_loss'][1]:.5f}")
     print(f"wrote {path}")
     return 0
-
-
-def mujoco_model_name(mjm) -> str:
-    import mujoco
-
-    return mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_MODEL, 0) or ""
 
 
 def play_cmd(args: argparse.Namespace) -> int:

@@ -226,7 +226,8 @@ class _Character:
 
     def __init__(self, mjm: mujoco.MjModel):
         self.mjm = mjm
-        model = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_MODEL, 0) or "unnamed"
+        self.model = bytes(mjm.names).split(b"\0", 1)[0].decode()  # the model's name leads mjModel.names
+        model = self.model or "unnamed"
         self.names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(mjm.nbody)]
         d = mujoco.MjData(mjm)
         mujoco.mj_kinematics(mjm, d)
@@ -424,7 +425,7 @@ def retarget(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, 
     motion = Motion(qpos=qpos, frame_times=t_out, loop="wrap" if loop else "none",
                     source=f"retargeted from {os.path.basename(bvh.path)} [{start:g}, {end:g}] s with joint map "
                            f"{os.path.basename(jmap.path)} (scale {k:.4f})",
-                    character=jmap.character)
+                    character=ch.model)
     feet = [ch.body(c1, f"{where}: legs") for _, (_, c1) in jmap.legs]
     tilt = _level(mjm, motion.qpos, targets, feet) if level else 0.0
     loss = None
