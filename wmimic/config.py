@@ -29,6 +29,9 @@ class TrainConfig:
     """Episodes (worlds) of each evaluation, from fixed start times spread over the clip (wmimic.evaluation)."""
     eval_seconds: float = 10.0
     """Length of the evaluation episodes [s] (a clip that does not loop ends sooner, at its end)."""
+    matmul_precision: str = "high"
+    """``torch.set_float32_matmul_precision`` for the networks: ``high`` lets CUDA run float32 matrix products on
+    TF32 tensor cores (bench/profile_train.py measures the difference), ``highest`` keeps full float32."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -43,6 +46,8 @@ class TrainConfig:
             raise ValueError(f"env.num_envs must be at least 1, got {self.env.num_envs}")
         if not self.env.time_limit > 0:
             raise ValueError(f"env.time_limit must be positive, got {self.env.time_limit}")
+        if self.matmul_precision not in ("highest", "high", "medium"):
+            raise ValueError(f"matmul_precision {self.matmul_precision!r}: expected highest, high or medium")
         if self.eval_every < 0 or self.eval_envs < 1 or not self.eval_seconds > 0:
             raise ValueError(f"eval_every {self.eval_every} must not be negative, eval_envs {self.eval_envs} must be "
                              f"at least 1 and eval_seconds {self.eval_seconds} positive")

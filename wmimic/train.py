@@ -129,6 +129,7 @@ class Runner:
         self.out = out = pathlib.Path(cfg.out)
         torch.manual_seed(cfg.seed + self.rank)
         np.random.seed(cfg.seed + self.rank)
+        torch.set_float32_matmul_precision(cfg.matmul_precision)
         device = cfg.device if distributed is None else distributed.device
         self.env = env = ImitationEnv(cfg.env, device=device, seed=cfg.seed + self.rank)
         self.eval_env = None
