@@ -418,6 +418,7 @@ def pd_control(
     jnt_bodyid: wp.array[int],
     jnt_actadr: wp.array[int],
     dof_motor: wp.array[int],
+    dof_servo: wp.array[int],
     body_kp: wp.array[float],
     actuator_ctrlrange: wp.array[wp.vec2],
     # Data in:
@@ -430,8 +431,9 @@ def pd_control(
     torque limits (the motors' ctrlrange) and written to the motor of each dof. A ball joint's target is the
     rotation vector ``action[actadr:actadr+3]`` relative to the parent and its error the rotation vector of
     ``q^-1 target`` (in the child frame, as the ball's dofs); a hinge or slide target is ``action[actadr]``. The
-    damping part, kd, is the joints' ``damping``, which the Euler integrator treats implicitly.
-    Launch dim: (nworld, njnt)."""
+    damping part, kd, is the joints' ``damping``, which the Euler integrator treats implicitly. A hinge or slide
+    driven by a servo (a position actuator) gets the target itself as its ``ctrl``: the actuator applies its own
+    kp, kv and limits. Launch dim: (nworld, njnt)."""
     worldid, jntid = wp.tid()
     adr = jnt_actadr[jntid]
     if adr < 0:
@@ -448,5 +450,8 @@ def pd_control(
             ctrl[worldid, motor] = wp.clamp(kp * err[i], r[0], r[1])
     else:
         motor = dof_motor[dadr]
+        if dof_servo[dadr]:
+            ctrl[worldid, motor] = action[worldid, adr]
+            return
         r = actuator_ctrlrange[motor]
         ctrl[worldid, motor] = wp.clamp(kp * (action[worldid, adr] - qpos[worldid, jnt_qposadr[jntid]]), r[0], r[1])

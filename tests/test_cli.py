@@ -8,7 +8,6 @@ import subprocess
 import sys
 import time
 
-import mujoco
 import pytest
 from conftest import DEEPMIMIC, needs_deepmimic
 
@@ -106,9 +105,10 @@ def test_bad_clip_messages(tmp_path):
     chain = str(pathlib.Path(__file__).parent / "models" / "chain.xml")
     r = _run("play-motion", "--device", "cpu", "--model", chain, "--seconds", "0.1")
     assert r.returncode == 2, r.stderr
-    assert "the clip was made for character 'humanoid', with 43 joint coordinates (nq) per frame" in r.stderr
-    mjm = mujoco.MjModel.from_xml_path(chain)
-    assert f"this model has {mjm.nq} in {mjm.njnt} joints" in r.stderr
+    assert "no shipped clip is made for the character 'chain'; give one with --motion" in r.stderr
+    r = _run("play-motion", "--device", "cpu", "--model", chain, "--motion", "walk", "--seconds", "0.1")
+    assert r.returncode == 2, r.stderr
+    assert "the clip was made for character 'humanoid'; this model is 'chain'" in r.stderr
 
 
 def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path):

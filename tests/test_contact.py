@@ -16,9 +16,9 @@ import wmimic
 
 DROP = str(TESTS / "models" / "drop.xml")
 SELF = {"pile": str(TESTS / "models" / "pile.xml"), "fold": str(TESTS / "models" / "fold.xml"),
-        "blocks": str(TESTS / "models" / "blocks.xml")}
+        "blocks": str(TESTS / "models" / "blocks.xml"), "humanoid_hinge": wmimic.character_path("humanoid_hinge")}
 """Models whose bodies collide with each other: sphere-sphere, sphere-capsule, sphere-box and capsule-capsule
-pairs."""
+pairs (humanoid_hinge is the shipped self-colliding character)."""
 CONTACT_ATOL = 1e-5
 """Contact positions, normals and dist."""
 QACC_RTOL = 1e-3
@@ -85,7 +85,7 @@ def _random_states(name, n, seed):
 
 def _self_states(name, n, seed):
     """Random states of a self-colliding model: the free bodies near their MJCF positions (pile, blocks: 3 cm apart at
-    random; fold: the torso lowered by up to 0.4 m so that the limbs reach the floor), random orientations and joint
+    random; fold and humanoid_hinge: the torso lowered by up to 0.4 m so that the limbs reach the floor), random orientations and joint
     angles, so that bodies overlap each other and the floor."""
     mjm = mujoco.MjModel.from_xml_path(SELF[name])
     rng = np.random.default_rng(seed)
@@ -96,15 +96,17 @@ def _self_states(name, n, seed):
             if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
                 adr = mjm.jnt_qposadr[j]
                 qpos[adr:adr + 3] = mjm.qpos0[adr:adr + 3] + rng.normal(size=3) * 0.03
-                if name == "fold":
+                if name in ("fold", "humanoid_hinge"):
                     qpos[adr + 2] -= rng.uniform(0.0, 0.4)
-        states.append((qpos, rng.normal(size=mjm.nv) * 0.3, np.zeros(mjm.nu), np.zeros(mjm.nv)))
+        # humanoid_hinge's position actuators hold the pose (ctrl = the joint's angle), as a PD target would
+        ctrl = qpos[mjm.jnt_qposadr[mjm.actuator_trnid[:, 0]]] if mjm.nu else np.zeros(0)
+        states.append((qpos, rng.normal(size=mjm.nv) * 0.3, ctrl, np.zeros(mjm.nv)))
     return mjm, states
 
 
 def _states(case):
     if case in SELF:
-        return _self_states(case, 4, {"pile": 11, "fold": 12, "blocks": 13}[case])
+        return _self_states(case, 4, {"pile": 11, "fold": 12, "blocks": 13, "humanoid_hinge": 14}[case])
     if case.startswith("humanoid/"):
         return mujoco.MjModel.from_xml_path(MODELS["humanoid"]), _humanoid_states()[case.split("/")[1]]
     if case == "hinge_humanoid":
@@ -182,7 +184,7 @@ def _rest_pair(xml):
 
 
 CASES = ["humanoid/standing", "humanoid/one_foot", "humanoid/falling", "humanoid/lying", "hinge_humanoid", "drop",
-         "pile", "fold", "blocks"]
+         "pile", "fold", "blocks", "humanoid_hinge"]
 
 
 @pytest.mark.parametrize("case", CASES)

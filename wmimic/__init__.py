@@ -21,7 +21,7 @@ from wmimic.forward import (
     solve_m,
     step,
 )
-from wmimic.io import character_path, load_mjcf, make_data, put_model
+from wmimic.io import character_file, character_path, load_mjcf, make_data, put_model
 from wmimic.motion import Motion, MotionError, load_motion, save_motion
 from wmimic.reference import reference_state
 from wmimic.reward import imitation_reward, pose_metrics, reward_buffers
@@ -33,6 +33,7 @@ __all__ = [
     "Model",
     "Motion",
     "MotionError",
+    "character_file",
     "character_path",
     "crb",
     "euler",

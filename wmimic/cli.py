@@ -55,11 +55,12 @@ def play_motion(args: argparse.Namespace) -> int:
 
     wp.config.log_level = wp.LOG_WARNING
     import wmimic
-    from wmimic.retarget import lowest_point
+    from wmimic.io import lowest_point
+    from wmimic.motion import default_motion
 
-    mjm = wmimic.load_mjcf(args.model or wmimic.character_path("humanoid"))
+    mjm = wmimic.load_mjcf(wmimic.character_file(args.model or ""))
     m = wmimic.put_model(mjm, device=args.device)
-    motion = wmimic.load_motion(args.motion, m)
+    motion = wmimic.load_motion(args.motion or default_motion(m.model_name), m)
     d = wmimic.make_data(m, args.num_envs)
     offsets = np.arange(args.num_envs) * motion.duration / args.num_envs
     nframe = int(round(args.seconds * args.fps)) + 1
@@ -110,7 +111,7 @@ def retarget_cmd(args: argparse.Namespace) -> int:
 
     jmap = load_joint_map(args.map)
     bvh = read_bvh(args.bvh, args.units if args.units is not None else jmap.units)
-    model = args.model or wmimic.character_path("humanoid")
+    model = wmimic.character_file(args.model or "")
     mjm = wmimic.load_mjcf(model)
     start, end, loop = args.start, args.end, args.loop
     try:
@@ -266,7 +267,13 @@ def train_cmd(args: argparse.Namespace) -> int:
     device = args.device or _default_device()
     device_check(device)
     cuda = device.startswith("cuda")
-    stem = pathlib.Path(str(args.motion)).stem
+    motion = args.motion
+    if motion is None:
+        from wmimic.io import character_file, load_mjcf, model_name
+        from wmimic.motion import default_motion
+
+        motion = default_motion(model_name(load_mjcf(character_file(args.model or ""))))
+    stem = pathlib.Path(str(motion)).stem
     out = args.out or (f"runs/{stem}" if args.task == "none" else f"runs/{stem}_{args.task}")
     if args.resume:
         ckpt = load_checkpoint(pathlib.Path(out) / "last.pt", resumable=True)
@@ -280,7 +287,7 @@ def train_cmd(args: argparse.Namespace) -> int:
                              f"it (or --minutes) to train on")
     else:
         num_envs = args.num_envs or (4096 if cuda else 64)
-        env = EnvConfig(motion=args.motion, num_envs=num_envs, time_limit=args.time_limit, physics=args.physics,
+        env = EnvConfig(motion=motion, character=args.model or "", num_envs=num_envs, time_limit=args.time_limit, physics=args.physics,
                         residual=not args.absolute_targets, obs=args.obs, fall_contacts=args.fall_contacts,
                         root_rot_fail=args.root_rot_fail, task=args.task,
                         task_options=_task_options(args),
@@ -289,7 +296,7 @@ def train_cmd(args: argparse.Namespace) -> int:
         iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
         cfg = TrainConfig(env=env, ppo=ppo, iterations=iterations, minutes=args.minutes or 0.0, seed=args.seed,
                           device=device, out=out, eval_every=args.eval_every, eval_envs=args.eval_envs,
-                          eval_seconds=args.eval_seconds)
+                          eval_seconds=args.eval_seconds, matmul_precision=args.matmul_precision)
     print(f"wmimic train: motion {cfg.env.motion}, {cfg.env.num_envs} worlds on {cfg.device}, "
           f"{'until iteration ' + str(cfg.iterations) if cfg.iterations else f'{cfg.minutes:g} min'}, run {cfg.out}")
     group = dist_mod.Distributed(cfg.device) if dist_mod.launched() else None
@@ -376,6 +383,29 @@ def _world(text: str):
     return INDEX(text)
 
 
+def export_bvh_cmd(args: argparse.Namespace) -> int:
+    import numpy as np
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    import wmimic
+    from wmimic.motion import default_motion
+    from wmimic.retarget import export_bvh
+
+    mjm = wmimic.load_mjcf(wmimic.character_file(args.model or ""))
+    m = wmimic.put_model(mjm, device="cpu")
+    motion = wmimic.load_motion(args.motion or default_motion(m.model_name), m)
+    frame_time = 1.0 / args.fps
+    times = np.arange(int(np.floor(motion.duration * args.fps + 1e-6)) + 1) * frame_time
+    d = wmimic.make_data(m, len(times))
+    d.time.assign(times)
+    wmimic.reference_state(m, d, motion)
+    export_bvh(mjm, d.qpos.numpy().astype(np.float64), frame_time, args.out)
+    print(f"wrote {args.out}: {len(times)} frames at {args.fps:g} fps ({motion.duration:.3f} s of {motion.name}), "
+          f"{m.nbody - 1} joints named as the bodies of {m.model_name!r}; metres, z up, x forward")
+    return 0
+
+
 def export_cmd(args: argparse.Namespace) -> int:
     from wmimic.checkpoint import export_policy
 
@@ -433,7 +463,8 @@ def main(argv: list[str] | None = None) -> int:
     checkpoint_help = "RUN_DIR/best.pt or last.pt, an exported policy, or a shipped policy's name (walk)"
 
     p = command("play-motion", "play a motion clip through the batched kinematics and report on it")
-    p.add_argument("--motion", default="walk", help="shipped clip name (walk, stand) or a .npz / DeepMimic file")
+    p.add_argument("--motion", default=None, help="shipped clip name (walk, stand, hinge_walk) or a .npz / DeepMimic "
+                   "file (default: the character's shipped clip, walk for the humanoid)")
     p.add_argument("--model", default=None, help="MJCF file (default: the shipped humanoid)")
     p.add_argument("--seconds", type=POSITIVE, default=3.0, help="how long to play [s]")
     p.add_argument("--fps", type=POSITIVE, default=30.0, help="frames per second")
@@ -479,7 +510,10 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=play_cmd)
 
     p = command("train", "train a policy to imitate a clip with PPO")
-    p.add_argument("--motion", default="walk", help="shipped clip name or a clip file (default: the shipped walk)")
+    p.add_argument("--motion", default=None, help="shipped clip name or a clip file (default: the character's shipped "
+                   "clip, the walk for the humanoid)")
+    p.add_argument("--model", default=None, help="MJCF character: a file or a shipped character's name (humanoid, "
+                   "humanoid_hinge; default: the humanoid)")
     p.add_argument("--num-envs", type=COUNT, default=None, help="worlds (default: 64 on CPU, 4096 on CUDA)")
     p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda when present)")
     p.add_argument("--physics", choices=("auto", "warp", "mujoco"), default="auto",
@@ -515,6 +549,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-envs", type=COUNT, default=16, help="episodes of each evaluation, from fixed phases")
     p.add_argument("--eval-seconds", type=POSITIVE, default=10.0, help="length of the evaluation episodes [s]")
     p.add_argument("--seed", type=INDEX, default=0, help="random seed of the policy, the worlds and the updates")
+    p.add_argument("--matmul-precision", choices=("highest", "high", "medium"), default="high",
+                   help="float32 matrix products of the networks: high allows TF32 tensor cores on CUDA, highest "
+                        "keeps full float32")
     p.add_argument("--out", default=None, help="run directory (default runs/MOTION)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -552,6 +589,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="curves.png", help="output image (.png, .svg or .pdf)")
     p.add_argument("--smooth", type=COUNT, default=1, help="average each curve over this many iterations")
     p.set_defaults(func=plot_cmd)
+
+    p = command("export-bvh", "write a clip as a BVH file (joints named as the character's bodies), to view it or "
+                "retarget it onto another character")
+    p.add_argument("--motion", default=None, help="shipped clip name or a clip file (default: the character's clip)")
+    p.add_argument("--model", default=None, help="the clip's character: a file or a shipped name (default: humanoid)")
+    p.add_argument("--out", required=True, help="output .bvh file")
+    p.add_argument("--fps", type=POSITIVE, default=30.0, help="frame rate of the file")
+    p.set_defaults(func=export_bvh_cmd)
 
     p = command("export", "write a run's policy alone (actor and normalizer, a few MB) for play and eval")
     p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")

@@ -27,7 +27,8 @@ from wmimic.types import Data, Model
 
 
 def pd_control(m: Model, d: Data, action: wp.array):
-    """Writes the PD torques for the targets ``action`` (nworld, nact) into the motors' ``ctrl``.
+    """Writes the PD torques for the targets ``action`` (nworld, nact) into the motors' ``ctrl``, and the targets
+    themselves into the ``ctrl`` of servos (position actuators, which apply their own gains).
 
     Raises:
       ValueError: when the model has a targeted dof without a motor (``m.pd_missing``) or the action has the
@@ -38,7 +39,7 @@ def pd_control(m: Model, d: Data, action: wp.array):
     if tuple(action.shape) != (d.nworld, m.nact):
         raise ValueError(f"action: shape {tuple(action.shape)}, expected (nworld, nact) = ({d.nworld}, {m.nact})")
     wp.launch(_dyn.pd_control, dim=(d.nworld, m.njnt),
-              inputs=[m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, m.jnt_bodyid, m.jnt_actadr, m.dof_motor, m.body_kp,
+              inputs=[m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, m.jnt_bodyid, m.jnt_actadr, m.dof_motor, m.dof_servo, m.body_kp,
                       m.actuator_ctrlrange, d.qpos, action],
               outputs=[d.ctrl], device=m.device)
 
@@ -75,6 +76,9 @@ def mujoco_pd_ctrl(m: Model, qpos: np.ndarray, action: np.ndarray) -> np.ndarray
             mujoco.mju_subQuat(err, target, q)
             torque = kp * err
             motors = h["dof_motor"][dadr:dadr + 3]
+        elif h["dof_servo"][dadr]:
+            ctrl[h["dof_motor"][dadr]] = action[adr]  # a position actuator: its ctrl is the target
+            continue
         else:
             torque = np.array([kp * (action[adr] - qpos[qadr])])
             motors = h["dof_motor"][dadr:dadr + 1]

@@ -57,7 +57,7 @@ from mujoco import rollout as _rollout
 
 from wmimic.constraint import collision
 from wmimic.control import control_step, pd_control
-from wmimic.io import character_path, load_mjcf, make_data, put_model
+from wmimic.io import character_file, load_mjcf, make_data, put_model
 from wmimic.kernels import env as _env
 from wmimic.motion import Termination, load_motion
 from wmimic.reference import reference_state
@@ -73,7 +73,8 @@ class EnvConfig:
     motion: str = "walk"
     """Clip: a shipped name or a path (.npz, or a DeepMimic .txt/.json)."""
     character: str = ""
-    """MJCF file of the character; the shipped humanoid when empty."""
+    """MJCF file of the character, or a shipped character's name (wmimic.io.character_file); the shipped humanoid
+    when empty."""
     num_envs: int = 16
     """Number of worlds."""
     control_hz: float = 30.0
@@ -120,7 +121,7 @@ class ImitationEnv:
         self.cfg = cfg
         self.base_seed = seed
         """The seed the environment was built with (tasks derive their generators' seeds from it)."""
-        mjm = load_mjcf(cfg.character or character_path("humanoid"))
+        mjm = load_mjcf(character_file(cfg.character))
         self.mjm = mjm
         self.m = m = put_model(mjm, device=device)
         self.device = m.device

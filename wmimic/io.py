@@ -28,6 +28,24 @@ def character_path(name: str = "humanoid") -> str:
     return str(path)
 
 
+def character_file(name_or_path: str | os.PathLike = "") -> str:
+    """The MJCF file of a character: a path to an existing file, or the name of a shipped character
+    (``humanoid``, ``humanoid_hinge``); empty: the shipped humanoid."""
+    text = os.fspath(name_or_path)
+    if not text:
+        return character_path("humanoid")
+    if os.path.isfile(text):
+        return text
+    if os.sep not in text and not text.endswith(".xml"):
+        return character_path(text)
+    raise FileNotFoundError(f"{text}: no such MJCF file")
+
+
+def model_name(mjm: mujoco.MjModel) -> str:
+    """The model's name (``<mujoco model="...">``), which leads ``mjModel.names``."""
+    return bytes(mjm.names).split(b"\0", 1)[0].decode()
+
+
 def load_mjcf(path: str | os.PathLike) -> mujoco.MjModel:
     """Compiles an MJCF file with MuJoCo, with an error that names the file when it cannot."""
     path = os.fspath(path)
@@ -42,8 +60,10 @@ def load_mjcf(path: str | os.PathLike) -> mujoco.MjModel:
 def _character(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
     """Per-body character numbers from ``body_user``, or defaults for models without them.
 
-    Defaults: diff_weight 1 for every body with a joint, end effectors are the leaf bodies, no PD gains, no fall
-    contacts.
+    Defaults: diff_weight 1 for every body with a joint, end effectors are the leaf bodies, no PD gains (a model
+    without them is driven through position actuators, see :func:`_pd_layout`), and the fall set is every body but
+    those that stand on the floor in the default pose (:func:`standing_bodies`: the feet of a humanoid whose
+    ``qpos0`` stands); none for a model without a free joint.
     """
     if mjm.nuser_body >= NUSER_BODY:
         user = np.asarray(mjm.body_user[:, :NUSER_BODY], dtype=np.float64)
@@ -58,13 +78,52 @@ def _character(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
     has_child[mjm.body_parentid[1:]] = True
     leaf = ~has_child
     leaf[0] = False
+    fall = np.zeros(mjm.nbody, dtype=np.int32)
+    if np.any(np.asarray(mjm.jnt_type) == int(mujoco.mjtJoint.mjJNT_FREE)):
+        fall[1:] = 1
+        fall[standing_bodies(mjm)] = 0
     return {
         "kp": np.zeros(mjm.nbody),
         "kd": np.zeros(mjm.nbody),
         "diffweight": (mjm.body_jntnum > 0).astype(np.float64),
         "endeff": leaf.astype(np.int32),
-        "fallcontact": np.zeros(mjm.nbody, dtype=np.int32),
+        "fallcontact": fall,
     }
+
+
+STANDING_TOLERANCE = 0.02
+"""A body stands on the floor in the default pose when its lowest geom point is within this [m] of the character's
+lowest point (:func:`standing_bodies`)."""
+
+
+def lowest_point(geom_type, geom_size, geom_xpos, geom_xmat):
+    """Height of the lowest point of each geom [m] (spheres, capsules, boxes; others give their centre)."""
+    z = geom_xpos[..., 2].copy()
+    r = geom_size[:, 0]
+    sphere = geom_type == mujoco.mjtGeom.mjGEOM_SPHERE
+    capsule = geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE
+    box = geom_type == mujoco.mjtGeom.mjGEOM_BOX
+    z[..., sphere] -= r[sphere]
+    # Capsule: the lower cap's centre is half a length along the axis (the geom's z) from the centre.
+    axis_z = np.abs(geom_xmat[..., 2, 2])
+    z[..., capsule] -= (axis_z * geom_size[:, 1])[..., capsule] + r[capsule]
+    # Box: the support point extends |R e_i| * half size along each local axis.
+    ext = np.abs(geom_xmat[..., 2, :]) * geom_size
+    z[..., box] -= ext.sum(-1)[..., box]
+    return z
+
+
+def standing_bodies(mjm: mujoco.MjModel) -> np.ndarray:
+    """The bodies (indices) whose geoms reach within :data:`STANDING_TOLERANCE` of the character's lowest point in
+    the default pose ``qpos0``: a humanoid's feet, when its MJCF stands it on the floor."""
+    d = mujoco.MjData(mjm)
+    mujoco.mj_kinematics(mjm, d)
+    g = np.flatnonzero(np.asarray(mjm.geom_bodyid) > 0)
+    if not len(g):
+        return np.zeros(0, dtype=int)
+    low = lowest_point(np.asarray(mjm.geom_type)[g], np.asarray(mjm.geom_size)[g], d.geom_xpos[g],
+                       d.geom_xmat.reshape(-1, 3, 3)[g])
+    return np.unique(np.asarray(mjm.geom_bodyid)[g][low <= low.min() + STANDING_TOLERANCE])
 
 
 _ENABLE_IGNORED = ("mjENBL_ENERGY", "mjENBL_FWDINV", "mjENBL_INVDISCRETE")
@@ -159,14 +218,23 @@ def _actuators(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
     }
 
 
-def _pd_layout(mjm: mujoco.MjModel) -> tuple[np.ndarray, int, np.ndarray, str]:
-    """The PD action layout and the motor of each dof.
+def _pd_layout(mjm: mujoco.MjModel) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, str]:
+    """The PD action layout and the actuator that PD control drives for each dof.
 
     Every joint but free ones takes targets, in joint order: three numbers (a rotation vector) for a ball joint,
-    one for a hinge or slide. A dof's motor is a plain motor actuator (fixed gain 1, no bias) on its joint whose
-    gear is the unit vector of that dof. Returns ``(jnt_actadr, nact, dof_motor, missing)``: ``jnt_actadr`` is -1
-    for free joints, ``nact`` the action size, ``dof_motor`` -1 where no motor drives the dof, and ``missing`` names the first such dof ("" when
-    every targeted dof has its motor).
+    one for a hinge or slide. A dof is driven by one of:
+
+    - a *motor*: an actuator on its joint with fixed gain 1, no bias and a gear that is the unit vector of the dof;
+      wmimic computes the torque kp (target - q) with the body's kp (the character's user data) and writes it to
+      the motor's ``ctrl``;
+    - a *servo* (hinges and slides only): a MuJoCo ``position`` actuator on the joint with unit gear (fixed gain kp,
+      affine bias ``0, -kp, -kv``); wmimic writes the target itself to its ``ctrl`` and MuJoCo's actuation makes
+      the force kp (ctrl - q) - kv qdot, so the gains are the actuator's.
+
+    A motor is preferred where a dof has both. Returns ``(jnt_actadr, nact, dof_motor, dof_servo, missing)``:
+    ``jnt_actadr`` is -1 for free joints, ``nact`` the action size, ``dof_motor`` the driving actuator or -1,
+    ``dof_servo`` 1 where that actuator is a servo, and ``missing`` names the first targeted dof that has neither
+    ("" when every one has).
     """
     jnt_actadr = np.full(mjm.njnt, -1, dtype=np.int32)
     adr = 0
@@ -177,24 +245,38 @@ def _pd_layout(mjm: mujoco.MjModel) -> tuple[np.ndarray, int, np.ndarray, str]:
         jnt_actadr[j] = adr
         adr += 3 if t == int(mujoco.mjtJoint.mjJNT_BALL) else 1
     dof_motor = np.full(mjm.nv, -1, dtype=np.int32)
+    dof_servo = np.zeros(mjm.nv, dtype=np.int32)
+    ball = int(mujoco.mjtJoint.mjJNT_BALL)
     for a in range(mjm.nu):
-        plain = (mjm.actuator_gainprm[a, 0] == 1.0 and mjm.actuator_biastype[a] == int(mujoco.mjtBias.mjBIAS_NONE))
-        if not plain:
-            continue
         j = mjm.actuator_trnid[a, 0]
-        ndof = 3 if mjm.jnt_type[j] == int(mujoco.mjtJoint.mjJNT_BALL) else 1
+        if mjm.actuator_trntype[a] != int(mujoco.mjtTrn.mjTRN_JOINT) or mjm.jnt_type[j] == int(mujoco.mjtJoint.mjJNT_FREE):
+            continue
+        gain, bias = mjm.actuator_gainprm[a, 0], mjm.actuator_biasprm[a, :3]
+        fixed = mjm.actuator_gaintype[a] == int(mujoco.mjtGain.mjGAIN_FIXED) and \
+            mjm.actuator_dyntype[a] == int(mujoco.mjtDyn.mjDYN_NONE)
+        motor = fixed and gain == 1.0 and mjm.actuator_biastype[a] == int(mujoco.mjtBias.mjBIAS_NONE)
+        servo = (fixed and gain > 0 and mjm.jnt_type[j] != ball and mjm.actuator_biastype[a] == int(
+            mujoco.mjtBias.mjBIAS_AFFINE) and bias[0] == 0.0 and bias[1] == -gain)
+        if not (motor or servo):
+            continue
+        ndof = 3 if mjm.jnt_type[j] == ball else 1
         gear = np.asarray(mjm.actuator_gear[a, :ndof])
         k = int(np.argmax(np.abs(gear)))
-        if gear[k] == 1.0 and np.count_nonzero(gear) == 1:
-            dof_motor[mjm.jnt_dofadr[j] + k] = a
+        if gear[k] != 1.0 or np.count_nonzero(gear) != 1:
+            continue
+        dof = mjm.jnt_dofadr[j] + k
+        if dof_motor[dof] < 0 or (motor and dof_servo[dof]):
+            dof_motor[dof], dof_servo[dof] = a, int(not motor)
     missing = ""
     for i in range(mjm.nv):
         j = mjm.dof_jntid[i]
         if jnt_actadr[j] >= 0 and dof_motor[i] < 0:
             name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
-            missing = f"joint {name!r} dof {i - mjm.jnt_dofadr[j]} has no motor with unit gear along it"
+            missing = (f"joint {name!r} dof {i - mjm.jnt_dofadr[j]} has no motor (gain 1, unit gear along it) and no "
+                       "position actuator with unit gear on it" + (" (ball joints take motors only)"
+                                                                   if mjm.jnt_type[j] == ball else ""))
             break
-    return jnt_actadr, adr, dof_motor, missing
+    return jnt_actadr, adr, dof_motor, dof_servo, missing
 
 
 MJMINVAL = 1e-15
@@ -435,7 +517,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             ground = float(mjm.geom_pos[g, 2])
             break
     char = _character(mjm)
-    jnt_actadr, nact, dof_motor, pd_missing = _pd_layout(mjm)
+    jnt_actadr, nact, dof_motor, dof_servo, pd_missing = _pd_layout(mjm)
     cl = _constraint_layout(mjm)
     rows, pairs, con = cl["rows"], cl["pairs"], cl["con"]
     # the dofs each efc row's Jacobian can touch: a limit its joint's, a contact its bodies' ancestors'
@@ -497,6 +579,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         "body_kp": char["kp"],
         "jnt_actadr": jnt_actadr,
         "dof_motor": dof_motor,
+        "dof_servo": dof_servo,
         "actuator_ctrlrange": act["ctrlrange"],
         "lim_jnt": np.asarray(cl["lim_jnt"], dtype=np.int32),
         "lim_side": np.asarray(cl["lim_side"], dtype=np.int32),
@@ -516,6 +599,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         ngeom=mjm.ngeom,
         nu=mjm.nu,
         nact=nact,
+        model_name=model_name(mjm),
         body_names=_names(mjm, mujoco.mjtObj.mjOBJ_BODY, mjm.nbody),
         jnt_names=_names(mjm, mujoco.mjtObj.mjOBJ_JOINT, mjm.njnt),
         geom_names=_names(mjm, mujoco.mjtObj.mjOBJ_GEOM, mjm.ngeom),
@@ -572,6 +656,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         actuator_forcelimited=iarr(act["forcelimited"]),
         jnt_actadr=iarr(jnt_actadr),
         dof_motor=iarr(dof_motor),
+        dof_servo=iarr(dof_servo),
         pd_missing=pd_missing,
         nlimit=len(cl["lim_jnt"]),
         nconmax=len(con["geom1"]),

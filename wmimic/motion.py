@@ -254,6 +254,9 @@ def _finish(motion: Motion, m: Model, where: str, quat_tol: float = QUAT_TOL) ->
         raise MotionError(f"{where}: the clip has no frames")
     if motion.qpos.ndim != 2:
         raise MotionError(f"{where}: field 'qpos' has shape {motion.qpos.shape}, expected (nframe, {m.nq})")
+    if motion.character and m.model_name and motion.character != m.model_name:
+        raise MotionError(f"{where}: the clip was made for character {motion.character!r}; this model is "
+                          f"{m.model_name!r} (retarget the source onto it: wmimic retarget --model)")
     if motion.qpos.shape[1] != m.nq:
         made_for = f"character {motion.character!r}" if motion.character else "another character"
         raise MotionError(
@@ -394,6 +397,19 @@ def shipped_motions() -> list[str]:
     """Names of the clips shipped in ``motions/``."""
     return sorted(p.name[:-4] for p in importlib.resources.files("wmimic.motions").iterdir()
                   if p.name.endswith(".npz"))
+
+
+def default_motion(character: str) -> str:
+    """The shipped clip a character trains on when none is given: ``walk`` for the humanoid, else the first
+    shipped clip made for the character (its ``character`` field)."""
+    if character == "humanoid":
+        return "walk"
+    for name in shipped_motions():
+        with np.load(motion_path(name), allow_pickle=False) as doc:
+            if "character" in doc and str(doc["character"]) == character:
+                return name
+    raise FileNotFoundError(f"no shipped clip is made for the character {character!r}; give one with --motion "
+                            "(wmimic retarget makes one from a BVH file)")
 
 
 def motion_path(path_or_name: str | os.PathLike) -> str:

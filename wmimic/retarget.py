@@ -58,7 +58,8 @@ import mujoco
 import numpy as np
 
 from wmimic import quat
-from wmimic.bvh import BVH, _units
+from wmimic.bvh import BVH, _units, write_bvh
+from wmimic.io import lowest_point, model_name
 from wmimic.motion import Motion
 
 MAP_FORMAT = "wmimic.jointmap"
@@ -226,7 +227,7 @@ class _Character:
 
     def __init__(self, mjm: mujoco.MjModel):
         self.mjm = mjm
-        self.model = bytes(mjm.names).split(b"\0", 1)[0].decode()  # the model's name leads mjModel.names
+        self.model = model_name(mjm)
         model = self.model or "unnamed"
         self.names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(mjm.nbody)]
         d = mujoco.MjData(mjm)
@@ -238,11 +239,13 @@ class _Character:
         if len(free) != 1 or mjm.jnt_qposadr[free[0]] != 0:
             raise RetargetError(f"character {model!r}: needs one free joint at qpos[0:7] (its root) to retarget onto")
         self.root = int(mjm.jnt_bodyid[free[0]])
+        hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
         for b in range(1, mjm.nbody):
-            if mjm.body_jntnum[b] > 1:
-                raise RetargetError(f"character {model!r}: body {self.names[b]!r} has {mjm.body_jntnum[b]} joints; "
-                                    f"retargeting supports one joint per body (free, ball or hinge)")
-            if mjm.body_jntnum[b] == 1 and mjm.jnt_type[mjm.body_jntadr[b]] == mujoco.mjtJoint.mjJNT_SLIDE:
+            types = [int(mjm.jnt_type[j]) for j in range(mjm.body_jntadr[b], mjm.body_jntadr[b] + mjm.body_jntnum[b])]
+            if len(types) > 1 and any(t != hinge for t in types):
+                raise RetargetError(f"character {model!r}: body {self.names[b]!r} has {len(types)} joints that are not "
+                                    f"all hinges; retargeting takes one free, ball or hinge joint per body, or hinges")
+            if types == [int(mujoco.mjtJoint.mjJNT_SLIDE)]:
                 raise RetargetError(f"character {model!r}: body {self.names[b]!r}: slide joints are not retargeted")
 
     def body(self, name: str, where: str) -> int:
@@ -380,7 +383,16 @@ def retarget(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, 
             continue
         jid = int(mjm.body_jntadr[b])
         jtype, adr = mjm.jnt_type[jid], int(mjm.jnt_qposadr[jid])
-        if jtype == mujoco.mjtJoint.mjJNT_FREE:
+        if mjm.body_jntnum[b] > 1:  # hinges only (checked by _Character): the angles that best make the rotation
+            jids = range(jid, jid + mjm.body_jntnum[b])
+            axes = np.asarray(mjm.jnt_axis[jid:jid + mjm.body_jntnum[b]], dtype=np.float64)
+            local = np.broadcast_to(np.eye(3), (nsrc, 3, 3)) if target is None else \
+                np.swapaxes(frame, -1, -2) @ target
+            angles = _hinge_chain_angles(axes, local, [mjm.jnt_range[j] if mjm.jnt_limited[j] else None for j in jids])
+            for i, j in enumerate(jids):
+                qpos[:, mjm.jnt_qposadr[j]] = angles[:, i] + mjm.qpos0[mjm.jnt_qposadr[j]]
+            glob[b] = frame @ _chain_rotation(axes, angles)
+        elif jtype == mujoco.mjtJoint.mjJNT_FREE:
             glob[b] = target
             qpos[:, 3:7] = quat.from_matrix(target)
         elif jtype == mujoco.mjtJoint.mjJNT_BALL:
@@ -463,6 +475,44 @@ def _clamp_limits(mjm: mujoco.MjModel, qpos: np.ndarray):
             qpos[:, adr] = np.clip(qpos[:, adr], *mjm.jnt_range[j])
 
 
+def _chain_rotation(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """The rotation of hinges about ``axes`` (k, 3) applied in order (as MuJoCo applies a body's joints) by
+    ``angles`` (n, k): (n, 3, 3)."""
+    r = np.broadcast_to(np.eye(3), (angles.shape[0], 3, 3)).copy()
+    for i, axis in enumerate(axes):
+        r = r @ quat.to_matrix(quat.exp(angles[:, i:i + 1] * axis))
+    return r
+
+
+def _hinge_chain_angles(axes: np.ndarray, local: np.ndarray, ranges: list, iterations: int = 30) -> np.ndarray:
+    """Angles (n, k) of hinges about ``axes`` (k, 3), applied in order, whose rotation is closest to ``local``
+    (n, 3, 3): Gauss-Newton on the rotation vector of R(angles)^T local, frame by frame, each frame starting from
+    the solution of the one before, within ``ranges`` (per hinge (low, high) or None). Three independent axes
+    reach any rotation; fewer give the nearest in the least-squares sense."""
+    n, k = local.shape[0], len(axes)
+    angles = np.zeros((n, k))
+    theta = np.zeros(k)
+    for f in range(n):
+        for _ in range(iterations):
+            r = _chain_rotation(axes, theta[None])[0]
+            err = quat.log(quat.from_matrix(r.T @ local[f]))
+            # the angular velocity of the chain's end frame per unit angle of hinge i: later rotations carry it over
+            jac = np.zeros((3, k))
+            after = np.eye(3)
+            for i in range(k - 1, -1, -1):
+                jac[:, i] = after.T @ axes[i]
+                after = quat.to_matrix(quat.exp(theta[i] * axes[i])) @ after
+            step = np.linalg.lstsq(jac, err, rcond=1e-6)[0]
+            theta = theta + step
+            for i, rng in enumerate(ranges):
+                if rng is not None:
+                    theta[i] = np.clip(theta[i], *rng)
+            if np.abs(step).max() < 1e-10:
+                break
+        angles[f] = theta
+    return angles
+
+
 def _hinge_angle(axis: np.ndarray, u: np.ndarray, want: np.ndarray) -> np.ndarray:
     """Angles about ``axis`` that turn ``u`` closest to each ``want`` (n, 3): the angle between their projections
     on the plane normal to the axis."""
@@ -487,6 +537,39 @@ def _resample(mjm, t_src, qpos, targets, root, t_out):
     return out, targets[i] * (1 - lerp) + targets[i + 1] * lerp, root[i] * (1 - a)[:, None] + root[i + 1] * a[:, None]
 
 
+def export_bvh(mjm: mujoco.MjModel, qpos: np.ndarray, frame_time: float, path: str | os.PathLike):
+    """Writes the frames ``qpos`` (nframe, nq) of a character as a BVH file (``wmimic export-bvh``), to look at in
+    animation tools or to retarget onto another character.
+
+    The BVH's joints are the character's bodies (world excluded), with their names; its rest pose (all rotations
+    zero) is the character's zero pose (``qpos0``), offsets are the zero pose's body positions relative to the
+    parent in world axes [m, z up, x forward], and each joint's rotation is its body's rotation from the zero pose.
+    A leaf body whose geoms are off its origin gets an End Site (``<body>_End``) at twice its geoms' mean centre,
+    so that the end segment has a direction (the head's top, the toe). Bodies whose joints sit at their origin (as
+    the humanoid's) are reproduced exactly: reading the file back gives the bodies' positions and rotations."""
+    n = qpos.shape[0]
+    zero = character_poses(mjm, np.asarray(mjm.qpos0, dtype=np.float64)[None])
+    xpos, xmat, _, _ = character_poses(mjm, qpos)
+    names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(1, mjm.nbody)]
+    parent = [int(mjm.body_parentid[b]) - 1 for b in range(1, mjm.nbody)]
+    offsets = [zero[0][0, b] - (zero[0][0, p + 1] if p >= 0 else 0.0) for b, p in zip(range(1, mjm.nbody), parent)]
+    offsets[0] = np.zeros(3)
+    glob = np.einsum("nbij,bkj->nbik", xmat[:, 1:], zero[1][0, 1:])  # rotation from the zero pose, world axes
+    rot = [glob[:, i] if p < 0 else np.swapaxes(glob[:, p], -1, -2) @ glob[:, i] for i, p in enumerate(parent)]
+    has_child = set(parent)
+    geom_body = np.asarray(mjm.geom_bodyid)
+    for i in range(len(names)):
+        b = i + 1
+        centre = np.mean(mjm.geom_pos[geom_body == b], axis=0) if np.any(geom_body == b) else np.zeros(3)
+        if i in has_child or np.linalg.norm(centre) < 1e-6:
+            continue
+        names.append(f"{names[i]}_End")
+        parent.append(i)
+        offsets.append(zero[1][0, b] @ (2 * centre))
+        rot.append(np.broadcast_to(np.eye(3), (n, 3, 3)))
+    write_bvh(path, names, parent, np.array(offsets), xpos[:, 1], np.stack(rot, axis=1), frame_time, order="ZYX")
+
+
 def character_poses(mjm: mujoco.MjModel, qpos: np.ndarray):
     """MuJoCo's forward kinematics of each frame: body positions, rotations, geom positions and rotations."""
     d = mujoco.MjData(mjm)
@@ -499,23 +582,6 @@ def character_poses(mjm: mujoco.MjModel, qpos: np.ndarray):
         xpos[f], xmat[f] = d.xpos, d.xmat.reshape(-1, 3, 3)
         gpos[f], gmat[f] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
     return xpos, xmat, gpos, gmat
-
-
-def lowest_point(geom_type, geom_size, geom_xpos, geom_xmat):
-    """Height of the lowest point of each geom [m] (spheres, capsules, boxes; others give their centre)."""
-    z = geom_xpos[..., 2].copy()
-    r = geom_size[:, 0]
-    sphere = geom_type == mujoco.mjtGeom.mjGEOM_SPHERE
-    capsule = geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE
-    box = geom_type == mujoco.mjtGeom.mjGEOM_BOX
-    z[..., sphere] -= r[sphere]
-    # Capsule: the lower cap's centre is half a length along the axis (the geom's z) from the centre.
-    axis_z = np.abs(geom_xmat[..., 2, 2])
-    z[..., capsule] -= (axis_z * geom_size[:, 1])[..., capsule] + r[capsule]
-    # Box: the support point extends |R e_i| * half size along each local axis.
-    ext = np.abs(geom_xmat[..., 2, :]) * geom_size
-    z[..., box] -= ext.sum(-1)[..., box]
-    return z
 
 
 def _body_geoms(mjm: mujoco.MjModel) -> np.ndarray:

@@ -38,6 +38,8 @@ class Model:
     """Number of actuators."""
     nact: int
     """Size of a PD action: 3 per ball joint (a rotation vector), 1 per hinge or slide joint."""
+    model_name: str
+    """The MJCF's model name (``<mujoco model="...">``); clips record it as their ``character``."""
     body_names: list[str]
     """Body names, by body id."""
     jnt_names: list[str]
@@ -150,9 +152,12 @@ class Model:
     jnt_actadr: wp.array
     """Address of each joint's PD targets in the action vector, -1 for free joints (njnt,)."""
     dof_motor: wp.array
-    """The motor (unit gear along the dof, gain 1, no bias) that PD control drives for each dof, or -1 (nv,)."""
+    """The actuator that PD control drives for each dof, or -1 (nv,): a motor (unit gear along the dof, gain 1, no
+    bias) or a servo (a position actuator with unit gear; see wmimic.io._pd_layout)."""
+    dof_servo: wp.array
+    """1 where ``dof_motor`` is a servo, whose ``ctrl`` is the target itself, 0 for a motor (nv,)."""
     pd_missing: str
-    """Why PD control cannot drive this model ("" when it can): the first targeted dof without a motor."""
+    """Why PD control cannot drive this model ("" when it can): the first targeted dof without an actuator."""
     nlimit: int
     """Joint-limit slots (two per limited hinge or slide, one per limited ball joint): efc rows 0..nlimit-1."""
     nconmax: int
