@@ -110,15 +110,18 @@ def contact_rows(
     efc_active: wp.array2d[int],
 ):
     """Contact rows as mj_instantiateContact: the difference of the two bodies' point Jacobians at the contact,
+    for the contacts within ``includemargin`` (MuJoCo 4.0 detects contacts within margin + gap and excludes those
+    beyond margin from the constraints),
     in the contact frame; pyramidal edges J_n +- mu_k J_tk, one pair per tangent. Writes the Jacobian of an
     instantiated slot on the dofs its rows can touch (``efc_dof``, the dofs that move one of its bodies) only (see
     the module's layout). Launch dim: (nworld, nconmax)."""
     worldid, slot = wp.tid()
     row = con_efcadr[slot]
     dim = con_dim[slot]
-    active = contact_active[worldid, slot]
     dist = contact_dist[worldid, slot]
     margin = con_includemargin[slot]
+    # a contact found within margin + gap but not within margin is MuJoCo's excluded contact: no rows
+    active = wp.where(dist < margin, contact_active[worldid, slot], 0)
     for k in range(wp.where(dim == 1, 1, 4)):
         efc_pos[worldid, row + k] = dist
         efc_margin[worldid, row + k] = margin

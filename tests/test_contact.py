@@ -16,9 +16,10 @@ import wmimic
 
 DROP = str(TESTS / "models" / "drop.xml")
 SELF = {"pile": str(TESTS / "models" / "pile.xml"), "fold": str(TESTS / "models" / "fold.xml"),
-        "blocks": str(TESTS / "models" / "blocks.xml"), "humanoid_hinge": wmimic.character_path("humanoid_hinge")}
+        "blocks": str(TESTS / "models" / "blocks.xml"), "humanoid_hinge": wmimic.character_path("humanoid_hinge"),
+        "pairs": str(TESTS / "models" / "pairs.xml")}
 """Models whose bodies collide with each other: sphere-sphere, sphere-capsule, sphere-box and capsule-capsule
-pairs (humanoid_hinge is the shipped self-colliding character)."""
+pairs (humanoid_hinge is the shipped self-colliding character; pairs has explicit <pair> elements)."""
 CONTACT_ATOL = 1e-5
 """Contact positions, normals and dist."""
 QACC_RTOL = 1e-3
@@ -106,7 +107,7 @@ def _self_states(name, n, seed):
 
 def _states(case):
     if case in SELF:
-        return _self_states(case, 4, {"pile": 11, "fold": 12, "blocks": 13, "humanoid_hinge": 14}[case])
+        return _self_states(case, 4, {"pile": 11, "fold": 12, "blocks": 13, "humanoid_hinge": 14, "pairs": 15}[case])
     if case.startswith("humanoid/"):
         return mujoco.MjModel.from_xml_path(MODELS["humanoid"]), _humanoid_states()[case.split("/")[1]]
     if case == "hinge_humanoid":
@@ -184,7 +185,7 @@ def _rest_pair(xml):
 
 
 CASES = ["humanoid/standing", "humanoid/one_foot", "humanoid/falling", "humanoid/lying", "hinge_humanoid", "drop",
-         "pile", "fold", "blocks", "humanoid_hinge"]
+         "pile", "fold", "blocks", "humanoid_hinge", "pairs"]
 
 
 @pytest.mark.parametrize("case", CASES)

@@ -36,6 +36,12 @@ REFUSED = [
     ({"extra": '<worldbody><body name="b2"><freejoint/><geom size=".1"/></body></worldbody>'
                '<equality><connect name="pin" body1="arm" body2="b2" anchor="0 0 0"/></equality>'},
      "equality 'pin' \\(connect\\)"),
+    ({"extra": '<worldbody><geom name="floor" type="plane" size="0 0 1"/></worldbody><contact><pair name="p" '
+               'geom1="floor" geom2="g" friction="1 0.5 0.005 0.0001 0.0001"/></contact>', "geom": 'name="g"'},
+     "contact pair 'p' \\(geoms 'floor' and 'g'\\): friction 1 0.5: two different tangential frictions"),
+    ({"extra": '<worldbody><geom name="floor" type="plane" size="0 0 1"/></worldbody><contact><pair '
+               'geom1="floor" geom2="g" solreffriction="0.02 1"/></contact>', "geom": 'name="g"'},
+     "contact pair '#0' .*: solreffriction is not simulated"),
 ]
 
 

@@ -374,13 +374,44 @@ def _contact_params(mjm: mujoco.MjModel, g1: int, g2: int):
     return condim, np.maximum(MJMINMU, friction), solref, solimp, margin, gap
 
 
+def _candidate_pairs(mjm: mujoco.MjModel, excluded: set[tuple[int, int]]):
+    """The geom pairs MuJoCo's collision checks, with their contact parameters ``(condim, friction, solref, solimp,
+    margin, gap)``: first the explicit ``<contact><pair>`` elements with their own parameters (they ignore
+    contype/conaffinity and ``<exclude>``), then every pair that passes :func:`_collides` and is not an explicit
+    pair's, with the geoms' mixed parameters (:func:`_contact_params`).
+
+    Raises:
+      ValueError: for an explicit pair whose two tangential frictions differ or that sets solreffriction (not
+        simulated), naming the pair.
+    """
+    explicit = set()
+    for p in range(mjm.npair):
+        g1, g2 = int(mjm.pair_geom1[p]), int(mjm.pair_geom2[p])
+        name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_PAIR, p) or f"#{p}"
+        where = f"contact pair {name!r} (geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r})"
+        friction = np.asarray(mjm.pair_friction[p], dtype=np.float64)
+        if friction[0] != friction[1]:
+            raise ValueError(f"{where}: friction {friction[0]:g} {friction[1]:g}: two different tangential "
+                             "frictions are not simulated (expected equal first two values)")
+        if np.any(np.asarray(mjm.pair_solreffriction[p]) != 0):
+            raise ValueError(f"{where}: solreffriction is not simulated (expected 0 0)")
+        explicit.add((min(g1, g2), max(g1, g2)))
+        yield g1, g2, (int(mjm.pair_dim[p]), np.maximum(MJMINMU, friction[:3]), np.array(mjm.pair_solref[p]),
+                       np.array(mjm.pair_solimp[p]), float(mjm.pair_margin[p]), float(mjm.pair_gap[p]))
+    for g1 in range(mjm.ngeom):
+        for g2 in range(g1 + 1, mjm.ngeom):
+            if (g1, g2) not in explicit and _collides(mjm, g1, g2, excluded):
+                yield g1, g2, _contact_params(mjm, g1, g2)
+
+
 def _constraint_layout(mjm: mujoco.MjModel) -> dict:
     """The fixed constraint rows of every world: joint-limit slots first, then the contact slots of each
     geom pair that may collide (see kernels/constraint.py), with each row's constant parameters.
 
     Raises:
       ValueError: for contacts wmimic does not support (a pair not in :data:`PAIR_SLOTS`;
-        condim other than 1 or 3; elliptic cones; explicit <pair> elements), naming the geoms.
+        condim other than 1 or 3; elliptic cones; an explicit pair with two tangential frictions or
+        solreffriction), naming the geoms.
     """
     flags = int(mjm.opt.disableflags)
     dsbl = mujoco.mjtDisableBit
@@ -412,54 +443,49 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
     pairs = {"geom1": [], "geom2": [], "slot": [], "nslot": [], "margin": []}
     con = {"geom1": [], "geom2": [], "efcadr": [], "dim": [], "friction": [], "includemargin": []}
     if constrained and not flags & dsbl.mjDSBL_CONTACT and mjm.ngeom:
-        if mjm.npair:
-            raise ValueError("explicit <contact><pair> elements are not supported")
         if mjm.opt.cone != int(mujoco.mjtCone.mjCONE_PYRAMIDAL):
             raise ValueError("only pyramidal friction cones (option cone=\"pyramidal\") are supported")
         excluded = set()
         for sig in np.asarray(mjm.exclude_signature).reshape(-1):
             b1, b2 = int(sig) >> 16, int(sig) & 0xFFFF
             excluded.add((min(b1, b2), max(b1, b2)))
-        for g1 in range(mjm.ngeom):
-            for g2 in range(g1 + 1, mjm.ngeom):
-                if not _collides(mjm, g1, g2, excluded):
-                    continue
-                a, b = (g1, g2) if mjm.geom_type[g1] <= mjm.geom_type[g2] else (g2, g1)
-                kind = (int(mjm.geom_type[a]), int(mjm.geom_type[b]))
-                if kind not in PAIR_SLOTS:
-                    names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
-                    raise ValueError(
-                        f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} ({names}) may collide, but "
-                        "wmimic collides a plane with spheres, capsules, cylinders and boxes, spheres with spheres, "
-                        "capsules "
-                        "and boxes, and capsules with capsules, only (exclude the pair with contype/conaffinity or "
-                        "<exclude>)")
-                condim, friction, solref, solimp, margin, gap = _contact_params(mjm, a, b)
-                if condim not in (1, 3):
-                    raise ValueError(f"geoms {_geom_name(mjm, a)!r} and {_geom_name(mjm, b)!r}: condim {condim} is "
-                                     "not supported; expected 1 or 3")
-                solimp, k, bb = _solparams(solref, solimp, dt, refsafe)
-                ba, bb_ = mjm.geom_bodyid[a], mjm.geom_bodyid[b]
-                tran = float(mjm.body_invweight0[ba, 0] + mjm.body_invweight0[bb_, 0])
-                pairs["geom1"].append(a)
-                pairs["geom2"].append(b)
-                pairs["slot"].append(len(con["geom1"]))
-                pairs["nslot"].append(PAIR_SLOTS[kind])
-                pairs["margin"].append(margin)
-                for _ in range(PAIR_SLOTS[kind]):
-                    con["geom1"].append(a)
-                    con["geom2"].append(b)
-                    con["efcadr"].append(len(rows["type"]))
-                    con["dim"].append(condim)
-                    con["friction"].append(friction[[0, 0]])
-                    con["includemargin"].append(margin - gap)
-                    if condim == 1:
-                        add_row(2, solimp, k, bb, tran, 1.0)
-                    else:
-                        f0 = friction[0]
-                        rscale = 2 * f0 * f0 / max(MJMINVAL, mjm.opt.impratio)
-                        for _ in range(4):
-                            add_row(1, solimp, k, bb, tran + f0 * f0 * tran, rscale)
+        for g1, g2, params in _candidate_pairs(mjm, excluded):
+            a, b = (g1, g2) if mjm.geom_type[g1] <= mjm.geom_type[g2] else (g2, g1)
+            kind = (int(mjm.geom_type[a]), int(mjm.geom_type[b]))
+            if kind not in PAIR_SLOTS:
+                names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
+                raise ValueError(
+                    f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} ({names}) may collide, but "
+                    "wmimic collides a plane with spheres, capsules, cylinders and boxes, spheres with spheres, "
+                    "capsules "
+                    "and boxes, and capsules with capsules, only (exclude the pair with contype/conaffinity or "
+                    "<exclude>)")
+            condim, friction, solref, solimp, margin, gap = params
+            if condim not in (1, 3):
+                raise ValueError(f"geoms {_geom_name(mjm, a)!r} and {_geom_name(mjm, b)!r}: condim {condim} is "
+                                 "not supported; expected 1 or 3")
+            solimp, k, bb = _solparams(solref, solimp, dt, refsafe)
+            ba, bb_ = mjm.geom_bodyid[a], mjm.geom_bodyid[b]
+            tran = float(mjm.body_invweight0[ba, 0] + mjm.body_invweight0[bb_, 0])
+            pairs["geom1"].append(a)
+            pairs["geom2"].append(b)
+            pairs["slot"].append(len(con["geom1"]))
+            pairs["nslot"].append(PAIR_SLOTS[kind])
+            pairs["margin"].append(margin + gap)  # MuJoCo 4.0: detection within margin + gap, rows within margin
+            for _ in range(PAIR_SLOTS[kind]):
+                con["geom1"].append(a)
+                con["geom2"].append(b)
+                con["efcadr"].append(len(rows["type"]))
+                con["dim"].append(condim)
+                con["friction"].append(friction[[0, 0]])
+                con["includemargin"].append(margin)
+                if condim == 1:
+                    add_row(2, solimp, k, bb, tran, 1.0)
+                else:
+                    f0 = friction[0]
+                    rscale = 2 * f0 * f0 / max(MJMINVAL, mjm.opt.impratio)
+                    for _ in range(4):
+                        add_row(1, solimp, k, bb, tran + f0 * f0 * tran, rscale)
     mask = np.zeros((mjm.nbody, mjm.nv), dtype=np.int32)
     for body in range(mjm.nbody):
         a = body

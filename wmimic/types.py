@@ -194,7 +194,8 @@ class Model:
     pair_nslot: wp.array
     """Contact slots of each pair (wmimic.io.PAIR_SLOTS) (npair,)."""
     pair_margin: wp.array
-    """Collision margin of each pair, the larger geom margin (npair,)."""
+    """Detection distance of each pair: margin + gap (the larger geoms' or the explicit pair's), as MuJoCo 4.0
+    detects contacts (npair,)."""
     con_geom1: wp.array
     """First geom of each contact slot (nconmax,)."""
     con_geom2: wp.array
@@ -206,7 +207,8 @@ class Model:
     con_friction: wp.array
     """Tangential friction coefficients of each contact slot (nconmax,) vec2."""
     con_includemargin: wp.array
-    """margin - gap of each contact slot (nconmax,)."""
+    """margin of each contact slot (nconmax,): contacts farther than this are detected but make no constraint rows
+    (MuJoCo's excluded contacts)."""
     efc_dofadr: wp.array
     """First entry in ``efc_dof`` of each efc row (njmax,)."""
     efc_dofnum: wp.array
