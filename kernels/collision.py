@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_PLANE, GEOM_SPHERE, MINVAL
+from .math import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_PLANE, GEOM_SPHERE, MINVAL
 
 PARALLEL_SIN2 = wp.constant(1.0e-6)
 """Capsule axes closer than 1e-3 rad are parallel for the capsule-capsule test (see ``_capsule_capsule``)."""
@@ -92,8 +92,8 @@ def _plane_geom(
     mat2: wp.mat33, contact_dist: wp.array2d[float], contact_pos: wp.array2d[wp.vec3],
     contact_frame: wp.array2d[wp.mat33], contact_active: wp.array2d[int],
 ):
-    """Plane against sphere, capsule, cylinder or box, as mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneCylinder and
-    mjc_PlaneBox: the normal is the plane's z axis, ``dist`` the signed distance, the position midway between the two surfaces. A capsule's two
+    """Plane against sphere, capsule, ellipsoid, cylinder or box, as MuJoCo's plane colliders (the ellipsoid's one
+    contact at its deepest point, as MuJoCo 4.0 makes it): the normal is the plane's z axis, ``dist`` the signed distance, the position midway between the two surfaces. A capsule's two
     cap centres fill its two slots in order (+axis, -axis) and its frame's first tangent is the capsule axis; a
     box's corners below the plane fill its four slots in corner order."""
     normal = wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2])
@@ -115,6 +115,15 @@ def _plane_geom(
                 dist = cdist - size[0]
                 _store_contact(slot + k, worldid, dist, c - normal * (0.5 * dist + size[0]), frame, contact_dist,
                                contact_pos, contact_frame, contact_active)
+    elif gtype == GEOM_ELLIPSOID:
+        # the support point against the normal: the ellipsoid's point s^2 d / |s d| for d = -normal in its frame
+        d = wp.transpose(mat2) * (-normal)
+        sd = wp.cw_mul(size, d)
+        point = p2 + mat2 * (wp.cw_mul(size, sd) / wp.length(sd))
+        dist = wp.dot(point - p1, normal)
+        if dist <= margin:
+            _store_contact(slot, worldid, dist, point - normal * (0.5 * dist), make_frame(normal, wp.vec3(0.0)),
+                           contact_dist, contact_pos, contact_frame, contact_active)
     elif gtype == GEOM_CYLINDER:
         _plane_cylinder(slot, worldid, margin, p1, normal, size, p2, mat2, contact_dist, contact_pos, contact_frame,
                         contact_active)
@@ -281,7 +290,7 @@ def collide(
     contact_active: wp.array2d[int],
 ):
     """As mj_collision's narrow phase for the model's geom pairs (geom1 of the lower type, as MuJoCo orders them),
-    dispatched on the pair's types: plane against sphere, capsule or box; sphere-sphere; sphere-capsule (the
+    dispatched on the pair's types: plane against sphere, capsule, ellipsoid, cylinder or box; sphere-sphere; sphere-capsule (the
     capsule's nearest segment point as a sphere); sphere-box; capsule-capsule. A pair's slots are cleared, then filled in
     order. Launch dim: (nworld, npair)."""
     worldid, pairid = wp.tid()

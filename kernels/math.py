@@ -24,6 +24,7 @@ JNT_HINGE = wp.constant(3)
 GEOM_PLANE = wp.constant(0)
 GEOM_SPHERE = wp.constant(2)
 GEOM_CAPSULE = wp.constant(3)
+GEOM_ELLIPSOID = wp.constant(4)
 GEOM_CYLINDER = wp.constant(5)
 GEOM_BOX = wp.constant(6)
 

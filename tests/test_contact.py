@@ -345,8 +345,8 @@ def test_contact_buffers_hold_every_possible_contact():
 
 
 @pytest.mark.parametrize("xml,match", [
-    ("""<worldbody><geom type="plane" size="1 1 1"/><body><freejoint/><geom name="c" type="ellipsoid"
-        size="0.1 0.1 0.2"/></body></worldbody>""", r"geoms '#0' and 'c' \(plane and ellipsoid\) may collide"),
+    ("""<worldbody><body><freejoint/><geom name="e" type="ellipsoid" size="0.1 0.1 0.2"/></body><body pos="1 0 0">
+        <freejoint/><geom name="s" size="0.1"/></body></worldbody>""", r"geoms 'e' and 's' \(sphere and ellipsoid\) may collide"),
     ("""<worldbody><geom name="floor" type="plane" size="1 1 1"/><body><freejoint/><geom name="b" size="0.1"
         condim="4"/></body></worldbody>""", "condim 4 is not supported"),
     ("""<worldbody><body><freejoint/><geom name="a" type="capsule" size="0.1 0.1"/></body><body pos="1 0 0">
@@ -358,7 +358,6 @@ def test_contact_buffers_hold_every_possible_contact():
 def test_unsupported_contacts_are_named(xml, match):
     with pytest.raises(ValueError, match=match):
         wmimic.put_model(mujoco.MjModel.from_xml_string(f"<mujoco>{xml}</mujoco>"), device=DEVICE)
-
 
 
 _BLOCKS_CHILD = """
@@ -479,4 +478,40 @@ def test_dropped_cylinder_follows_mujoco():
         mujoco.mj_step(mjm, x)
         worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
     assert x.ncon == 2 and abs(x.qpos[2] - 0.05) < 1e-3  # resting on its side
+    assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
+
+
+@pytest.mark.parametrize("quat,height", [("1 0 0 0", 0.29), ("0.9 0.3 0.2 0.1", 0.2), ("0.7071 0.7071 0 0", 0.19),
+                                         ("0.5 0.5 0.5 0.5", 0.09), ("1 0 0 0", 0.31)])
+def test_plane_ellipsoid_matches_mujoco(quat, height):
+    """An ellipsoid (semi-axes 0.1, 0.2, 0.3) on the floor in five poses, one just off it: one contact at its deepest
+    point, as MuJoCo's; the qacc of a touching one as MuJoCo's."""
+    xml = f"""<mujoco><worldbody><geom type="plane" size="0 0 1"/>
+      <body pos="0 0 {height}" quat="{quat}"><freejoint/><geom type="ellipsoid" size="0.1 0.2 0.3"/></body>
+    </worldbody></mujoco>"""
+    mjm, m, d, x = _rest_pair(xml)
+    assert m.nconmax == 1
+    _assert_contacts_match(m, d, 0, x)
+    assert x.ncon == (0 if height > 0.3 else 1)
+    if x.ncon:
+        err = _rel(d.qacc.numpy()[0], x.qacc)
+        assert err < QACC_RTOL, f"qacc relative error {err:.2e}"
+
+
+def test_dropped_ellipsoid_follows_mujoco():
+    """A spinning ellipsoid dropped on the floor, 1 s (it lands, rolls and rocks on it): qpos
+    within 1e-4 of MuJoCo's all the way."""
+    xml = """<mujoco><option timestep="0.002"/><worldbody><geom type="plane" size="0 0 1"/>
+      <body pos="0 0 0.4" quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="ellipsoid" size="0.05 0.1 0.2"/></body>
+    </worldbody></mujoco>"""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    x = mujoco.MjData(mjm)
+    x.qvel[:] = [0.3, 0, 0, 2, 1, 0]
+    m, d, (x,) = _load(mjm, [(x.qpos.copy(), x.qvel.copy(), np.zeros(0), np.zeros(mjm.nv))])
+    worst = 0.0
+    for _ in range(500):
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)
+        worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
+    assert x.ncon == 1 and x.qpos[2] < 0.2  # on the floor, lower than when standing on its long axis
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"

@@ -318,3 +318,23 @@ def test_play_writes_a_video_in_one_command(tmp_path):
     assert frames.shape == (16, 120, 160, 3)
     assert list(tmp_path.iterdir()) == [mp4]
     assert main(["play", "--checkpoint", "walk", "--seconds", "0.5"]) == 2
+
+
+def test_cylinders_and_ellipsoids_are_written(tmp_path):
+    """Every primitive the physics collides is drawn: a cylinder with its radius and length, an ellipsoid as a unit
+    sphere scaled by its semi-axes (the sizes as the MJCF gives them)."""
+    mjm = mujoco.MjModel.from_xml_string("""<mujoco><worldbody><geom type="plane" size="0 0 1"/>
+      <body name="can" pos="0 0 1"><freejoint/><geom name="can" type="cylinder" size="0.05 0.1"/></body>
+      <body name="egg" pos="1 0 1"><freejoint/><geom name="egg" type="ellipsoid" size="0.1 0.2 0.3"/></body>
+    </worldbody></mujoco>""")
+    xpos = np.zeros((2, 1, mjm.nbody, 3))
+    xquat = np.tile([1.0, 0, 0, 0], (2, 1, mjm.nbody, 1))
+    path = tmp_path / "shapes.usda"
+    write_usd(path, mjm, 30.0, xpos, xquat)
+    stage = Usd.Stage.Open(str(path))
+    can = UsdGeom.Cylinder(stage.GetPrimAtPath("/World/env_0/sim/can/can"))
+    assert can.GetRadiusAttr().Get() == pytest.approx(0.05) and can.GetHeightAttr().Get() == pytest.approx(0.2)
+    egg = stage.GetPrimAtPath("/World/env_0/sim/egg/egg")
+    assert egg.IsA(UsdGeom.Sphere)
+    scale = [op for op in UsdGeom.Xformable(egg).GetOrderedXformOps() if op.GetOpType() == UsdGeom.XformOp.TypeScale]
+    np.testing.assert_allclose(scale[0].Get(), [0.1, 0.2, 0.3], rtol=1e-6)

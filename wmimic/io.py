@@ -97,7 +97,8 @@ lowest point (:func:`standing_bodies`)."""
 
 
 def lowest_point(geom_type, geom_size, geom_xpos, geom_xmat):
-    """Height of the lowest point of each geom [m] (spheres, capsules, boxes; others give their centre)."""
+    """Height of the lowest point of each geom [m] (spheres, capsules, boxes, cylinders, ellipsoids; others give
+    their centre)."""
     z = geom_xpos[..., 2].copy()
     r = geom_size[:, 0]
     sphere = geom_type == mujoco.mjtGeom.mjGEOM_SPHERE
@@ -110,6 +111,13 @@ def lowest_point(geom_type, geom_size, geom_xpos, geom_xmat):
     # Box: the support point extends |R e_i| * half size along each local axis.
     ext = np.abs(geom_xmat[..., 2, :]) * geom_size
     z[..., box] -= ext.sum(-1)[..., box]
+    # Cylinder: the rim of the lower cap, radius times the sine of the axis tilt, plus half the length.
+    cyl = geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER
+    sin = np.sqrt(np.maximum(0.0, 1.0 - axis_z ** 2))
+    z[..., cyl] -= (r * sin + axis_z * geom_size[:, 1])[..., cyl]
+    # Ellipsoid: the support distance along -z, |size * (R^T z)|.
+    ell = geom_type == mujoco.mjtGeom.mjGEOM_ELLIPSOID
+    z[..., ell] -= np.linalg.norm(geom_xmat[..., 2, :] * geom_size, axis=-1)[..., ell]
     return z
 
 
@@ -287,6 +295,7 @@ _G = mujoco.mjtGeom
 PAIR_SLOTS = {
     (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_SPHERE)): 1,
     (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_CAPSULE)): 2,
+    (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_ELLIPSOID)): 1,
     (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_CYLINDER)): 4,
     (int(_G.mjGEOM_PLANE), int(_G.mjGEOM_BOX)): 4,
     (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_SPHERE)): 1,
@@ -295,7 +304,7 @@ PAIR_SLOTS = {
     (int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CAPSULE)): 2,
 }
 """The geom-type pairs wmimic collides (lower type first, as MuJoCo orders a pair) and the most contacts each can
-make (mjc_PlaneSphere, mjc_PlaneCapsule, mjc_PlaneCylinder, mjc_PlaneBox, mjc_SphereSphere, mjc_SphereCapsule, mjc_SphereBox,
+make (mjc_PlaneSphere, mjc_PlaneCapsule, the plane-ellipsoid support point, mjc_PlaneCylinder, mjc_PlaneBox, mjc_SphereSphere, mjc_SphereCapsule, mjc_SphereBox,
 mjc_CapsuleCapsule);
 ``kernels/collision.collide`` dispatches on the same pairs."""
 
@@ -456,7 +465,8 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                 names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
                 raise ValueError(
                     f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} ({names}) may collide, but "
-                    "wmimic collides a plane with spheres, capsules, cylinders and boxes, spheres with spheres, "
+                    "wmimic collides a plane with spheres, capsules, ellipsoids, cylinders and boxes, spheres with "
+                    "spheres, "
                     "capsules "
                     "and boxes, and capsules with capsules, only (exclude the pair with contype/conaffinity or "
                     "<exclude>)")

@@ -70,18 +70,31 @@ def _add_geoms(stage, parent, mjm: mujoco.MjModel, body: int, color, opacity):
             prim.CreateHeightAttr(h)
             prim.CreateAxisAttr(UsdGeom.Tokens.z)
             extent = [(-r, -r, -(0.5 * h + r)), (r, r, 0.5 * h + r)]
+        elif t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            prim = UsdGeom.Cylinder.Define(stage, path)
+            r, h = float(size[0]), 2.0 * float(size[1])
+            prim.CreateRadiusAttr(r)
+            prim.CreateHeightAttr(h)
+            prim.CreateAxisAttr(UsdGeom.Tokens.z)
+            extent = [(-r, -r, -0.5 * h), (r, r, 0.5 * h)]
         elif t == mujoco.mjtGeom.mjGEOM_BOX:
             prim = UsdGeom.Cube.Define(stage, path)
             prim.CreateSizeAttr(2.0)
             extent = [(-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)]
+        elif t == mujoco.mjtGeom.mjGEOM_ELLIPSOID:  # a unit sphere scaled by the semi-axes
+            prim = UsdGeom.Sphere.Define(stage, path)
+            prim.CreateRadiusAttr(1.0)
+            extent = [(-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)]
         else:
-            continue
+            name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
+            raise ValueError(f"geom {name!r}: type {mujoco.mjtGeom(t).name[7:].lower()} is not written to USD "
+                             "(spheres, capsules, cylinders, boxes and ellipsoids are)")
         prim.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*extent[0]), Gf.Vec3f(*extent[1])]))
         xf = UsdGeom.Xformable(prim)
         xf.AddTranslateOp().Set(Gf.Vec3d(*map(float, mjm.geom_pos[g])))
         q = mjm.geom_quat[g]
         xf.AddOrientOp().Set(Gf.Quatf(float(q[0]), float(q[1]), float(q[2]), float(q[3])))
-        if t == mujoco.mjtGeom.mjGEOM_BOX:
+        if int(t) in (int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)):
             xf.AddScaleOp().Set(Gf.Vec3f(*map(float, size)))
         prim.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*color)]))
         if opacity < 1.0:
