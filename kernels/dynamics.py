@@ -359,6 +359,64 @@ def solve_m_adjoint(
 
 
 @wp.kernel
+def implicit_matrix(
+    # Model:
+    h_damping: float,
+    dof_damping: wp.array[float],
+    # Data in:
+    qM: wp.array3d[float],
+    # Data out:
+    qH: wp.array3d[float],
+):
+    """implicitfast's matrix, first part: qH = qM + h_damping diag(dof_damping) (h_damping = h, or 0 with
+    mjDSBL_DAMPER). Launch dim: (nworld, nv, nv)."""
+    worldid, i, j = wp.tid()
+    v = qM[worldid, i, j]
+    if i == j:
+        v += h_damping * dof_damping[i]
+    qH[worldid, i, j] = v
+
+
+@wp.kernel
+def implicit_actuators(
+    # Model:
+    h: float,
+    actuator_trnid: wp.array[int],
+    actuator_gear: wp.array[wp.vec3],
+    actuator_bias: wp.array[wp.vec3],
+    actuator_forcerange: wp.array[wp.vec2],
+    actuator_forcelimited: wp.array[int],
+    jnt_type: wp.array[int],
+    jnt_dofadr: wp.array[int],
+    # Data in:
+    actuator_force: wp.array2d[float],
+    # Data out:
+    qH: wp.array3d[float],
+):
+    """implicitfast's matrix, actuator part, as mjd_actuator_vel: qH += h kv gear gear^T for each actuator with a
+    velocity term (kv = -biasprm[2]: position and velocity actuators), except where its force is clamped at
+    forcerange (MuJoCo skips those). Launch dim: (nworld, nu)."""
+    worldid, actid = wp.tid()
+    kv = -actuator_bias[actid][2]
+    if kv == 0.0:
+        return
+    if actuator_forcelimited[actid] != 0:
+        r = actuator_forcerange[actid]
+        f = actuator_force[worldid, actid]
+        if f <= r[0] or f >= r[1]:
+            return
+    jid = actuator_trnid[actid]
+    gear = actuator_gear[actid]
+    dadr = jnt_dofadr[jid]
+    if jnt_type[jid] == JNT_BALL:
+        for i in range(3):
+            for j in range(3):
+                wp.atomic_add(qH, worldid, dadr + i, dadr + j, h * kv * gear[i] * gear[j])
+    else:
+        wp.atomic_add(qH, worldid, dadr, dadr, h * kv * gear[0] * gear[0])
+
+
+@wp.kernel
 def integrate_euler(
     # Model:
     dt: float,

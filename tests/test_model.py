@@ -19,8 +19,8 @@ def _model(option="", joint="", body="", extra="", geom=""):
 
 
 REFUSED = [
-    ({"option": 'integrator="implicitfast"'}, 'option integrator="implicitfast": wmimic steps with the Euler'),
-    ({"option": 'integrator="implicit"'}, 'option integrator="implicit"'),
+    ({"option": 'integrator="implicit"'}, 'option integrator="implicit": wmimic steps with the Euler and '
+     'implicitfast'),
     ({"option": 'integrator="RK4"'}, 'option integrator="RK4"'),
     ({"option": 'density="1.2"'}, "option density=1.2: fluid forces are not simulated"),
     ({"option": 'viscosity="0.001"'}, "option viscosity=0.001: fluid forces"),
@@ -133,3 +133,61 @@ def test_disable_flags_step_as_mujoco(flag):
         mujoco.mj_step(mjm, x)
     err = float(np.abs(d.qpos.numpy()[0] - x.qpos).max())
     assert err < 1e-4, f"{flag}: qpos {err:.2e} from MuJoCo's"
+
+
+IMPLICITFAST_XML = """<mujoco><option timestep="0.004" integrator="implicitfast"/>
+<worldbody><geom type="plane" size="0 0 1"/>
+  <body name="base" pos="0 0 0.5"><freejoint/><geom type="box" size="0.1 0.1 0.1"/>
+    <body name="arm" pos="0.1 0 0"><joint name="shoulder" type="hinge" axis="0 1 0" range="-1 1" damping="0.5"/>
+      <geom type="capsule" fromto="0 0 0 0.4 0 0" size="0.04" contype="0" conaffinity="0"/>
+      <body pos="0.4 0 0"><joint name="elbow" type="hinge" axis="0 1 0" damping="0.2"/>
+        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" contype="0" conaffinity="0"/>
+        <body pos="0.3 0 0"><joint name="wrist" type="ball" damping="0.1"/>
+          <geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.03" contype="0" conaffinity="0"/></body></body></body>
+  </body>
+</worldbody>
+<actuator><position joint="shoulder" kp="40" kv="4" ctrlrange="-1 1"/><velocity joint="elbow" kv="3"/>
+  <position joint="elbow" kp="20" kv="2" {limit}/>
+  <position joint="wrist" kp="5" kv="1" gear="1 0 0"/><position joint="wrist" kp="5" kv="1" gear="0 0.6 0.8"/>
+  <motor joint="wrist" gear="0 0 1"/></actuator>
+</mujoco>"""
+
+
+@pytest.mark.parametrize("limit", ["", 'forcelimited="true" forcerange="-0.5 0.5"'], ids=["free", "clamped"])
+def test_implicitfast_steps_as_mujoco(limit):
+    """The implicitfast integrator: joint damping and the velocity gains of position and velocity actuators on
+    hinges and a ball joint (one along a skew gear) integrated implicitly, as mj_implicit without the Coriolis
+    derivative; a box with an arm lands on the floor, 300 steps (1.2 s) next to mj_step. In the clamped case the
+    elbow's second actuator saturates, and MuJoCo leaves a saturated actuator's velocity gain out of the matrix."""
+    mjm = mujoco.MjModel.from_xml_string(IMPLICITFAST_XML.format(limit=limit))
+    m = wmimic.put_model(mjm, device="cpu")
+    assert m.implicitfast
+    d = wmimic.make_data(m, 1)
+    x = mujoco.MjData(mjm)
+    x.qvel[:] = np.random.default_rng(2).normal(size=mjm.nv) * 2.0
+    x.ctrl[:] = [0.8, -1.0, 1.5, 0.3, -0.4, 0.2]
+    d.qpos.assign(x.qpos[None])
+    d.qvel.assign(x.qvel[None])
+    d.ctrl.assign(x.ctrl[None])
+    worst, clamped = 0.0, 0
+    for _ in range(300):
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)
+        worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
+        clamped += int(limit != "" and abs(x.actuator_force[2]) >= 0.5)
+    assert x.ncon >= 1
+    assert (clamped > 0) == (limit != "")
+    assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
+    # the same model stepped with Euler differs from MuJoCo's implicitfast: the test tells them apart
+    mjm.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
+    e = wmimic.put_model(mjm, device="cpu")
+    de = wmimic.make_data(e, 1)
+    y = mujoco.MjData(mjm)
+    y.qvel[:] = np.random.default_rng(2).normal(size=mjm.nv) * 2.0
+    de.qpos.assign(y.qpos[None])
+    de.qvel.assign(y.qvel[None])
+    de.ctrl.assign(x.ctrl[None])
+    for _ in range(300):
+        wmimic.step(e, de)
+    euler = de.qpos.numpy()[0]
+    assert not np.all(np.isfinite(euler)) or float(np.abs(euler - x.qpos).max()) > 100 * worst

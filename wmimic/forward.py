@@ -150,10 +150,14 @@ def forward(m: Model, d: Data):
 
 def euler(m: Model, d: Data, out: Data | None = None):
     """As mj_Euler: joint damping implicit (unless mjDSBL_EULERDAMP), then ``qvel += dt qacc`` and ``qpos``
-    integrated on the manifold. Writes into ``out`` (default: ``d`` itself, in place); ``time`` advances."""
+    integrated on the manifold; with the implicitfast integrator the acceleration is mj_implicit's
+    (:func:`_implicitfast`) instead. Writes into ``out`` (default: ``d`` itself, in place); ``time`` advances."""
     out = d if out is None else out
     qacc = d.qacc
-    if m.implicit_damping:
+    if m.implicitfast:
+        _implicitfast(m, d)
+        qacc = d.qacc_euler
+    elif m.implicit_damping:
         rhs = d.qfrc_smooth
         if m.njmax:
             wp.launch(_sol.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
@@ -167,8 +171,31 @@ def euler(m: Model, d: Data, out: Data | None = None):
     wp.launch(_dyn.advance_time, dim=d.nworld, inputs=[m.opt_timestep, d.time], outputs=[out.time], device=m.device)
 
 
+def _implicitfast(m: Model, d: Data):
+    """As mj_implicit with the implicitfast integrator: ``qacc_euler = (qM + h D)^-1 (qfrc_smooth + qfrc_constraint)``
+    with D the joint damping plus each unclamped actuator's velocity gain through its gear (the derivative of the
+    passive and actuator forces with respect to qvel, which is symmetric here; no Coriolis derivative). The matrix
+    is built in ``qH`` and factored in place. Not differentiated (no ``wp.Tape`` adjoint)."""
+    h = m.opt_timestep
+    rhs = d.qfrc_smooth
+    if m.njmax:
+        wp.launch(_sol.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
+                  outputs=[d.qfrc_total], device=m.device)
+        rhs = d.qfrc_total
+    wp.launch(_dyn.implicit_matrix, dim=(d.nworld, m.nv, m.nv),
+              inputs=[0.0 if m.disable_damper else h, m.dof_damping, d.qM], outputs=[d.qH], device=m.device)
+    if m.nu and not m.disable_actuation:
+        wp.launch(_dyn.implicit_actuators, dim=(d.nworld, m.nu),
+                  inputs=[h, m.actuator_trnid, m.actuator_gear, m.actuator_bias, m.actuator_forcerange,
+                          m.actuator_forcelimited, m.jnt_type, m.jnt_dofadr, d.actuator_force],
+                  outputs=[d.qH], device=m.device)
+    wp.launch_tiled(_dyn.cholesky_kernels(m.nv).factor_solve_m, dim=d.nworld,
+                    inputs=[0.0, m.dof_damping, d.qH, rhs], outputs=[d.qH, d.qacc_euler],
+                    block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
+
+
 def step(m: Model, d: Data, out: Data | None = None):
-    """As mj_step with the Euler integrator: :func:`forward` then :func:`euler`.
+    """As mj_step with the Euler or implicitfast integrator: :func:`forward` then :func:`euler`.
 
     With ``out`` the next state goes there and ``d`` keeps the current one, which is what ``wp.Tape`` needs to
     differentiate the step.

@@ -142,22 +142,23 @@ forward-inverse comparison and the inverse's integrator); every other enable fla
 def _check_model(mjm: mujoco.MjModel):
     """Refuses, naming each element and option, what wmimic would simulate differently from MuJoCo.
 
-    Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp) and the
+    Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp), implicitfast,
+    and the
     Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
     stiffness and armature; motor, position, velocity and general actuators with a joint transmission, a fixed gain
     and no or an affine bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that
     ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not change the dynamics.
-    Refused here: the other integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`,
+    Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`,
     tendons, equality constraints, joint friction loss, gravity compensation, flex objects and plugins. Actuators
     and contacts are checked where they are read.
     """
     problems = []
     opt = mjm.opt
-    if opt.integrator != int(mujoco.mjtIntegrator.mjINT_EULER):
+    if opt.integrator not in (int(mujoco.mjtIntegrator.mjINT_EULER), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)):
         spelled = {"RK4": "RK4", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}
         kind = mujoco.mjtIntegrator(opt.integrator).name[6:]
-        problems.append(f"option integrator=\"{spelled.get(kind, kind.lower())}\": wmimic steps with the Euler "
-                        "integrator only (integrator=\"Euler\")")
+        problems.append(f"option integrator=\"{spelled.get(kind, kind.lower())}\": wmimic steps with the Euler and "
+                        "implicitfast integrators only")
     fluid = {"density": opt.density, "viscosity": opt.viscosity, "wind": float(np.abs(opt.wind).max())}
     for key, value in fluid.items():
         if value:
@@ -732,6 +733,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         disable_clampctrl=bool(flags & dsbl.mjDSBL_CLAMPCTRL),
         disable_actuation=bool(flags & dsbl.mjDSBL_ACTUATION),
         implicit_damping=bool(np.any(mjm.dof_damping > 0)) and not (flags & dsbl.mjDSBL_EULERDAMP),
+        implicitfast=int(mjm.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST),
         body_diffweight=arr(char["diffweight"]),
         body_endeff=iarr(char["endeff"]),
         body_kp=arr(char["kp"]),

@@ -240,6 +240,9 @@ class Model:
     """mjDSBL_ACTUATION is set."""
     implicit_damping: bool
     """Euler treats joint damping implicitly (some dof has damping and mjDSBL_EULERDAMP is not set)."""
+    implicitfast: bool
+    """The implicitfast integrator: the velocity update solves with qM + h (damping + the actuators' velocity
+    gains), as mj_implicit does without the Coriolis derivative (:func:`wmimic.forward.euler`)."""
     body_diffweight: wp.array
     """Imitation weight of each body's joint (DeepMimic's DiffWeight) (nbody,); see :mod:`wmimic.character`."""
     body_endeff: wp.array
