@@ -462,21 +462,28 @@ def test_plane_cylinder_matches_mujoco(quat, height):
         assert err < QACC_RTOL, f"qacc relative error {err:.2e}"
 
 
-def test_dropped_cylinder_follows_mujoco():
-    """A spinning cylinder dropped on the floor, 1 s (it lands, rolls and rests on its side): qpos within 1e-4 of
-    MuJoCo's all the way."""
-    xml = """<mujoco><option timestep="0.002"/><worldbody><geom type="plane" size="0 0 1"/>
-      <body pos="0 0 0.3" quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="cylinder" size="0.05 0.1"/></body>
-    </worldbody></mujoco>"""
+def _drop_spinning(body: str, steps: int = 500):
+    """``body`` (one free body) dropped on the floor with a spin, stepped by wmimic and MuJoCo side by side at
+    2 ms: MuJoCo's final MjData and the largest qpos difference on the way."""
+    xml = f"""<mujoco><option timestep="0.002"/><worldbody><geom type="plane" size="0 0 1"/>{body}</worldbody>
+    </mujoco>"""
     mjm = mujoco.MjModel.from_xml_string(xml)
     x = mujoco.MjData(mjm)
     x.qvel[:] = [0.3, 0, 0, 2, 1, 0]
     m, d, (x,) = _load(mjm, [(x.qpos.copy(), x.qvel.copy(), np.zeros(0), np.zeros(mjm.nv))])
     worst = 0.0
-    for _ in range(500):
+    for _ in range(steps):
         wmimic.step(m, d)
         mujoco.mj_step(mjm, x)
         worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
+    return x, worst
+
+
+def test_dropped_cylinder_follows_mujoco():
+    """A spinning cylinder dropped on the floor, 1 s (it lands, rolls and rests on its side): qpos within 1e-4 of
+    MuJoCo's all the way."""
+    x, worst = _drop_spinning('<body pos="0 0 0.3" quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="cylinder" '
+                              'size="0.05 0.1"/></body>')
     assert x.ncon == 2 and abs(x.qpos[2] - 0.05) < 1e-3  # resting on its side
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
 
@@ -501,17 +508,7 @@ def test_plane_ellipsoid_matches_mujoco(quat, height):
 def test_dropped_ellipsoid_follows_mujoco():
     """A spinning ellipsoid dropped on the floor, 1 s (it lands, rolls and rocks on it): qpos
     within 1e-4 of MuJoCo's all the way."""
-    xml = """<mujoco><option timestep="0.002"/><worldbody><geom type="plane" size="0 0 1"/>
-      <body pos="0 0 0.4" quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="ellipsoid" size="0.05 0.1 0.2"/></body>
-    </worldbody></mujoco>"""
-    mjm = mujoco.MjModel.from_xml_string(xml)
-    x = mujoco.MjData(mjm)
-    x.qvel[:] = [0.3, 0, 0, 2, 1, 0]
-    m, d, (x,) = _load(mjm, [(x.qpos.copy(), x.qvel.copy(), np.zeros(0), np.zeros(mjm.nv))])
-    worst = 0.0
-    for _ in range(500):
-        wmimic.step(m, d)
-        mujoco.mj_step(mjm, x)
-        worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
+    x, worst = _drop_spinning('<body pos="0 0 0.4" quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="ellipsoid" '
+                              'size="0.05 0.1 0.2"/></body>')
     assert x.ncon == 1 and x.qpos[2] < 0.2  # on the floor, lower than when standing on its long axis
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
