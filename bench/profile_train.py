@@ -1,7 +1,7 @@
 """Where a PPO iteration's time goes in ``wmimic train``, and what a few changes to the training loop buy.
 
     python bench/profile_train.py [--motion walk] [--num-envs 4096] [--iterations 6] [--device cuda]
-                                  [--variants default,highest,envs8192] [--no-record]
+                                  [--variants default,high,envs8192] [--no-record]
 
 Part 1, the split. A Runner with the ``wmimic train`` defaults for the device (evaluations off) runs ``--warmup``
 iterations, then ``--iterations`` more with every stage of the loop wrapped: the device is synchronized before and
@@ -29,8 +29,8 @@ before the profiled iterations and printed beside it: the gap between the two is
 Part 2, the variants (``--variants``): each builds a fresh Runner with one change, runs ``--warmup`` iterations and
 then times ``--iterations`` unprofiled ones; environment steps per second (the median iteration's), relative to
 ``default``. Samples per second alone: whether a change keeps learning per sample is a training run's question
-(bench/RESULTS.md). Known variants: ``default``; ``highest`` (float32 matmuls at full precision instead of TF32,
-``--matmul-precision highest``); ``envs8192`` (twice the worlds); ``epochs3`` (3 PPO epochs instead of 5);
+(bench/RESULTS.md). Known variants: ``default``; ``high`` (the networks' float32 matmuls on TF32 tensor cores,
+``--matmul-precision high``); ``envs8192`` (twice the worlds); ``epochs3`` (3 PPO epochs instead of 5);
 ``minibatch2`` (2 minibatches per epoch instead of 4); ``steps16`` (16 control steps per iteration instead of 32).
 """
 
@@ -66,7 +66,7 @@ def _config(args, out: str, variant: str = "default") -> TrainConfig:
     cfg = TrainConfig(env=env, ppo=ppo, iterations=10 ** 6, device=args.device, out=out, eval_every=0)
     changes = {
         "default": {},
-        "highest": {"matmul_precision": "highest"},
+        "high": {"matmul_precision": "high"},
         "envs8192": {"env": dataclasses.replace(env, num_envs=2 * args.num_envs)},
         "epochs3": {"ppo": dataclasses.replace(ppo, num_epochs=3)},
         "minibatch2": {"ppo": dataclasses.replace(ppo, num_minibatches=2)},
@@ -163,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iterations", type=int, default=6, help="timed iterations (profiled ones, and per variant)")
     p.add_argument("--warmup", type=int, default=2, help="untimed iterations first (compilation, graph capture)")
     p.add_argument("--device", default="cuda")
-    p.add_argument("--variants", default="default,highest,envs8192,epochs3,minibatch2",
+    p.add_argument("--variants", default="default,high,envs8192,epochs3,minibatch2",
                    help="comma-separated variants to time (part 2), empty for none")
     p.add_argument("--no-record", action="store_true", help="do not append to bench/RESULTS.md")
     args = p.parse_args(argv)

@@ -549,7 +549,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-envs", type=COUNT, default=16, help="episodes of each evaluation, from fixed phases")
     p.add_argument("--eval-seconds", type=POSITIVE, default=10.0, help="length of the evaluation episodes [s]")
     p.add_argument("--seed", type=INDEX, default=0, help="random seed of the policy, the worlds and the updates")
-    p.add_argument("--matmul-precision", choices=("highest", "high", "medium"), default="high",
+    p.add_argument("--matmul-precision", choices=("highest", "high", "medium"), default="highest",
                    help="float32 matrix products of the networks: high allows TF32 tensor cores on CUDA, highest "
                         "keeps full float32")
     p.add_argument("--out", default=None, help="run directory (default runs/MOTION)")

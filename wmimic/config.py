@@ -29,9 +29,10 @@ class TrainConfig:
     """Episodes (worlds) of each evaluation, from fixed start times spread over the clip (wmimic.evaluation)."""
     eval_seconds: float = 10.0
     """Length of the evaluation episodes [s] (a clip that does not loop ends sooner, at its end)."""
-    matmul_precision: str = "high"
-    """``torch.set_float32_matmul_precision`` for the networks: ``high`` lets CUDA run float32 matrix products on
-    TF32 tensor cores (bench/profile_train.py measures the difference), ``highest`` keeps full float32."""
+    matmul_precision: str = "highest"
+    """``torch.set_float32_matmul_precision`` for the networks: ``highest`` keeps full float32 (PyTorch's default),
+    ``high`` lets CUDA run float32 matrix products on TF32 tensor cores (``bench/profile_train.py`` times the
+    difference as its ``high`` variant; not yet measured, so not the default)."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
