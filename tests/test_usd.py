@@ -338,3 +338,17 @@ def test_cylinders_and_ellipsoids_are_written(tmp_path):
     assert egg.IsA(UsdGeom.Sphere)
     scale = [op for op in UsdGeom.Xformable(egg).GetOrderedXformOps() if op.GetOpType() == UsdGeom.XformOp.TypeScale]
     np.testing.assert_allclose(scale[0].Get(), [0.1, 0.2, 0.3], rtol=1e-6)
+
+
+def test_the_stage_records_its_character(tmp_path):
+    """A stage of the hinge character records it, and reading it back (what wmimic render does) takes that
+    character's geoms (two capsules per foot), not the humanoid's; a stage without the entry is the humanoid's."""
+    from wmimic.render import read_usd
+
+    mjm = wmimic.load_mjcf(wmimic.character_file("humanoid_hinge"))
+    xpos = np.zeros((2, 1, mjm.nbody, 3))
+    xquat = np.tile([1.0, 0, 0, 0], (2, 1, mjm.nbody, 1))
+    write_usd(tmp_path / "hinge.usda", mjm, 30.0, xpos, xquat, character="humanoid_hinge")
+    assert read_usd(tmp_path / "hinge.usda")["mjm"].ngeom == mjm.ngeom == 18
+    write_usd(tmp_path / "plain.usda", mjm, 30.0, xpos, xquat)
+    assert read_usd(tmp_path / "plain.usda")["mjm"].ngeom == wmimic.load_mjcf(wmimic.character_file("")).ngeom

@@ -92,7 +92,8 @@ def play_motion(args: argparse.Namespace) -> int:
     if args.usd:
         from wmimic.usd import write_usd
 
-        res = write_usd(args.usd, mjm, args.fps, np.stack(frames_pos), np.stack(frames_quat), ground=m.ground_height)
+        res = write_usd(args.usd, mjm, args.fps, np.stack(frames_pos), np.stack(frames_quat), ground=m.ground_height,
+                        character=args.model or "")
         print(f"wrote {res['path']}: {res['frames']} frames, {res['worlds']} worlds of {res['bodies']} bodies")
     return 0
 
@@ -173,7 +174,8 @@ def play_cmd(args: argparse.Namespace) -> int:
         goals = res["goals"]
         sphere = (goals["target_pos"], goals["target_hit"], res["target_radius"]) if "target_pos" in goals else None
         out = write_usd(usd, res["mjm"], res["fps"], res["xpos"], res["xquat"], res["ref_xpos"], res["ref_xquat"],
-                        ground=res["ground"], target_heading=goals.get("target_heading"), target_sphere=sphere)
+                        ground=res["ground"], target_heading=goals.get("target_heading"), target_sphere=sphere,
+                        character=res["character"])
         if args.usd:
             target = (", and the target direction as a green arrow" if "target_heading" in goals else
                       ", and the target as a sphere, red until hit, then green" if sphere is not None else "")

@@ -79,16 +79,20 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
     world positions (T, nworld, nbody, 3) and rotation matrices (T, nworld, nbody, 3, 3) with the grid offsets
     included, the heading task's ``target`` arrows (when present: position (T, nworld, 3) and rotation
     (T, nworld, 3, 3), the arrow along its x axis), the strike task's ``target_sphere`` (position, colour
-    (T, nworld, 3) and radius), the offsets (nworld, 3), the frame rate and the ground height."""
+    (T, nworld, 3) and radius), the offsets (nworld, 3), the frame rate and the ground height. The character's geoms
+    come from ``character``, else the one the stage records (``wmimic:character``), else the shipped humanoid."""
     import mujoco
     from pxr import Usd, UsdGeom
 
     import wmimic
 
+    from wmimic.usd import CHARACTER_KEY
+
     stage = Usd.Stage.Open(os.fspath(usd_path))
     if not stage:
         raise FileNotFoundError(f"{usd_path}: cannot open as a USD stage")
-    mjm = mujoco.MjModel.from_xml_path(character or wmimic.character_path("humanoid"))
+    character = character or stage.GetRootLayer().customLayerData.get(CHARACTER_KEY, "")
+    mjm = mujoco.MjModel.from_xml_path(wmimic.character_file(character))
     nworld = 0
     while stage.GetPrimAtPath(f"/World/env_{nworld}").IsValid():
         nworld += 1

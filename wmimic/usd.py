@@ -33,6 +33,8 @@ REF_COLOR = (0.35, 0.55, 0.95)
 REF_OPACITY = 0.35
 TARGET_COLOR = (0.2, 0.8, 0.3)
 UNHIT_COLOR = (0.9, 0.2, 0.2)
+CHARACTER_KEY = "wmimic:character"
+"""The stage's customLayerData entry naming the character (an MJCF path or a shipped name)."""
 ARROW_LENGTH = 0.8
 """Length of the target-direction arrow [m]."""
 
@@ -164,11 +166,14 @@ def _add_sphere(stage, path, pos, hit, radius: float):
 def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np.ndarray, xquat: np.ndarray,
               ref_xpos: np.ndarray | None = None, ref_xquat: np.ndarray | None = None,
               offsets: np.ndarray | None = None, ground: float = 0.0,
-              target_heading: np.ndarray | None = None, target_sphere: tuple | None = None) -> dict:
+              target_heading: np.ndarray | None = None, target_sphere: tuple | None = None,
+              character: str = "") -> dict:
     """Writes a stage with the rollout ``xpos`` (T, nworld, nbody, 3) and ``xquat`` (T, nworld, nbody, 4, w x y z)
     and, when given, the reference as ghosts, the heading task's ``target_heading`` (T, nworld) [rad] as an arrow
     at the root (body 1) and the strike task's ``target_sphere`` = (position (T, nworld, 3), hit (T, nworld),
-    radius [m]). Returns what was written (path, frames, worlds, bodies, ghost, target)."""
+    radius [m]). ``character`` (an MJCF file or a shipped character's name, "" for the humanoid) is recorded in the
+    stage's ``customLayerData`` as ``wmimic:character``, so that ``wmimic render`` draws that character's geoms.
+    Returns what was written (path, frames, worlds, bodies, ghost, target)."""
     from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
     path = os.fspath(path)
@@ -184,6 +189,9 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
     stage.SetTimeCodesPerSecond(float(fps))
     stage.SetFramesPerSecond(float(fps))
+    if character:
+        stage.GetRootLayer().customLayerData = {
+            CHARACTER_KEY: os.path.abspath(character) if os.path.isfile(character) else character}
     stage.SetStartTimeCode(0.0)
     stage.SetEndTimeCode(float(nframe - 1))
     world = UsdGeom.Xform.Define(stage, "/World")
