@@ -93,9 +93,10 @@ def _plane_geom(
     contact_frame: wp.array2d[wp.mat33], contact_active: wp.array2d[int],
 ):
     """Plane against sphere, capsule, ellipsoid, cylinder or box, as MuJoCo's plane colliders (the ellipsoid's one
-    contact at its deepest point, as MuJoCo 4.0 makes it): the normal is the plane's z axis, ``dist`` the signed distance, the position midway between the two surfaces. A capsule's two
-    cap centres fill its two slots in order (+axis, -axis) and its frame's first tangent is the capsule axis; a
-    box's corners below the plane fill its four slots in corner order."""
+    contact at its deepest point, as MuJoCo 4.0 makes it): the normal is the plane's z axis, ``dist`` the signed
+    distance, the position midway between the two surfaces. A capsule's two cap centres fill its two slots in order
+    (+axis, -axis) and its frame's first tangent is the capsule axis; a box's corners below the plane fill its four
+    slots in corner order."""
     normal = wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2])
     if gtype == GEOM_SPHERE:
         cdist = wp.dot(p2 - p1, normal)
@@ -290,9 +291,9 @@ def collide(
     contact_active: wp.array2d[int],
 ):
     """As mj_collision's narrow phase for the model's geom pairs (geom1 of the lower type, as MuJoCo orders them),
-    dispatched on the pair's types: plane against sphere, capsule, ellipsoid, cylinder or box; sphere-sphere; sphere-capsule (the
-    capsule's nearest segment point as a sphere); sphere-box; capsule-capsule. A pair's slots are cleared, then filled in
-    order. Launch dim: (nworld, npair)."""
+    dispatched on the pair's types: plane against sphere, capsule, ellipsoid, cylinder or box; sphere-sphere;
+    sphere-capsule (the capsule's nearest segment point as a sphere); sphere-box; capsule-capsule. A pair's slots are
+    cleared, then filled in order. Launch dim: (nworld, npair)."""
     worldid, pairid = wp.tid()
     g1 = pair_geom1[pairid]
     g2 = pair_geom2[pairid]

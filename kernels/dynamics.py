@@ -359,25 +359,6 @@ def solve_m_adjoint(
 
 
 @wp.kernel
-def implicit_matrix(
-    # Model:
-    h_damping: float,
-    dof_damping: wp.array[float],
-    # Data in:
-    qM: wp.array3d[float],
-    # Data out:
-    qH: wp.array3d[float],
-):
-    """implicitfast's matrix, first part: qH = qM + h_damping diag(dof_damping) (h_damping = h, or 0 with
-    mjDSBL_DAMPER). Launch dim: (nworld, nv, nv)."""
-    worldid, i, j = wp.tid()
-    v = qM[worldid, i, j]
-    if i == j:
-        v += h_damping * dof_damping[i]
-    qH[worldid, i, j] = v
-
-
-@wp.kernel
 def implicit_actuators(
     # Model:
     h: float,
@@ -393,7 +374,8 @@ def implicit_actuators(
     # Data out:
     qH: wp.array3d[float],
 ):
-    """implicitfast's matrix, actuator part, as mjd_actuator_vel: qH += h kv gear gear^T for each actuator with a
+    """implicitfast's matrix, actuator part, as mjd_actuator_vel (qH holds qM; the damping diagonal is added where
+    it is factored): qH += h kv gear gear^T for each actuator with a
     velocity term (kv = -biasprm[2]: position and velocity actuators), except where its force is clamped at
     forcerange (MuJoCo skips those). Launch dim: (nworld, nu)."""
     worldid, actid = wp.tid()

@@ -86,8 +86,8 @@ def _random_states(name, n, seed):
 
 def _self_states(name, n, seed):
     """Random states of a self-colliding model: the free bodies near their MJCF positions (pile, blocks: 3 cm apart at
-    random; fold and humanoid_hinge: the torso lowered by up to 0.4 m so that the limbs reach the floor), random orientations and joint
-    angles, so that bodies overlap each other and the floor."""
+    random; fold and humanoid_hinge: the torso lowered by up to 0.4 m so that the limbs reach the floor), random
+    orientations and joint angles, so that bodies overlap each other and the floor."""
     mjm = mujoco.MjModel.from_xml_path(SELF[name])
     rng = np.random.default_rng(seed)
     states = []
@@ -346,7 +346,8 @@ def test_contact_buffers_hold_every_possible_contact():
 
 @pytest.mark.parametrize("xml,match", [
     ("""<worldbody><body><freejoint/><geom name="e" type="ellipsoid" size="0.1 0.1 0.2"/></body><body pos="1 0 0">
-        <freejoint/><geom name="s" size="0.1"/></body></worldbody>""", r"geoms 'e' and 's' \(sphere and ellipsoid\) may collide"),
+        <freejoint/><geom name="s" size="0.1"/></body></worldbody>""",
+     r"geoms 'e' and 's' \(sphere and ellipsoid\) may collide"),
     ("""<worldbody><geom name="floor" type="plane" size="1 1 1"/><body><freejoint/><geom name="b" size="0.1"
         condim="4"/></body></worldbody>""", "condim 4 is not supported"),
     ("""<worldbody><body><freejoint/><geom name="a" type="capsule" size="0.1 0.1"/></body><body pos="1 0 0">

@@ -289,9 +289,9 @@ def train_cmd(args: argparse.Namespace) -> int:
                              f"it (or --minutes) to train on")
     else:
         num_envs = args.num_envs or (4096 if cuda else 64)
-        env = EnvConfig(motion=motion, character=args.model or "", num_envs=num_envs, time_limit=args.time_limit, physics=args.physics,
-                        residual=not args.absolute_targets, obs=args.obs, fall_contacts=args.fall_contacts,
-                        root_rot_fail=args.root_rot_fail, task=args.task,
+        env = EnvConfig(motion=motion, character=args.model or "", num_envs=num_envs, time_limit=args.time_limit,
+                        physics=args.physics, residual=not args.absolute_targets, obs=args.obs,
+                        fall_contacts=args.fall_contacts, root_rot_fail=args.root_rot_fail, task=args.task,
                         task_options=_task_options(args),
                         imitation_weight=1.0 - args.task_weight, task_weight=args.task_weight)
         ppo = PPOConfig() if cuda else PPOConfig.cpu()

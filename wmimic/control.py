@@ -39,8 +39,8 @@ def pd_control(m: Model, d: Data, action: wp.array):
     if tuple(action.shape) != (d.nworld, m.nact):
         raise ValueError(f"action: shape {tuple(action.shape)}, expected (nworld, nact) = ({d.nworld}, {m.nact})")
     wp.launch(_dyn.pd_control, dim=(d.nworld, m.njnt),
-              inputs=[m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, m.jnt_bodyid, m.jnt_actadr, m.dof_motor, m.dof_servo, m.body_kp,
-                      m.actuator_ctrlrange, d.qpos, action],
+              inputs=[m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, m.jnt_bodyid, m.jnt_actadr, m.dof_motor, m.dof_servo,
+                      m.body_kp, m.actuator_ctrlrange, d.qpos, action],
               outputs=[d.ctrl], device=m.device)
 
 

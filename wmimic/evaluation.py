@@ -213,7 +213,8 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
         for k, v in env.task.goal_frames().items():
             goals[k].append(v.cpu().numpy())
     out = {k: np.stack(v) for k, v in frames.items()}
-    out.update(mjm=env.mjm, character=env.cfg.character, fps=1.0 / env.dt, ground=env.m.ground_height, falls=int(fell.sum()),
+    out.update(mjm=env.mjm, character=env.cfg.character, fps=1.0 / env.dt, ground=env.m.ground_height,
+               falls=int(fell.sum()),
                goals={k: np.stack(v) for k, v in goals.items()},
                target_radius=float(env.task.options.get("radius", 0.0)))
     return out

@@ -158,12 +158,7 @@ def euler(m: Model, d: Data, out: Data | None = None):
         _implicitfast(m, d)
         qacc = d.qacc_euler
     elif m.implicit_damping:
-        rhs = d.qfrc_smooth
-        if m.njmax:
-            wp.launch(_sol.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
-                      outputs=[d.qfrc_total], device=m.device)
-            rhs = d.qfrc_total
-        factor_solve_m(m, d, d.qacc_euler, rhs, dt_damping=m.opt_timestep, factor=d.qH)
+        factor_solve_m(m, d, d.qacc_euler, _total_force(m, d), dt_damping=m.opt_timestep, factor=d.qH)
         qacc = d.qacc_euler
     wp.launch(_dyn.integrate_euler, dim=(d.nworld, m.njnt),
               inputs=[m.opt_timestep, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, d.qpos, d.qvel, qacc],
@@ -171,27 +166,32 @@ def euler(m: Model, d: Data, out: Data | None = None):
     wp.launch(_dyn.advance_time, dim=d.nworld, inputs=[m.opt_timestep, d.time], outputs=[out.time], device=m.device)
 
 
+def _total_force(m: Model, d: Data) -> wp.array:
+    """``qfrc_smooth + qfrc_constraint`` (into ``qfrc_total``; ``qfrc_smooth`` itself for a model without
+    constraints), the force an implicit velocity update solves for."""
+    if not m.njmax:
+        return d.qfrc_smooth
+    wp.launch(_sol.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
+              outputs=[d.qfrc_total], device=m.device)
+    return d.qfrc_total
+
+
 def _implicitfast(m: Model, d: Data):
     """As mj_implicit with the implicitfast integrator: ``qacc_euler = (qM + h D)^-1 (qfrc_smooth + qfrc_constraint)``
     with D the joint damping plus each unclamped actuator's velocity gain through its gear (the derivative of the
-    passive and actuator forces with respect to qvel, which is symmetric here; no Coriolis derivative). The matrix
-    is built in ``qH`` and factored in place. Not differentiated (no ``wp.Tape`` adjoint)."""
+    passive and actuator forces with respect to qvel, which is symmetric here; no Coriolis derivative). qM and the
+    actuator part are summed in ``qH``, the factor kernel adds the damping diagonal and factors it in place. Not
+    differentiated (no ``wp.Tape`` adjoint)."""
     h = m.opt_timestep
-    rhs = d.qfrc_smooth
-    if m.njmax:
-        wp.launch(_sol.total_force, dim=(d.nworld, m.nv), inputs=[d.qfrc_smooth, d.qfrc_constraint],
-                  outputs=[d.qfrc_total], device=m.device)
-        rhs = d.qfrc_total
-    wp.launch(_dyn.implicit_matrix, dim=(d.nworld, m.nv, m.nv),
-              inputs=[0.0 if m.disable_damper else h, m.dof_damping, d.qM], outputs=[d.qH], device=m.device)
+    wp.copy(d.qH, d.qM)
     if m.nu and not m.disable_actuation:
         wp.launch(_dyn.implicit_actuators, dim=(d.nworld, m.nu),
                   inputs=[h, m.actuator_trnid, m.actuator_gear, m.actuator_bias, m.actuator_forcerange,
                           m.actuator_forcelimited, m.jnt_type, m.jnt_dofadr, d.actuator_force],
                   outputs=[d.qH], device=m.device)
     wp.launch_tiled(_dyn.cholesky_kernels(m.nv).factor_solve_m, dim=d.nworld,
-                    inputs=[0.0, m.dof_damping, d.qH, rhs], outputs=[d.qH, d.qacc_euler],
-                    block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
+                    inputs=[0.0 if m.disable_damper else h, m.dof_damping, d.qH, _total_force(m, d)],
+                    outputs=[d.qH, d.qacc_euler], block_dim=_dyn.TILE_BLOCK_DIM, device=m.device)
 
 
 def step(m: Model, d: Data, out: Data | None = None):

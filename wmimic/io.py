@@ -148,9 +148,9 @@ def _check_model(mjm: mujoco.MjModel):
     stiffness and armature; motor, position, velocity and general actuators with a joint transmission, a fixed gain
     and no or an affine bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that
     ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not change the dynamics.
-    Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`,
-    tendons, equality constraints, joint friction loss, gravity compensation, flex objects and plugins. Actuators
-    and contacts are checked where they are read.
+    Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other than
+    :data:`_ENABLE_IGNORED`, tendons, equality constraints, joint friction loss, gravity compensation, flex objects
+    and plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
     opt = mjm.opt
@@ -258,7 +258,8 @@ def _pd_layout(mjm: mujoco.MjModel) -> tuple[np.ndarray, int, np.ndarray, np.nda
     ball = int(mujoco.mjtJoint.mjJNT_BALL)
     for a in range(mjm.nu):
         j = mjm.actuator_trnid[a, 0]
-        if mjm.actuator_trntype[a] != int(mujoco.mjtTrn.mjTRN_JOINT) or mjm.jnt_type[j] == int(mujoco.mjtJoint.mjJNT_FREE):
+        if (mjm.actuator_trntype[a] != int(mujoco.mjtTrn.mjTRN_JOINT)
+                or mjm.jnt_type[j] == int(mujoco.mjtJoint.mjJNT_FREE)):
             continue
         gain, bias = mjm.actuator_gainprm[a, 0], mjm.actuator_biasprm[a, :3]
         fixed = mjm.actuator_gaintype[a] == int(mujoco.mjtGain.mjGAIN_FIXED) and \
@@ -305,8 +306,8 @@ PAIR_SLOTS = {
     (int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CAPSULE)): 2,
 }
 """The geom-type pairs wmimic collides (lower type first, as MuJoCo orders a pair) and the most contacts each can
-make (mjc_PlaneSphere, mjc_PlaneCapsule, the plane-ellipsoid support point, mjc_PlaneCylinder, mjc_PlaneBox, mjc_SphereSphere, mjc_SphereCapsule, mjc_SphereBox,
-mjc_CapsuleCapsule);
+make (mjc_PlaneSphere, mjc_PlaneCapsule, the plane-ellipsoid support point, mjc_PlaneCylinder, mjc_PlaneBox,
+mjc_SphereSphere, mjc_SphereCapsule, mjc_SphereBox, mjc_CapsuleCapsule);
 ``kernels/collision.collide`` dispatches on the same pairs."""
 
 
@@ -467,10 +468,8 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                 raise ValueError(
                     f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} ({names}) may collide, but "
                     "wmimic collides a plane with spheres, capsules, ellipsoids, cylinders and boxes, spheres with "
-                    "spheres, "
-                    "capsules "
-                    "and boxes, and capsules with capsules, only (exclude the pair with contype/conaffinity or "
-                    "<exclude>)")
+                    "spheres, capsules and boxes, and capsules with capsules, only (exclude the pair with "
+                    "contype/conaffinity or <exclude>)")
             condim, friction, solref, solimp, margin, gap = params
             if condim not in (1, 3):
                 raise ValueError(f"geoms {_geom_name(mjm, a)!r} and {_geom_name(mjm, b)!r}: condim {condim} is "

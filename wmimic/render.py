@@ -85,7 +85,6 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
     from pxr import Usd, UsdGeom
 
     import wmimic
-
     from wmimic.usd import CHARACTER_KEY
 
     stage = Usd.Stage.Open(os.fspath(usd_path))

@@ -56,7 +56,7 @@ def _add_geoms(stage, parent, mjm: mujoco.MjModel, body: int, color, opacity):
     for g in range(mjm.ngeom):
         if mjm.geom_bodyid[g] != body:
             continue
-        t = mjm.geom_type[g]
+        t = int(mjm.geom_type[g])  # a plain int: numpy ints are not `in` a tuple of mjtGeom
         size = mjm.geom_size[g]
         name = _prim_name(mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g), f"geom{g}")
         path = parent.GetPath().AppendChild(name)
@@ -65,20 +65,15 @@ def _add_geoms(stage, parent, mjm: mujoco.MjModel, body: int, color, opacity):
             prim.CreateRadiusAttr(float(size[0]))
             r = float(size[0])
             extent = [(-r, -r, -r), (r, r, r)]
-        elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            prim = UsdGeom.Capsule.Define(stage, path)
+        elif t in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):  # radius, half-length along z
+            capsule = t == mujoco.mjtGeom.mjGEOM_CAPSULE
+            prim = (UsdGeom.Capsule if capsule else UsdGeom.Cylinder).Define(stage, path)
             r, h = float(size[0]), 2.0 * float(size[1])
             prim.CreateRadiusAttr(r)
             prim.CreateHeightAttr(h)
             prim.CreateAxisAttr(UsdGeom.Tokens.z)
-            extent = [(-r, -r, -(0.5 * h + r)), (r, r, 0.5 * h + r)]
-        elif t == mujoco.mjtGeom.mjGEOM_CYLINDER:
-            prim = UsdGeom.Cylinder.Define(stage, path)
-            r, h = float(size[0]), 2.0 * float(size[1])
-            prim.CreateRadiusAttr(r)
-            prim.CreateHeightAttr(h)
-            prim.CreateAxisAttr(UsdGeom.Tokens.z)
-            extent = [(-r, -r, -0.5 * h), (r, r, 0.5 * h)]
+            top = 0.5 * h + (r if capsule else 0.0)  # a capsule's caps reach past its cylinder
+            extent = [(-r, -r, -top), (r, r, top)]
         elif t == mujoco.mjtGeom.mjGEOM_BOX:
             prim = UsdGeom.Cube.Define(stage, path)
             prim.CreateSizeAttr(2.0)
@@ -96,7 +91,7 @@ def _add_geoms(stage, parent, mjm: mujoco.MjModel, body: int, color, opacity):
         xf.AddTranslateOp().Set(Gf.Vec3d(*map(float, mjm.geom_pos[g])))
         q = mjm.geom_quat[g]
         xf.AddOrientOp().Set(Gf.Quatf(float(q[0]), float(q[1]), float(q[2]), float(q[3])))
-        if int(t) in (int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)):
+        if t in (mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_ELLIPSOID):
             xf.AddScaleOp().Set(Gf.Vec3f(*map(float, size)))
         prim.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*color)]))
         if opacity < 1.0:
