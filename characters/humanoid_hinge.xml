@@ -12,8 +12,8 @@
     limit. The derivative gain is the joints' damping (DeepMimic's kd), which the Euler integrator treats
     implicitly; an actuator kv would be explicit, and unstable at this timestep.
   - The body geoms collide with each other as well as with the floor (contype and conaffinity 1; MuJoCo leaves out
-    parent-child pairs). Feet are two capsules each, so that every pair is one wmimic simulates (box-capsule and
-    box-box are not).
+    parent-child pairs). Feet are two capsules each (chosen when wmimic had no capsule-box or box-box collider; it
+    has both now, and the feet stay as they were trained).
   - No body user data: the gains come from the actuators, and wmimic takes the fall set (every body but those that
     touch the floor in the default pose: the feet), the end effectors (leaf bodies) and the pose weights (1 per
     body with a joint) from the model itself.

@@ -18,8 +18,9 @@ DROP = str(TESTS / "models" / "drop.xml")
 SELF = {"pile": str(TESTS / "models" / "pile.xml"), "fold": str(TESTS / "models" / "fold.xml"),
         "blocks": str(TESTS / "models" / "blocks.xml"), "humanoid_hinge": wmimic.character_path("humanoid_hinge"),
         "pairs": str(TESTS / "models" / "pairs.xml")}
-"""Models whose bodies collide with each other: sphere-sphere, sphere-capsule, sphere-box and capsule-capsule
-pairs (humanoid_hinge is the shipped self-colliding character; pairs has explicit <pair> elements)."""
+"""Models whose bodies collide with each other: sphere-sphere, sphere-capsule, sphere-box, capsule-capsule, capsule-box
+and box-box pairs (blocks is a pile of boxes; humanoid_hinge is the shipped self-colliding character; pairs has
+explicit <pair> elements)."""
 CONTACT_ATOL = 1e-5
 """Contact positions, normals and dist."""
 QACC_RTOL = 1e-3
@@ -351,8 +352,8 @@ def test_contact_buffers_hold_every_possible_contact():
     ("""<worldbody><geom name="floor" type="plane" size="1 1 1"/><body><freejoint/><geom name="b" size="0.1"
         condim="4"/></body></worldbody>""", "condim 4 is not supported"),
     ("""<worldbody><body><freejoint/><geom name="a" type="capsule" size="0.1 0.1"/></body><body pos="1 0 0">
-        <freejoint/><geom name="b" type="box" size="0.1 0.1 0.1"/></body></worldbody>""",
-     r"geoms 'a' and 'b' \(capsule and box\) may collide"),
+        <freejoint/><geom name="b" type="cylinder" size="0.1 0.1"/></body></worldbody>""",
+     r"geoms 'a' and 'b' \(capsule and cylinder\) may collide"),
     ("""<option cone="elliptic"/><worldbody><geom type="plane" size="1 1 1"/><body><freejoint/>
         <geom size="0.1"/></body></worldbody>""", "pyramidal"),
 ])
@@ -512,4 +513,125 @@ def test_dropped_ellipsoid_follows_mujoco():
     x, worst = _drop_spinning('<body pos="0 0 0.4" quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="ellipsoid" '
                               'size="0.05 0.1 0.2"/></body>')
     assert x.ncon == 1 and x.qpos[2] < 0.2  # on the floor, lower than when standing on its long axis
+    assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
+
+
+def _two_geoms(t1, s1, p1, e1, t2, s2, p2, e2, extra=""):
+    return f"""<mujoco><compiler angle="radian"/><option gravity="0 0 0"/><worldbody>
+      <body pos="{p1}" euler="{e1}"><freejoint/><geom type="{t1}" size="{s1}" {extra}/></body>
+      <body pos="{p2}" euler="{e2}"><freejoint/><geom type="{t2}" size="{s2}" {extra}/></body>
+    </worldbody></mujoco>"""
+
+
+BOX = "0.3 0.2 0.1"
+CAPSULE_BOX = {  # capsule (radius 0.05, half-length 0.2) pose against a box of half-sizes BOX at the origin, turned
+    "lying_along_x": ("0 0 0.148", "0 1.570796 0", "0 0 0", 2),
+    "lying_turned": ("0.05 0 0.148", "0 1.570796 0.5", "0 0 0.2", 2),
+    "overhanging": ("0.3 0 0.148", "0 1.570796 0.3", "0 0 0", 2),
+    "upright": ("0.1 0.05 0.348", "0.1 0 0", "0 0 0", 1),
+    "tilted_on_top": ("0.1 0.05 0.2", "0.3 1.2 0", "0 0 0", 1),
+    "across_an_edge": ("0.3 0 0.14", "1.570796 0 0", "0 0 0.3", 2),
+    "across_an_edge_tilted": ("0.3 0.02 0.13", "1.4 0.3 0", "0 0.1 0.3", 1),
+    "along_an_edge": ("0.33 0 0.13", "0 1.4 0", "0 0 0.1", 1),
+    "beside": ("0.345 0 0", "0.2 0 0", "0 0 0.1", 2),
+    "near_a_corner": ("0.33 0.22 0.13", "0.5 0.6 0", "0 0 0", 1),
+}
+
+
+@pytest.mark.parametrize("case", list(CAPSULE_BOX))
+def test_capsule_box_matches_mujoco(case):
+    """A capsule against a box lying on, over the edge of, upright on, across, along and beside it, against MuJoCo
+    4.0.1's contacts (one, or two where the capsule lies along a face or crosses an edge)."""
+    pos, euler, box_euler, ncon = CAPSULE_BOX[case]
+    mjm, m, d, x = _rest_pair(_two_geoms("capsule", "0.05 0.2", pos, euler, "box", BOX, "0 0 0", box_euler))
+    assert m.nconmax == 2 and x.ncon == ncon
+    _assert_contacts_match(m, d, 0, x)
+
+
+BOX_BOX = {  # box 2 (half-sizes, position, orientation) against box 1 of half-sizes BOX at the origin, turned
+    "on_top_turned": ("0.2 0.15 0.1", "0.05 0.02 0.195", "0 0 0.3", "0 0 0", 5),
+    "octagon": ("0.3 0.3 0.1", "0 0 0.199", "0 0 0.785398", "0 0 0", 8),
+    "on_top_tilted": ("0.2 0.15 0.1", "0.05 0.02 0.199", "1e-3 2e-3 0.3", "0 0 0", 5),
+    "overhanging": ("0.2 0.15 0.1", "0.35 0.1 0.198", "0 0.02 0.5", "0 0 0", 2),
+    "on_an_edge": ("0.1 0.1 0.1", "0 0 0.238", "0.785398 0 0.2", "0 0 0", 1),
+    "edges_crossed": ("0.1 0.3 0.1", "0 0 0.28", "0 0.785398 0", "0.785398 0 0", 1),
+    "edges_skew": ("0.1 0.3 0.1", "0.02 0.01 0.28", "0.1 0.8 0.3", "0.7 0.1 0", 1),
+    "beside": ("0.1 0.1 0.1", "0.395 0.05 0", "0 0 0.1", "0 0 0", 2),
+}
+
+
+@pytest.mark.parametrize("case", list(BOX_BOX))
+def test_box_box_matches_mujoco(case):
+    """Two boxes face on face (turned, tilted, overhanging, and turned 45 degrees so that the clipped face is an
+    octagon: 8 contacts, the pair's every slot), edge on face, edge across edge, and side by side, against MuJoCo
+    4.0.1's contacts."""
+    size, pos, euler, box_euler, ncon = BOX_BOX[case]
+    mjm, m, d, x = _rest_pair(_two_geoms("box", BOX, "0 0 0", box_euler, "box", size, pos, euler))
+    assert m.nconmax == 8 and x.ncon == ncon
+    _assert_contacts_match(m, d, 0, x)
+
+
+@pytest.mark.parametrize("kind", ["capsule", "box"])
+def test_box_pairs_at_random_match_mujoco(kind):
+    """300 random placements of a capsule or a box against a box (random orientations, centres 0.3 m apart on
+    each axis at one sigma): the same contacts as MuJoCo's in every world, within CONTACT_ATOL where the contacts
+    are well conditioned (a capsule's sphere whose centre is within 20% of its radius of the box's surface has a
+    normal that float32 resolves only to about 1e-4)."""
+    size1 = "0.1 0.3" if kind == "capsule" else "0.2 0.3 0.15"
+    mjm = mujoco.MjModel.from_xml_string(_two_geoms(kind, size1, "0 0 0", "0 0 0", "box", "0.3 0.2 0.15",
+                                                    "1 0 0", "0 0 0"))
+    rng = np.random.default_rng(21)
+    states = []
+    for _ in range(300):
+        qpos = np.zeros(mjm.nq)
+        qpos[3:7] = rng.normal(size=4)
+        qpos[7:10] = rng.normal(size=3) * 0.3
+        qpos[10:14] = rng.normal(size=4)
+        qpos[3:7] /= np.linalg.norm(qpos[3:7])
+        qpos[10:14] /= np.linalg.norm(qpos[10:14])
+        states.append((qpos, np.zeros(mjm.nv), np.zeros(0), np.zeros(mjm.nv)))
+    m, d, xs = _load(mjm, states)
+    wmimic.forward(m, d)
+    counts = []
+    for w, x in enumerate(xs):
+        mujoco.mj_forward(mjm, x)
+        counts.append(x.ncon)
+        if kind == "capsule" and any(c.dist < -0.8 * 0.1 for c in x.contact[:x.ncon]):
+            _match(m, d, w, x)  # the same set; positions compared only where well conditioned
+        else:
+            _assert_contacts_match(m, d, w, x)
+    counts = np.bincount(counts)
+    assert counts[1] > 20 and counts[2:].sum() > 20, f"worlds by contact count: {counts}"
+
+
+def test_geom_margins_and_gaps_add():
+    """MuJoCo 4.0 adds the two geoms' margins (and gaps): spheres 4.5 cm apart with margins 3 and 2 cm touch
+    (5 cm), though neither margin alone reaches; with margins 3 and 0 and gaps 0 and 1 cm they do not (4 cm)."""
+    body = '<body pos="0 0 {z}"><freejoint/><geom size="0.05" margin="{m}" gap="{g}"/></body>'
+    for (m1, g1), (m2, g2), ncon in [((0.03, 0.01), (0.02, 0.005), 1), ((0.03, 0.0), (0.0, 0.01), 0)]:
+        xml = (f'<mujoco><option gravity="0 0 -1"/><worldbody>{body.format(z=0.3, m=m1, g=g1)}'
+               f'{body.format(z=0.445, m=m2, g=g2)}</worldbody></mujoco>')
+        mjm, m, d, x = _rest_pair(xml)
+        assert x.ncon == ncon
+        _assert_contacts_match(m, d, 0, x)
+        if ncon:
+            assert x.contact[0].includemargin == pytest.approx(m1 + m2)
+            err = _rel(d.qacc.numpy()[0], x.qacc)
+            assert err < QACC_RTOL, f"qacc relative error {err:.2e}"
+
+
+def test_box_dropped_on_a_box_follows_mujoco():
+    """A spinning box dropped onto a box lying on the floor, 1 s (it lands and comes to rest on top): qpos within 1e-4
+    of MuJoCo's all the way."""
+    x, worst = _drop_spinning('<geom type="box" size="0.3 0.25 0.05" pos="0 0 0.05"/><body pos="0 0 0.35" '
+                              'quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="box" size="0.1 0.08 0.06"/></body>')
+    assert x.ncon >= 4 and abs(x.qpos[2] - 0.1 - 0.06) < 0.05  # resting on the lower box
+    assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
+
+
+def test_capsule_dropped_on_a_box_follows_mujoco():
+    """A spinning capsule dropped onto a box lying on the floor, 1 s: qpos within 1e-4 of MuJoCo's all the way."""
+    x, worst = _drop_spinning('<geom type="box" size="0.3 0.25 0.05" pos="0 0 0.05"/><body pos="0 0 0.35" '
+                              'quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="capsule" size="0.04 0.12"/></body>')
+    assert x.ncon >= 1 and x.qpos[2] < 0.2  # on the lower box
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"

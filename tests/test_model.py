@@ -42,6 +42,10 @@ REFUSED = [
     ({"extra": '<worldbody><geom name="floor" type="plane" size="0 0 1"/></worldbody><contact><pair '
                'geom1="floor" geom2="g" solreffriction="0.02 1"/></contact>', "geom": 'name="g"'},
      "contact pair '#0' .*: solreffriction is not simulated"),
+    ({"geom": 'name="g" adhesion="5"'}, "geom 'g': adhesion=5 is not simulated"),
+    ({"extra": '<worldbody><geom name="floor" type="plane" size="0 0 1"/></worldbody><contact><pair name="sticky" '
+               'geom1="floor" geom2="g" adhesion="2"/></contact>', "geom": 'name="g"'},
+     "contact pair 'sticky': adhesion=2 is not simulated"),
 ]
 
 

@@ -149,8 +149,8 @@ def _check_model(mjm: mujoco.MjModel):
     and no or an affine bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that
     ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not change the dynamics.
     Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other than
-    :data:`_ENABLE_IGNORED`, tendons, equality constraints, joint friction loss, gravity compensation, flex objects
-    and plugins. Actuators and contacts are checked where they are read.
+    :data:`_ENABLE_IGNORED`, tendons, equality constraints, joint friction loss, gravity compensation, contact
+    adhesion, flex objects and plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
     opt = mjm.opt
@@ -187,6 +187,12 @@ def _check_model(mjm: mujoco.MjModel):
     for b in np.flatnonzero(np.asarray(mjm.body_gravcomp) != 0):
         problems.append(f"body {name(mujoco.mjtObj.mjOBJ_BODY, int(b))!r}: gravcomp={mjm.body_gravcomp[b]:g} is not "
                         "simulated (expected 0)")
+    for g in np.flatnonzero(np.asarray(mjm.geom_adhesion) != 0):
+        problems.append(f"geom {name(mujoco.mjtObj.mjOBJ_GEOM, int(g))!r}: adhesion={mjm.geom_adhesion[g]:g} is not "
+                        "simulated (expected 0)")
+    for p in np.flatnonzero(np.asarray(mjm.pair_adhesion) != 0):
+        problems.append(f"contact pair {name(mujoco.mjtObj.mjOBJ_PAIR, int(p))!r}: adhesion={mjm.pair_adhesion[p]:g} "
+                        "is not simulated (expected 0)")
     if mjm.nflex:
         problems.append(f"{mjm.nflex} flex object(s): not simulated")
     if mjm.nplugin:
@@ -304,10 +310,13 @@ PAIR_SLOTS = {
     (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE)): 1,
     (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_BOX)): 1,
     (int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CAPSULE)): 2,
+    (int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_BOX)): 2,
+    (int(_G.mjGEOM_BOX), int(_G.mjGEOM_BOX)): 8,
 }
 """The geom-type pairs wmimic collides (lower type first, as MuJoCo orders a pair) and the most contacts each can
 make (mjc_PlaneSphere, mjc_PlaneCapsule, the plane-ellipsoid support point, mjc_PlaneCylinder, mjc_PlaneBox,
-mjc_SphereSphere, mjc_SphereCapsule, mjc_SphereBox, mjc_CapsuleCapsule);
+mjc_SphereSphere, mjc_SphereCapsule, mjc_SphereBox, mjc_CapsuleCapsule, mjc_CapsuleBox, and mjc_BoxBox's
+clipped face: a quadrilateral clipped by four half-planes has at most 8 vertices);
 ``kernels/collision.collide`` dispatches on the same pairs."""
 
 
@@ -357,7 +366,8 @@ def _solparams(solref: np.ndarray, solimp: np.ndarray, timestep: float, refsafe:
 
 def _contact_params(mjm: mujoco.MjModel, g1: int, g2: int):
     """Contact parameters of a geom pair as MuJoCo mixes them: the higher priority geom's, or else the larger
-    condim and friction and solmix-weighted solref and solimp; margin and gap are the larger ones."""
+    condim and friction and solmix-weighted solref and solimp; margin and gap are the sums of the geoms' (MuJoCo 4.0;
+    measured on 4.0.1: tests/test_contact.py)."""
     p1, p2 = mjm.geom_priority[g1], mjm.geom_priority[g2]
     if p1 != p2:
         src = g1 if p1 > p2 else g2
@@ -380,8 +390,8 @@ def _contact_params(mjm: mujoco.MjModel, g1: int, g2: int):
         r1, r2 = mjm.geom_solref[g1], mjm.geom_solref[g2]
         solref = mix * r1 + (1 - mix) * r2 if (r1[0] > 0 and r2[0] > 0) else np.minimum(r1, r2)
         solimp = mix * mjm.geom_solimp[g1] + (1 - mix) * mjm.geom_solimp[g2]
-    margin = max(mjm.geom_margin[g1], mjm.geom_margin[g2])
-    gap = max(mjm.geom_gap[g1], mjm.geom_gap[g2])
+    margin = mjm.geom_margin[g1] + mjm.geom_margin[g2]  # MuJoCo 4.0 adds the geoms' margins and gaps
+    gap = mjm.geom_gap[g1] + mjm.geom_gap[g2]
     return condim, np.maximum(MJMINMU, friction), solref, solimp, margin, gap
 
 
