@@ -10,9 +10,14 @@ instantiated this step (limit not reached, contact slot empty) has ``efc_D = 0``
 its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A row's Jacobian is zero outside the
 dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit the row's dofs only.
 
+Last come the friction-loss rows, one per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always instantiated,
+MuJoCo's mjCNSTR_FRICTION_DOF).
+
 Problem (MuJoCo's primal, pyramidal cones): minimize over qacc
-    1/2 (qacc - qacc_smooth)' M (qacc - qacc_smooth) + sum_r 1/2 D_r min(0, J_r qacc - aref_r)^2,
-strictly convex, so Newton's method with an exact line search reaches MuJoCo's solution.
+    1/2 (qacc - qacc_smooth)' M (qacc - qacc_smooth) + sum_r s_r(J_r qacc - aref_r),
+with s(x) = 1/2 D min(0, x)^2 for a limit or contact row and, for a friction-loss row, the Huber function
+1/2 D x^2 for |x| < R f, f |x| - 1/2 R f^2 beyond (its force -s'(x) saturates at +-f); strictly convex, so
+Newton's method with an exact line search reaches MuJoCo's solution.
 """
 
 from __future__ import annotations
@@ -79,6 +84,28 @@ def limit_rows(
         efc_pos[worldid, row] = dist
         efc_margin[worldid, row] = margin
         efc_active[worldid, row] = wp.where(active, 1, 0)
+
+
+@wp.kernel
+def friction_rows(
+    # Model:
+    njmax: int,
+    nfriction: int,
+    fric_dof: wp.array[int],
+    # Data out:
+    efc_J: wp.array3d[float],
+    efc_pos: wp.array2d[float],
+    efc_margin: wp.array2d[float],
+    efc_active: wp.array2d[int],
+):
+    """Friction-loss rows as mj_instantiateFriction: J = 1 on the dof, pos and margin 0, always instantiated.
+    Launch dim: (nworld, nfriction); row k is efc row njmax - nfriction + k."""
+    worldid, k = wp.tid()
+    row = njmax - nfriction + k
+    efc_J[worldid, row, fric_dof[k]] = 1.0
+    efc_pos[worldid, row] = 0.0
+    efc_margin[worldid, row] = 0.0
+    efc_active[worldid, row] = 1
 
 
 @wp.kernel

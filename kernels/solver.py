@@ -16,9 +16,42 @@ SOLVER_BLOCK_DIM = 32
 timed faster than 64 threads (bench/RESULTS.md, H200, 2026-12-13)."""
 
 @wp.func
-def _row_cost(dr: f64, x: f64) -> f64:
-    """A row's constraint cost 1/2 D min(0, x)^2 at x = J qacc - aref."""
-    return f64(0.5) * dr * wp.min(x, f64(0.0)) * x
+def _row_state(dr: f64, f: float, x: f64) -> int:
+    """A row's state at x = J qacc - aref (mjtConstraintState): a limit or contact row (frictionloss ``f`` 0) is
+    quadratic (1) where x < 0, else satisfied (0); a friction-loss row quadratic where |x| < R f, else linear at
+    +f (2, x <= -R f) or -f (3)."""
+    if f == 0.0:
+        return wp.where(x < f64(0.0), 1, 0)
+    rf = f64(f) / dr
+    if x <= -rf:
+        return 2
+    if x >= rf:
+        return 3
+    return 1
+
+
+@wp.func
+def _row_force(dr: f64, f: float, state: int, x: f64) -> f64:
+    """The row's force -s'(x) in ``state``: -D x where quadratic, +f or -f where linear, 0 where satisfied."""
+    if state == 1:
+        return -dr * x
+    if state == 2:
+        return f64(f)
+    if state == 3:
+        return -f64(f)
+    return f64(0.0)
+
+
+@wp.func
+def _row_cost(dr: f64, f: float, x: f64) -> f64:
+    """A row's constraint cost s(x) (see kernels/constraint.py): 1/2 D min(0, x)^2, or for a friction-loss row
+    1/2 D x^2 inside |x| < R f and f |x| - 1/2 R f^2 beyond."""
+    state = _row_state(dr, f, x)
+    if state == 1:
+        return f64(0.5) * dr * x * x
+    if state >= 2:
+        return f64(f) * wp.abs(x) - f64(0.5) * f64(f) * f64(f) / dr
+    return f64(0.0)
 
 
 @wp.func
@@ -89,16 +122,18 @@ def _active_list(
 def _gradient(
     worldid: int, lane: int, nthread: int, nv: int, nactive: int, qfrc_smooth: wp.array2d[float],
     solver_Ma: wp.array2d[f64], solver_active: wp.array2d[int], efc_J: wp.array3d[float], efc_D: wp.array2d[float],
-    efc_Jaref: wp.array2d[f64], solver_grad: wp.array2d[f64],
+    efc_frictionloss: wp.array[float], efc_state: wp.array2d[int], efc_Jaref: wp.array2d[f64],
+    solver_grad: wp.array2d[f64],
 ) -> f64:
-    """The cost gradient Ma - qfrc_smooth + J' (D Jaref over the active rows) on this thread's dofs; returns the
-    block's squared norm of it."""
+    """The cost gradient Ma - qfrc_smooth - J' force over the active rows (:func:`_row_force`; D Jaref on a
+    quadratic row) on this thread's dofs; returns the block's squared norm of it."""
     g2 = f64(0.0)
     for i in range(lane, nv, nthread):
         g = solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i])
         for k in range(nactive):
             r = solver_active[worldid, k]
-            g += f64(efc_J[worldid, r, i]) * f64(efc_D[worldid, r]) * efc_Jaref[worldid, r]
+            g -= f64(efc_J[worldid, r, i]) * _row_force(f64(efc_D[worldid, r]), efc_frictionloss[r],
+                                                         efc_state[worldid, r], efc_Jaref[worldid, r])
         solver_grad[worldid, i] = g
         g2 += g * g
     return _block_sum(g2)
@@ -122,6 +157,7 @@ def solver_init(
     nefc: wp.array[int],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
+    efc_frictionloss: wp.array[float],
     efc_aref: wp.array2d[float],
     # Data out:
     solver_qacc: wp.array2d[f64],
@@ -140,7 +176,7 @@ def solver_init(
     qacc_smooth's, as MuJoCo does (done at once when ``iterations`` is 0). The costs: the rows' (:func:`_row_cost`)
     at both points, and the Gauss term 1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) at the warm start (0 at
     qacc_smooth). Then, at the start: Jaref = J qacc - aref (``efc_Jp`` holds the warm start's meanwhile), the row
-    states (active, quadratic, where Jaref < 0), the active rows' list, Ma = M qacc and the gradient. One block per
+    states (:func:`_row_state`), the list of the active rows (state not 0), Ma = M qacc and the gradient. One block per
     world, its threads sharing rows and dofs. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     nthread = wp.block_dim()
@@ -160,8 +196,9 @@ def solver_init(
             xw += jval * f64(qacc_warmstart[worldid, i])
         efc_Jaref[worldid, row] = xs
         efc_Jp[worldid, row] = xw
-        cost += _row_cost(dr, xs)
-        warm += _row_cost(dr, xw)
+        f = efc_frictionloss[row]
+        cost += _row_cost(dr, f, xs)
+        warm += _row_cost(dr, f, xw)
     for i in range(lane, nv, nthread):
         ma = _m_row_dot(worldid, i, nv, qM, qacc_warmstart)
         solver_Ma[worldid, i] = ma
@@ -173,14 +210,14 @@ def solver_init(
         row = efc_rows[worldid, k]
         x = wp.where(use_warm, efc_Jp[worldid, row], efc_Jaref[worldid, row])
         efc_Jaref[worldid, row] = x
-        efc_state[worldid, row] = wp.where(x < f64(0.0), 1, 0)
+        efc_state[worldid, row] = _row_state(f64(efc_D[worldid, row]), efc_frictionloss[row], x)
     for i in range(lane, nv, nthread):
         solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
         if not use_warm:
             solver_Ma[worldid, i] = _m_row_dot(worldid, i, nv, qM, qacc_smooth)
     nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
-    _gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J, efc_D, efc_Jaref,
-              solver_grad)
+    _gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J, efc_D,
+              efc_frictionloss, efc_state, efc_Jaref, solver_grad)
     if lane == 0:
         solver_cost[worldid] = wp.where(use_warm, warm, cost)
         solver_niter[worldid] = 0
@@ -198,11 +235,12 @@ def solver_hessian(
     solver_nactive: wp.array[int],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
+    efc_state: wp.array2d[int],
     solver_done: wp.array[int],
     # Data out:
     solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over active rows) J on the lower triangle's pairs (i, j) that can be nonzero (``h_pair``:
+    """H = M + J' diag(D over the quadratic rows) J on the lower triangle's pairs (i, j) that can be nonzero (``h_pair``:
     the mass matrix's (dof, ancestor dof), and the dof pairs of the two bodies of a contact between two moving
     bodies), the rows those of ``solver_active``; the other entries stay 0 from allocation. Launch dim:
     (nworld, nhpair)."""
@@ -214,7 +252,8 @@ def solver_hessian(
     h = f64(qM[worldid, i, j])
     for k in range(solver_nactive[worldid]):
         r = solver_active[worldid, k]
-        h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
+        if efc_state[worldid, r] == 1:
+            h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
 
 
@@ -276,6 +315,7 @@ def solver_update(
     qacc_smooth: wp.array2d[float],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
+    efc_frictionloss: wp.array[float],
     efc_Jp: wp.array2d[f64],
     solver_Mp: wp.array2d[f64],
     solver_search: wp.array2d[f64],
@@ -324,10 +364,12 @@ def solver_update(
         for k in range(lane, nrow, nthread):
             r = efc_rows[worldid, k]
             dr = f64(efc_D[worldid, r])
+            f = efc_frictionloss[r]
             jp = efc_Jp[worldid, r]
             x = efc_Jaref[worldid, r] + alpha * jp
-            if x < zero:
-                g += dr * jp * x
+            state = _row_state(dr, f, x)
+            g -= _row_force(dr, f, state, x) * jp
+            if state == 1:
                 h += dr * jp * jp
         g = c1 + alpha * c2 + _block_sum(g)
         h = c2 + _block_sum(h)
@@ -355,14 +397,15 @@ def solver_update(
         r = efc_rows[worldid, k]
         x = efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r]
         efc_Jaref[worldid, r] = x
-        efc_state[worldid, r] = wp.where(x < zero, 1, 0)
-        cost += _row_cost(f64(efc_D[worldid, r]), x)
+        efc_state[worldid, r] = _row_state(f64(efc_D[worldid, r]), efc_frictionloss[r], x)
+        cost += _row_cost(f64(efc_D[worldid, r]), efc_frictionloss[r], x)
     cost = _block_sum(cost)
     improvement = f64(scale) * (solver_cost[worldid] - cost)
     niter = solver_niter[worldid] + 1
     nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
     gnorm = f64(scale) * wp.sqrt(_gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma,
-                                           solver_active, efc_J, efc_D, efc_Jaref, solver_grad))
+                                           solver_active, efc_J, efc_D, efc_frictionloss, efc_state, efc_Jaref,
+                                           solver_grad))
     if lane == 0:
         solver_cost[worldid] = cost
         solver_niter[worldid] = niter
@@ -377,6 +420,7 @@ def solver_finish(
     # Model:
     nv: int,
     njmax: int,
+    efc_frictionloss: wp.array[float],
     # Data in:
     efc_D: wp.array2d[float],
     efc_J: wp.array3d[float],
@@ -392,7 +436,7 @@ def solver_finish(
     qfrc_constraint: wp.array2d[float],
     qacc_warmstart: wp.array2d[float],
 ):
-    """The solution: efc_force = -D Jaref on the active rows (0 elsewhere; Jaref and state zeroed on the rows not
+    """The solution: efc_force from each row's state (:func:`_row_force`: -D Jaref on the quadratic rows; Jaref and state zeroed on the rows not
     instantiated), qfrc_constraint = J' efc_force, qacc from the solver, kept as the next step's warm start. One
     block per world. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
@@ -402,7 +446,8 @@ def solver_finish(
         if dr == 0.0:
             efc_Jaref[worldid, r] = f64(0.0)
             efc_state[worldid, r] = 0
-        efc_force[worldid, r] = wp.where(efc_state[worldid, r] != 0, float(-f64(dr) * efc_Jaref[worldid, r]), 0.0)
+        efc_force[worldid, r] = float(_row_force(f64(dr), efc_frictionloss[r], efc_state[worldid, r],
+                                                 efc_Jaref[worldid, r]))
     _block_sync()
     nactive = solver_nactive[worldid]
     for i in range(lane, nv, nthread):

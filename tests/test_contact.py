@@ -230,6 +230,10 @@ def test_forward_with_constraints_matches_mujoco(case):
         err = _rel(ours, ref)
         assert err < bound, f"{case} world {w}: per-contact efc_force relative error {err:.2e}"
         assert d.nefc.numpy()[w] == x.nefc, f"{case} world {w}: nefc {d.nefc.numpy()[w]} != {x.nefc}"
+        if m.nfriction:  # friction-loss rows: the last nfriction rows, in dof order as MuJoCo's
+            ref = x.efc_force[x.efc_type == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF]
+            err = _rel(force[m.njmax - m.nfriction:], ref)
+            assert err < bound, f"{case} world {w}: friction-loss efc_force relative error {err:.2e}"
     assert np.all(d.solver_niter.numpy() < m.opt_iterations), "the solver should converge"
     # same convergence test as MuJoCo's Newton solver, so about as many iterations from the same warm start
     ours, ref = d.solver_niter.numpy().mean(), np.mean([x.solver_niter[0] for x in mjds])

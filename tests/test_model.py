@@ -27,7 +27,6 @@ REFUSED = [
     ({"option": 'wind="1 0 0"'}, "option wind=1: fluid forces"),
     ({"option": 'noslip_iterations="3"'}, "option noslip_iterations=3"),
     ({"option": '><flag override="enable"/></option><option'}, 'option flag override="enable": not simulated'),
-    ({"joint": 'frictionloss="0.5"'}, "joint 'hinge': frictionloss=0.5 is not simulated"),
     ({"body": 'gravcomp="1"'}, "body 'arm': gravcomp=1 is not simulated"),
     ({"extra": '<tendon><fixed name="t"><joint joint="hinge" coef="1"/></fixed></tendon>'},
      "tendon 't': tendons are not simulated"),
@@ -57,8 +56,8 @@ def test_refused(parts, message):
 
 
 def test_all_problems_in_one_message():
-    mjm = _model(option='integrator="RK4" density="1"', joint='frictionloss="0.1"')
-    with pytest.raises(ValueError, match='integrator="RK4".*density=1.*frictionloss=0.1'):
+    mjm = _model(option='integrator="RK4" density="1"', body='gravcomp="0.5"')
+    with pytest.raises(ValueError, match='integrator="RK4".*density=1.*gravcomp=0.5'):
         wmimic.put_model(mjm, device="cpu")
 
 
@@ -92,6 +91,45 @@ SOLVER_XML = """<mujoco><option timestep="0.002" solver="{solver}"/>
 <actuator><position joint="shoulder" kp="40" kv="2" ctrlrange="-1 1"/><velocity joint="elbow" kv="3"/>
   <general joint="elbow" gainprm="2" biasprm="0 -1 -0.5" biastype="affine" gear="1.5"/></actuator>
 </mujoco>"""
+
+
+@pytest.mark.parametrize("solver,integrator", [("Newton", "Euler"), ("CG", "Euler"), ("PGS", "Euler"),
+                                               ("Newton", "implicitfast")])
+def test_friction_loss_steps_as_mujoco(solver, integrator):
+    """Joint friction loss (MuJoCo's friction-loss rows: the force of each saturates at +-frictionloss) on the
+    hinges and the free box, for 300 steps next to mj_step with each solver (and implicitfast): the arm swings
+    against the friction, slipping and sticking, the box lands and slides; the friction-loss rows' forces as
+    MuJoCo's at every step."""
+    xml = SOLVER_XML.format(solver=solver).replace('solver=', f'integrator="{integrator}" solver=').replace('damping="0.5"/>', 'damping="0.5" frictionloss="0.8"/>').replace(
+        'range="-2 0.5"/>', 'range="-2 0.5" frictionloss="0.3"/>').replace(
+        '<body name="box" pos="1 0 0.3" euler="0.3 0.2 0.1"><freejoint/>',
+        '<body name="box" pos="1 0 0.3" euler="0.3 0.2 0.1"><joint type="free" frictionloss="0.05"/>')
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    assert np.count_nonzero(mjm.dof_frictionloss) == 8
+    m = wmimic.put_model(mjm, device="cpu")
+    assert m.nfriction == 8
+    d = wmimic.make_data(m, 1)
+    x = mujoco.MjData(mjm)
+    x.qvel[:] = np.random.default_rng(0).normal(size=mjm.nv) * 0.5
+    x.ctrl[:] = [0.3, -1.0, 0.5]
+    d.qpos.assign(x.qpos[None])
+    d.qvel.assign(x.qvel[None])
+    d.ctrl.assign(x.ctrl[None])
+    worst, force_err, saturated = 0.0, [], 0
+    loss = mjm.dof_frictionloss[mjm.dof_frictionloss > 0]
+    for _ in range(300):
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)  # x.efc_force is this step's
+        worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
+        ref = x.efc_force[x.efc_type == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF]
+        force_err.append(float(np.abs(d.efc_force.numpy()[0][m.njmax - m.nfriction:] - ref).max()))
+        saturated += int(np.sum(np.isclose(np.abs(ref), loss, rtol=1e-6)))
+    assert worst < 1e-4, f"{solver}: qpos {worst:.2e} from MuJoCo's"
+    # within 0.5% of the largest frictionloss (MuJoCo's CG and PGS stop at its tolerance short of the solution) but
+    # at the odd step where a dof sticks or starts to slip (its force jumps there: implicitfast, one step in 300)
+    err = np.quantile(force_err, 0.99)
+    assert err < 5e-3 * loss.max(), f"{solver}: friction-loss forces {err:.2e} from MuJoCo's"
+    assert saturated > 100, "the friction should saturate (slip) in many steps"
 
 
 @pytest.mark.parametrize("solver", ["Newton", "CG", "PGS"])

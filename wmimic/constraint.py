@@ -49,6 +49,9 @@ def make_constraint(m: Model, d: Data):
                           m.geom_bodyid, m.body_rootid, m.body_dofmask, m.efc_dofadr, m.efc_dofnum, m.efc_dof,
                           d.subtree_com, d.cdof, d.contact_dist, d.contact_pos, d.contact_frame, d.contact_active],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
+    if m.nfriction:
+        wp.launch(_c.friction_rows, dim=(d.nworld, m.nfriction), inputs=[m.njmax, m.nfriction, m.fric_dof],
+                  outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     wp.launch(_c.efc_params, dim=(d.nworld, m.njmax),
               inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox,
                       m.efc_rscale, d.qvel, d.efc_J, d.efc_pos, d.efc_margin, d.efc_active],
@@ -61,7 +64,7 @@ def _solver_search(m: Model, d: Data):
     """The Newton direction of the worlds still running: the Hessian, then its Cholesky solve with M p and J p."""
     wp.launch(_sol.solver_hessian, dim=(d.nworld, m.h_pair_i.shape[0]),
               inputs=[m.h_pair_i, m.h_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
-                      d.solver_done],
+                      d.efc_state, d.solver_done],
               outputs=[d.solver_H], device=m.device)
     wp.launch_tiled(_sol.newton_kernel(m.nv), dim=d.nworld,
                     inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qM, d.efc_rows, d.nefc, d.efc_J, d.solver_grad,
@@ -81,7 +84,7 @@ def _newton_iteration(m: Model, d: Data):
     d.solver_continue.zero_()
     wp.launch_tiled(_sol.solver_update, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), d.efc_rows, d.nefc, d.qfrc_smooth,
-                            d.qacc_smooth, d.efc_J, d.efc_D, d.efc_Jp, d.solver_Mp, d.solver_search, d.efc_Jaref,
+                            d.qacc_smooth, d.efc_J, d.efc_D, m.efc_frictionloss, d.efc_Jp, d.solver_Mp, d.solver_search, d.efc_Jaref,
                             d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done],
                     outputs=[d.efc_state, d.solver_active, d.solver_nactive, d.solver_grad, d.solver_continue],
                     device=m.device)
@@ -98,7 +101,7 @@ def fwd_constraint(m: Model, d: Data):
     wp.launch_tiled(_sol.solver_init, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, int(not m.disable_warmstart), m.opt_iterations, m.efc_dofadr, m.efc_dofnum,
                             m.efc_dof, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart, d.efc_rows, d.nefc,
-                            d.efc_J, d.efc_D, d.efc_aref],
+                            d.efc_J, d.efc_D, m.efc_frictionloss, d.efc_aref],
                     outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done, d.efc_Jaref, d.efc_Jp,
                              d.efc_state, d.solver_active, d.solver_nactive, d.solver_Ma, d.solver_grad],
                     device=m.device)
@@ -106,6 +109,7 @@ def fwd_constraint(m: Model, d: Data):
     d.solver_continue.fill_(int(m.opt_iterations > 0))
     wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
     wp.launch_tiled(_sol.solver_finish, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
-                    inputs=[m.nv, m.njmax, d.efc_D, d.efc_J, d.solver_active, d.solver_nactive, d.solver_qacc],
+                    inputs=[m.nv, m.njmax, m.efc_frictionloss, d.efc_D, d.efc_J, d.solver_active, d.solver_nactive,
+                            d.solver_qacc],
                     outputs=[d.efc_Jaref, d.efc_state, d.efc_force, d.qacc, d.qfrc_constraint, d.qacc_warmstart],
                     device=m.device)

@@ -143,14 +143,13 @@ def _check_model(mjm: mujoco.MjModel):
     """Refuses, naming each element and option, what wmimic would simulate differently from MuJoCo.
 
     Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp), implicitfast,
-    and the
-    Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
-    stiffness and armature; motor, position, velocity and general actuators with a joint transmission, a fixed gain
+    and the Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
+    stiffness, armature and friction loss; motor, position, velocity and general actuators with a joint transmission, a fixed gain
     and no or an affine bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that
     ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not change the dynamics.
     Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other than
-    :data:`_ENABLE_IGNORED`, tendons, equality constraints, joint friction loss, gravity compensation, contact
-    adhesion, flex objects and plugins. Actuators and contacts are checked where they are read.
+    :data:`_ENABLE_IGNORED`, tendons, equality constraints, gravity compensation, contact adhesion, flex objects
+    and plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
     opt = mjm.opt
@@ -179,11 +178,6 @@ def _check_model(mjm: mujoco.MjModel):
             kind = mujoco.mjtEq(mjm.eq_type[e]).name[5:].lower()
             problems.append(f"equality {name(mujoco.mjtObj.mjOBJ_EQUALITY, e)!r} ({kind}): equality constraints are "
                             "not simulated")
-    if not opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS):
-        for dof in np.flatnonzero(np.asarray(mjm.dof_frictionloss) > 0):
-            joint = name(mujoco.mjtObj.mjOBJ_JOINT, int(mjm.dof_jntid[dof]))
-            problems.append(f"joint {joint!r}: frictionloss={mjm.dof_frictionloss[dof]:g} is not simulated "
-                            "(expected 0)")
     for b in np.flatnonzero(np.asarray(mjm.body_gravcomp) != 0):
         problems.append(f"body {name(mujoco.mjtObj.mjOBJ_BODY, int(b))!r}: gravcomp={mjm.body_gravcomp[b]:g} is not "
                         "simulated (expected 0)")
@@ -427,7 +421,8 @@ def _candidate_pairs(mjm: mujoco.MjModel, excluded: set[tuple[int, int]]):
 
 def _constraint_layout(mjm: mujoco.MjModel) -> dict:
     """The fixed constraint rows of every world: joint-limit slots first, then the contact slots of each
-    geom pair that may collide (see kernels/constraint.py), with each row's constant parameters.
+    geom pair that may collide, then one friction-loss row per dof with frictionloss (see kernels/constraint.py),
+    with each row's constant parameters.
 
     Raises:
       ValueError: for contacts wmimic does not support (a pair not in :data:`PAIR_SLOTS`;
@@ -438,9 +433,10 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
     dsbl = mujoco.mjtDisableBit
     refsafe = not flags & dsbl.mjDSBL_REFSAFE
     dt = float(mjm.opt.timestep)
-    rows = {"type": [], "solimp": [], "k": [], "b": [], "diagapprox": [], "rscale": []}
+    rows = {"type": [], "solimp": [], "k": [], "b": [], "diagapprox": [], "rscale": [], "frictionloss": []}
 
-    def add_row(kind, solimp, k, b, dA, rscale):
+    def add_row(kind, solimp, k, b, dA, rscale, frictionloss=0.0):
+        rows["frictionloss"].append(frictionloss)
         rows["type"].append(kind)
         rows["solimp"].append(solimp)
         rows["k"].append(k)
@@ -506,6 +502,12 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                     rscale = 2 * f0 * f0 / max(MJMINVAL, mjm.opt.impratio)
                     for _ in range(4):
                         add_row(1, solimp, k, bb, tran + f0 * f0 * tran, rscale)
+    fric_dof = []
+    if constrained and not flags & dsbl.mjDSBL_FRICTIONLOSS:
+        for dof in np.flatnonzero(np.asarray(mjm.dof_frictionloss) > 0):
+            solimp, k, b = _solparams(mjm.dof_solref[dof], mjm.dof_solimp[dof], dt, refsafe)
+            fric_dof.append(int(dof))
+            add_row(3, solimp, k, b, float(mjm.dof_invweight0[dof]), 1.0, float(mjm.dof_frictionloss[dof]))
     mask = np.zeros((mjm.nbody, mjm.nv), dtype=np.int32)
     for body in range(mjm.nbody):
         a = body
@@ -513,7 +515,8 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
             n = mjm.body_dofnum[a]
             mask[body, mjm.body_dofadr[a]:mjm.body_dofadr[a] + n] = 1
             a = mjm.body_parentid[a]
-    return {"lim_jnt": lim_jnt, "lim_side": lim_side, "pairs": pairs, "con": con, "rows": rows, "dofmask": mask}
+    return {"lim_jnt": lim_jnt, "lim_side": lim_side, "pairs": pairs, "con": con, "fric_dof": fric_dof, "rows": rows,
+            "dofmask": mask}
 
 
 def _names(mjm: mujoco.MjModel, objtype: mujoco.mjtObj, n: int) -> list[str]:
@@ -566,13 +569,15 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     jnt_actadr, nact, dof_motor, dof_servo, pd_missing = _pd_layout(mjm)
     cl = _constraint_layout(mjm)
     rows, pairs, con = cl["rows"], cl["pairs"], cl["con"]
-    # the dofs each efc row's Jacobian can touch: a limit its joint's, a contact its bodies' ancestors'
+    # the dofs each efc row's Jacobian can touch: a limit its joint's, a contact its bodies' ancestors', a friction
+    # loss its dof
     ball = int(mujoco.mjtJoint.mjJNT_BALL)
     row_dofs = [list(range(mjm.jnt_dofadr[j], mjm.jnt_dofadr[j] + (3 if mjm.jnt_type[j] == ball else 1)))
                 for j in cl["lim_jnt"]]
     for g1, g2, dim in zip(con["geom1"], con["geom2"], con["dim"]):
         dofs = np.flatnonzero(cl["dofmask"][mjm.geom_bodyid[g1]] | cl["dofmask"][mjm.geom_bodyid[g2]]).tolist()
         row_dofs += [dofs] * (1 if dim == 1 else 4)
+    row_dofs += [[dof] for dof in cl["fric_dof"]]
     assert len(row_dofs) == len(rows["type"])
     efc_dofnum = np.array([len(x) for x in row_dofs], dtype=np.int32)
     efc_dofadr = np.concatenate([[0], np.cumsum(efc_dofnum)[:-1]]).astype(np.int32)
@@ -717,6 +722,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         body_dofmask=wp.array(cl["dofmask"], dtype=int, device=device),
         lim_jnt=iarr(cl["lim_jnt"]),
         lim_side=iarr(cl["lim_side"]),
+        nfriction=len(cl["fric_dof"]),
+        fric_dof=iarr(cl["fric_dof"]),
+        efc_frictionloss=arr(np.asarray(rows["frictionloss"], dtype=np.float64)),
         pair_geom1=iarr(pairs["geom1"]),
         pair_geom2=iarr(pairs["geom2"]),
         pair_slot=iarr(pairs["slot"]),

@@ -164,7 +164,8 @@ class Model:
     """Contact slots per world: every contact the model's geom pairs can produce (see
     kernels/constraint.py), so contacts cannot overflow."""
     njmax: int
-    """Constraint rows per world (limit rows, then 4 rows per pyramidal contact slot, 1 per frictionless)."""
+    """Constraint rows per world (limit rows, then 4 rows per pyramidal contact slot, 1 per frictionless, then the
+    friction-loss rows)."""
     npair: int
     """Geom pairs that can collide."""
     opt_iterations: int
@@ -185,6 +186,12 @@ class Model:
     """Joint of each limit slot (nlimit,)."""
     lim_side: wp.array
     """Side of each limit slot: -1 lower, +1 upper, 0 a ball joint's cone (nlimit,)."""
+    nfriction: int
+    """Friction-loss rows: one per dof with frictionloss > 0, the last efc rows (njmax - nfriction ..)."""
+    fric_dof: wp.array
+    """Dof of each friction-loss row (nfriction,)."""
+    efc_frictionloss: wp.array
+    """frictionloss of each efc row, 0 but on friction-loss rows (njmax,)."""
     pair_geom1: wp.array
     """First geom of each collision pair, the one of the lower type (a plane, sphere or capsule) (npair,)."""
     pair_geom2: wp.array
@@ -194,7 +201,7 @@ class Model:
     pair_nslot: wp.array
     """Contact slots of each pair (wmimic.io.PAIR_SLOTS) (npair,)."""
     pair_margin: wp.array
-    """Detection distance of each pair: margin + gap (the larger geoms' or the explicit pair's), as MuJoCo 4.0
+    """Detection distance of each pair: margin + gap (the two geoms' summed, or the explicit pair's), as MuJoCo 4.0
     detects contacts (npair,)."""
     con_geom1: wp.array
     """First geom of each contact slot (nconmax,)."""
@@ -388,7 +395,9 @@ class Data:
     efc_Jp: wp.array
     """J times the solver's search direction (nworld, njmax) (scratch)."""
     efc_state: wp.array
-    """1 where a row is active (Jaref < 0) at the solution (nworld, njmax)."""
+    """Each row's state at the solution, numbered as mjtConstraintState (nworld, njmax): 0 satisfied, 1 quadratic
+    (an inequality row with Jaref < 0, a friction-loss row with |Jaref| < R frictionloss), 2 and 3 a friction-loss
+    row at +frictionloss and -frictionloss (MuJoCo's linear-negative and linear-positive)."""
     efc_rows: wp.array
     """The instantiated rows of each world in row order, the first nefc valid (nworld, njmax)."""
     efc_force: wp.array
