@@ -10,7 +10,8 @@ instantiated this step (limit not reached, contact slot empty) has ``efc_D = 0``
 its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A row's Jacobian is zero outside the
 dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit the row's dofs only.
 
-Last come the friction-loss rows, one per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always instantiated,
+After the joint limits come the two sides of each limited fixed tendon (J = +-the tendon's coefficients on its
+joints' dofs), and last the friction-loss rows, one per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always instantiated,
 MuJoCo's mjCNSTR_FRICTION_DOF).
 
 Problem (MuJoCo's primal, pyramidal cones): minimize over qacc
@@ -84,6 +85,53 @@ def limit_rows(
         efc_pos[worldid, row] = dist
         efc_margin[worldid, row] = margin
         efc_active[worldid, row] = wp.where(active, 1, 0)
+
+
+@wp.kernel
+def tendon_limit_rows(
+    # Model:
+    nlimit: int,
+    tlim_tendon: wp.array[int],
+    tlim_side: wp.array[int],
+    tendon_adr: wp.array[int],
+    tendon_num: wp.array[int],
+    tendon_range: wp.array[wp.vec2],
+    tendon_margin: wp.array[float],
+    wrap_qposadr: wp.array[int],
+    wrap_dofadr: wp.array[int],
+    wrap_coef: wp.array[float],
+    # Data in:
+    qpos: wp.array2d[float],
+    # Data out:
+    efc_J: wp.array3d[float],
+    efc_pos: wp.array2d[float],
+    efc_margin: wp.array2d[float],
+    efc_active: wp.array2d[int],
+):
+    """Limit rows of fixed tendons as mj_instantiateLimit: the tendon's length L = sum coef q over its joints
+    (mj_tendon), dist = L - range[0] on the lower side and range[1] - L on the upper, J = -side coef on the joints'
+    dofs (summed where a joint appears twice); instantiated when dist < margin. Launch dim: (nworld,
+    ntendonlimit); slot k is efc row nlimit + k."""
+    worldid, k = wp.tid()
+    t = tlim_tendon[k]
+    side = tlim_side[k]
+    row = nlimit + k
+    adr = tendon_adr[t]
+    length = float(0.0)
+    for w in range(adr, adr + tendon_num[t]):
+        length += wrap_coef[w] * qpos[worldid, wrap_qposadr[w]]
+    r = tendon_range[t]
+    dist = wp.where(side < 0, length - r[0], r[1] - length)
+    margin = tendon_margin[t]
+    active = dist < margin
+    for w in range(adr, adr + tendon_num[t]):
+        efc_J[worldid, row, wrap_dofadr[w]] = 0.0
+    if active:
+        for w in range(adr, adr + tendon_num[t]):
+            efc_J[worldid, row, wrap_dofadr[w]] += -float(side) * wrap_coef[w]
+    efc_pos[worldid, row] = dist
+    efc_margin[worldid, row] = margin
+    efc_active[worldid, row] = wp.where(active, 1, 0)
 
 
 @wp.kernel

@@ -28,8 +28,13 @@ REFUSED = [
     ({"option": 'noslip_iterations="3"'}, "option noslip_iterations=3"),
     ({"option": '><flag override="enable"/></option><option'}, 'option flag override="enable": not simulated'),
     ({"body": 'gravcomp="1"'}, "body 'arm': gravcomp=1 is not simulated"),
-    ({"extra": '<tendon><fixed name="t"><joint joint="hinge" coef="1"/></fixed></tendon>'},
-     "tendon 't': tendons are not simulated"),
+    ({"extra": '<tendon><fixed name="t" stiffness="2"><joint joint="hinge" coef="1"/></fixed></tendon>'},
+     "tendon 't': stiffness=2 is not simulated"),
+    ({"extra": '<tendon><fixed name="t" damping="0.5" frictionloss="0.1"><joint joint="hinge" coef="1"/></fixed>'
+               '</tendon>'}, "tendon 't': damping=0.5 is not simulated.*tendon 't': frictionloss=0.1"),
+    ({"extra": '<worldbody><site name="s1" pos="0 0 2"/><site name="s2" pos="1 0 2"/></worldbody><tendon>'
+               '<spatial name="rope"><site site="s1"/><site site="s2"/></spatial></tendon>'},
+     "tendon 'rope': spatial tendons are not simulated"),
     ({"extra": '<equality><joint name="lock" joint1="hinge"/></equality>'},
      "equality 'lock' \\(joint\\): equality constraints are not simulated"),
     ({"extra": '<worldbody><body name="b2"><freejoint/><geom size=".1"/></body></worldbody>'
@@ -68,6 +73,7 @@ def test_all_problems_in_one_message():
     {"option": '><flag equality="disable"/></option><option',
      "extra": '<equality><joint joint1="hinge"/></equality>'},
     {"extra": '<sensor><jointpos joint="hinge"/></sensor>'},
+    {"extra": '<tendon><fixed name="t" limited="true" range="-1 1"><joint joint="hinge" coef="2"/></fixed></tendon>'},
     {"option": 'integrator="Euler" solver="CG"', "joint": 'damping="1" stiffness="2" armature="0.1"'},
 ])
 def test_accepted(parts):
@@ -233,3 +239,55 @@ def test_implicitfast_steps_as_mujoco(limit):
         wmimic.step(e, de)
     euler = de.qpos.numpy()[0]
     assert not np.all(np.isfinite(euler)) or float(np.abs(euler - x.qpos).max()) > 100 * worst
+
+
+def test_fixed_tendon_limits_step_as_mujoco():
+    """Fixed tendons with limits (tests/models/tendon.xml: a hamstring on each leg, one across the two hips, one
+    without limits): from 8 random states, the tendon-limit rows (J, dist, D, aref) and qacc as MuJoCo's, then 100
+    steps next to mj_step."""
+    from conftest import TESTS, random_qpos
+    mjm = mujoco.MjModel.from_xml_path(str(TESTS / "models" / "tendon.xml"))
+    rng = np.random.default_rng(3)
+    qpos = np.stack([random_qpos(mjm, rng, 1.5) for _ in range(8)])
+    qpos[:, :3] = mjm.qpos0[:3]
+    qpos[:, 2] -= rng.uniform(0.0, 0.3, 8)
+    qvel = rng.normal(size=(8, mjm.nv))
+    m = wmimic.put_model(mjm, device="cpu")
+    assert m.ntendonlimit == 6
+    d = wmimic.make_data(m, 8)
+    d.qpos.assign(qpos)
+    d.qvel.assign(qvel)
+    wmimic.forward(m, d)
+    xs, nrows = [], 0
+    for w in range(8):
+        x = mujoco.MjData(mjm)
+        x.qpos[:], x.qvel[:] = qpos[w], qvel[w]
+        mujoco.mj_forward(mjm, x)
+        xs.append(x)
+        assert d.nefc.numpy()[w] == x.nefc
+        err = np.linalg.norm(d.qacc.numpy()[w] - x.qacc) / (np.linalg.norm(x.qacc) + 1)
+        assert err < 1e-4, f"world {w}: qacc relative error {err:.2e}"
+        ours = [r for r in range(m.nlimit, m.nlimit + m.ntendonlimit) if d.efc_active.numpy()[w, r]]
+        ref = np.flatnonzero(x.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_TENDON)
+        assert len(ours) == len(ref)
+        nrows += len(ref)
+        for r, i in zip(ours, ref):  # both in tendon order, lower side first
+            np.testing.assert_allclose(d.efc_J.numpy()[w, r], x.efc_J.reshape(x.nefc, mjm.nv)[i], atol=1e-6)
+            np.testing.assert_allclose(d.efc_pos.numpy()[w, r], x.efc_pos[i], atol=1e-6)
+            np.testing.assert_allclose(d.efc_D.numpy()[w, r], x.efc_D[i], rtol=1e-4)
+            np.testing.assert_allclose(d.efc_aref.numpy()[w, r], x.efc_aref[i], rtol=1e-4, atol=1e-4)
+    assert nrows >= 4, "the states should reach the tendons' limits"
+    d.qpos.assign(qpos)
+    d.qvel.assign(qvel)
+    d.qacc_warmstart.zero_()
+    xs = []
+    for w in range(8):
+        x = mujoco.MjData(mjm)
+        x.qpos[:], x.qvel[:] = qpos[w], qvel[w]
+        xs.append(x)
+    for _ in range(100):
+        wmimic.step(m, d)
+        for x in xs:
+            mujoco.mj_step(mjm, x)
+    worst = max(float(np.abs(d.qpos.numpy()[w] - x.qpos).max()) for w, x in enumerate(xs))
+    assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"

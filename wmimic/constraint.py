@@ -43,6 +43,11 @@ def make_constraint(m: Model, d: Data):
                   inputs=[m.lim_jnt, m.lim_side, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, m.jnt_range, m.jnt_margin,
                           d.qpos],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
+    if m.ntendonlimit:
+        wp.launch(_c.tendon_limit_rows, dim=(d.nworld, m.ntendonlimit),
+                  inputs=[m.nlimit, m.tlim_tendon, m.tlim_side, m.tendon_adr, m.tendon_num, m.tendon_range,
+                          m.tendon_margin, m.wrap_qposadr, m.wrap_dofadr, m.wrap_coef, d.qpos],
+                  outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     if m.nconmax:
         wp.launch(_c.contact_rows, dim=(d.nworld, m.nconmax),
                   inputs=[m.con_geom1, m.con_geom2, m.con_efcadr, m.con_dim, m.con_friction, m.con_includemargin,

@@ -144,11 +144,12 @@ def _check_model(mjm: mujoco.MjModel):
 
     Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp), implicitfast,
     and the Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
-    stiffness, armature and friction loss; motor, position, velocity and general actuators with a joint transmission, a fixed gain
+    stiffness, armature and friction loss; fixed tendons with limits; motor, position, velocity and general actuators with a joint transmission, a fixed gain
     and no or an affine bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that
     ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not change the dynamics.
     Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other than
-    :data:`_ENABLE_IGNORED`, tendons, equality constraints, gravity compensation, contact adhesion, flex objects
+    :data:`_ENABLE_IGNORED`, spatial tendons and a fixed tendon's stiffness, damping, friction loss or armature,
+    equality constraints, gravity compensation, contact adhesion, flex objects
     and plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
@@ -172,7 +173,18 @@ def _check_model(mjm: mujoco.MjModel):
         return mujoco.mj_id2name(mjm, obj, i) or f"#{i}"
 
     for t in range(mjm.ntendon):
-        problems.append(f"tendon {name(mujoco.mjtObj.mjOBJ_TENDON, t)!r}: tendons are not simulated")
+        tendon = f"tendon {name(mujoco.mjtObj.mjOBJ_TENDON, t)!r}"
+        if mjm.tendon_type[t] != int(mujoco.mjtTendon.mjTENDON_FIXED):
+            problems.append(f"{tendon}: spatial tendons are not simulated (fixed tendons are)")
+            continue
+        for key in ("stiffness", "damping", "frictionloss", "armature"):
+            value = float(np.abs(np.asarray(getattr(mjm, f"tendon_{key}")[t])).max())
+            if value:
+                problems.append(f"{tendon}: {key}={value:g} is not simulated (expected 0; fixed tendons with limits "
+                                "are)")
+        for key in ("stiffnesspoly", "dampingpoly"):
+            if np.any(np.asarray(getattr(mjm, f"tendon_{key}")[t]) != 0):
+                problems.append(f"{tendon}: {key} is not simulated (expected 0)")
     if not opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EQUALITY):
         for e in range(mjm.neq):
             kind = mujoco.mjtEq(mjm.eq_type[e]).name[5:].lower()
@@ -420,9 +432,9 @@ def _candidate_pairs(mjm: mujoco.MjModel, excluded: set[tuple[int, int]]):
 
 
 def _constraint_layout(mjm: mujoco.MjModel) -> dict:
-    """The fixed constraint rows of every world: joint-limit slots first, then the contact slots of each
-    geom pair that may collide, then one friction-loss row per dof with frictionloss (see kernels/constraint.py),
-    with each row's constant parameters.
+    """The fixed constraint rows of every world: joint-limit slots first, then the two sides of each limited
+    tendon, the contact slots of each geom pair that may collide, and one friction-loss row per dof with
+    frictionloss (see kernels/constraint.py), with each row's constant parameters.
 
     Raises:
       ValueError: for contacts wmimic does not support (a pair not in :data:`PAIR_SLOTS`;
@@ -446,6 +458,7 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
 
     constrained = not flags & dsbl.mjDSBL_CONSTRAINT
     lim_jnt, lim_side = [], []
+    tlim_tendon, tlim_side = [], []
     if constrained and not flags & dsbl.mjDSBL_LIMIT:
         for j in range(mjm.njnt):
             if not mjm.jnt_limited[j]:
@@ -457,6 +470,14 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                 lim_jnt.append(j)
                 lim_side.append(side)
                 add_row(0, solimp, k, b, float(mjm.dof_invweight0[mjm.jnt_dofadr[j]]), 1.0)
+        for t in range(mjm.ntendon):
+            if not mjm.tendon_limited[t]:
+                continue
+            solimp, k, b = _solparams(mjm.tendon_solref_lim[t], mjm.tendon_solimp_lim[t], dt, refsafe)
+            for side in (-1, 1):
+                tlim_tendon.append(t)
+                tlim_side.append(side)
+                add_row(0, solimp, k, b, float(mjm.tendon_invweight0[t]), 1.0)
     pairs = {"geom1": [], "geom2": [], "slot": [], "nslot": [], "margin": []}
     con = {"geom1": [], "geom2": [], "efcadr": [], "dim": [], "friction": [], "includemargin": []}
     if constrained and not flags & dsbl.mjDSBL_CONTACT and mjm.ngeom:
@@ -474,8 +495,8 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                 raise ValueError(
                     f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} ({names}) may collide, but "
                     "wmimic collides a plane with spheres, capsules, ellipsoids, cylinders and boxes, spheres with "
-                    "spheres, capsules and boxes, and capsules with capsules, only (exclude the pair with "
-                    "contype/conaffinity or <exclude>)")
+                    "spheres, capsules and boxes, capsules with capsules and boxes, and boxes with boxes, only "
+                    "(exclude the pair with contype/conaffinity or <exclude>)")
             condim, friction, solref, solimp, margin, gap = params
             if condim not in (1, 3):
                 raise ValueError(f"geoms {_geom_name(mjm, a)!r} and {_geom_name(mjm, b)!r}: condim {condim} is "
@@ -515,8 +536,8 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
             n = mjm.body_dofnum[a]
             mask[body, mjm.body_dofadr[a]:mjm.body_dofadr[a] + n] = 1
             a = mjm.body_parentid[a]
-    return {"lim_jnt": lim_jnt, "lim_side": lim_side, "pairs": pairs, "con": con, "fric_dof": fric_dof, "rows": rows,
-            "dofmask": mask}
+    return {"lim_jnt": lim_jnt, "lim_side": lim_side, "tlim_tendon": tlim_tendon, "tlim_side": tlim_side,
+            "pairs": pairs, "con": con, "fric_dof": fric_dof, "rows": rows, "dofmask": mask}
 
 
 def _names(mjm: mujoco.MjModel, objtype: mujoco.mjtObj, n: int) -> list[str]:
@@ -574,6 +595,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     ball = int(mujoco.mjtJoint.mjJNT_BALL)
     row_dofs = [list(range(mjm.jnt_dofadr[j], mjm.jnt_dofadr[j] + (3 if mjm.jnt_type[j] == ball else 1)))
                 for j in cl["lim_jnt"]]
+    wrap_dof = np.asarray(mjm.jnt_dofadr)[np.asarray(mjm.wrap_objid, dtype=int)] if mjm.nwrap else np.zeros(0, int)
+    for t in cl["tlim_tendon"]:
+        row_dofs.append(sorted(set(wrap_dof[mjm.tendon_adr[t]:mjm.tendon_adr[t] + mjm.tendon_num[t]].tolist())))
     for g1, g2, dim in zip(con["geom1"], con["geom2"], con["dim"]):
         dofs = np.flatnonzero(cl["dofmask"][mjm.geom_bodyid[g1]] | cl["dofmask"][mjm.geom_bodyid[g2]]).tolist()
         row_dofs += [dofs] * (1 if dim == 1 else 4)
@@ -596,14 +620,18 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             mpair_i.append(i)
             mpair_j.append(j)
             j = mjm.dof_parentid[j]
-    # The Newton Hessian's pairs: the mass matrix's, and every pair of dofs that move the two bodies of a contact
-    # between two moving bodies (J' D J couples them; a contact with the world spans one body's ancestors only).
+    # The Newton Hessian's pairs: the mass matrix's, every pair of dofs that move the two bodies of a contact
+    # between two moving bodies (J' D J couples them; a contact with the world spans one body's ancestors only), and
+    # the dofs of each limited tendon.
     hpairs = set(zip(mpair_i, mpair_j))
     for g1, g2 in zip(pairs["geom1"], pairs["geom2"]):
         b1, b2 = mjm.geom_bodyid[g1], mjm.geom_bodyid[g2]
         if b1 and b2:
             dofs = np.flatnonzero(cl["dofmask"][b1] | cl["dofmask"][b2])
             hpairs.update((int(i), int(j)) for i in dofs for j in dofs if j <= i)
+    for t in cl["tlim_tendon"]:  # a tendon couples its joints' dofs, in any branches
+        dofs = wrap_dof[mjm.tendon_adr[t]:mjm.tendon_adr[t] + mjm.tendon_num[t]]
+        hpairs.update((int(max(i, j)), int(min(i, j))) for i in dofs for j in dofs)
     hpair_i, hpair_j = (list(x) for x in zip(*sorted(hpairs))) if hpairs else ([], [])
     flags = int(mjm.opt.disableflags)
     dsbl = mujoco.mjtDisableBit
@@ -722,6 +750,16 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         body_dofmask=wp.array(cl["dofmask"], dtype=int, device=device),
         lim_jnt=iarr(cl["lim_jnt"]),
         lim_side=iarr(cl["lim_side"]),
+        ntendonlimit=len(cl["tlim_tendon"]),
+        tlim_tendon=iarr(cl["tlim_tendon"]),
+        tlim_side=iarr(cl["tlim_side"]),
+        tendon_adr=iarr(np.asarray(mjm.tendon_adr)),
+        tendon_num=iarr(np.asarray(mjm.tendon_num)),
+        tendon_range=arr(np.asarray(mjm.tendon_range).reshape(-1, 2), wp.vec2),
+        tendon_margin=arr(np.asarray(mjm.tendon_margin)),
+        wrap_qposadr=iarr(np.asarray(mjm.jnt_qposadr)[np.asarray(mjm.wrap_objid, dtype=int)] if mjm.nwrap else []),
+        wrap_dofadr=iarr(wrap_dof),
+        wrap_coef=arr(np.asarray(mjm.wrap_prm)),
         nfriction=len(cl["fric_dof"]),
         fric_dof=iarr(cl["fric_dof"]),
         efc_frictionloss=arr(np.asarray(rows["frictionloss"], dtype=np.float64)),

@@ -164,8 +164,8 @@ class Model:
     """Contact slots per world: every contact the model's geom pairs can produce (see
     kernels/constraint.py), so contacts cannot overflow."""
     njmax: int
-    """Constraint rows per world (limit rows, then 4 rows per pyramidal contact slot, 1 per frictionless, then the
-    friction-loss rows)."""
+    """Constraint rows per world (joint-limit rows, tendon-limit rows, then 4 rows per pyramidal contact slot, 1 per
+    frictionless, then the friction-loss rows)."""
     npair: int
     """Geom pairs that can collide."""
     opt_iterations: int
@@ -186,6 +186,26 @@ class Model:
     """Joint of each limit slot (nlimit,)."""
     lim_side: wp.array
     """Side of each limit slot: -1 lower, +1 upper, 0 a ball joint's cone (nlimit,)."""
+    ntendonlimit: int
+    """Tendon-limit slots, two per limited (fixed) tendon: efc rows nlimit..nlimit+ntendonlimit-1."""
+    tlim_tendon: wp.array
+    """Tendon of each tendon-limit slot (ntendonlimit,)."""
+    tlim_side: wp.array
+    """Side of each tendon-limit slot: -1 lower, +1 upper (ntendonlimit,)."""
+    tendon_adr: wp.array
+    """First wrap of each tendon (ntendon,)."""
+    tendon_num: wp.array
+    """Wraps of each tendon (ntendon,); a fixed tendon's wraps are its joints."""
+    tendon_range: wp.array
+    """Tendon length ranges (ntendon,) vec2."""
+    tendon_margin: wp.array
+    """Tendon-limit margins (ntendon,)."""
+    wrap_qposadr: wp.array
+    """qpos address of each wrap's joint (nwrap,)."""
+    wrap_dofadr: wp.array
+    """dof of each wrap's joint (nwrap,)."""
+    wrap_coef: wp.array
+    """Coefficient of each wrap's joint in its fixed tendon's length (nwrap,)."""
     nfriction: int
     """Friction-loss rows: one per dof with frictionloss > 0, the last efc rows (njmax - nfriction ..)."""
     fric_dof: wp.array
