@@ -11,8 +11,8 @@ its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A r
 dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit the row's dofs only.
 
 After the joint limits come the two sides of each limited fixed tendon (J = +-the tendon's coefficients on its
-joints' dofs), and last the friction-loss rows, one per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always instantiated,
-MuJoCo's mjCNSTR_FRICTION_DOF).
+joints' dofs), and last the friction-loss rows, one per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always
+instantiated, MuJoCo's mjCNSTR_FRICTION_DOF).
 
 Problem (MuJoCo's primal, pyramidal cones): minimize over qacc
     1/2 (qacc - qacc_smooth)' M (qacc - qacc_smooth) + sum_r s_r(J_r qacc - aref_r),

@@ -240,9 +240,10 @@ def solver_hessian(
     # Data out:
     solver_H: wp.array3d[f64],
 ):
-    """H = M + J' diag(D over the quadratic rows) J on the lower triangle's pairs (i, j) that can be nonzero (``h_pair``:
-    the mass matrix's (dof, ancestor dof), and the dof pairs of the two bodies of a contact between two moving
-    bodies), the rows those of ``solver_active``; the other entries stay 0 from allocation. Launch dim:
+    """H = M + J' diag(D over the quadratic rows) J on the lower triangle's pairs (i, j) that can be nonzero
+    (``h_pair``: the mass matrix's (dof, ancestor dof), the dof pairs of the two bodies of a contact between two
+    moving bodies, and of a limited tendon's joints), the rows those of ``solver_active`` whose state is quadratic;
+    the other entries stay 0 from allocation. Launch dim:
     (nworld, nhpair)."""
     worldid, pairid = wp.tid()
     if solver_done[worldid] != 0:
@@ -436,8 +437,9 @@ def solver_finish(
     qfrc_constraint: wp.array2d[float],
     qacc_warmstart: wp.array2d[float],
 ):
-    """The solution: efc_force from each row's state (:func:`_row_force`: -D Jaref on the quadratic rows; Jaref and state zeroed on the rows not
-    instantiated), qfrc_constraint = J' efc_force, qacc from the solver, kept as the next step's warm start. One
+    """The solution: efc_force from each row's state (:func:`_row_force`: -D Jaref on the quadratic rows, +-f on
+    a saturated friction-loss row; Jaref and state zeroed on the rows not instantiated), qfrc_constraint =
+    J' efc_force, qacc from the solver, kept as the next step's warm start. One
     block per world. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     nthread = wp.block_dim()

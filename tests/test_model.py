@@ -99,6 +99,20 @@ SOLVER_XML = """<mujoco><option timestep="0.002" solver="{solver}"/>
 </mujoco>"""
 
 
+def _side_by_side(mjm, seed, scale, ctrl):
+    """wmimic's model and one world beside a MuJoCo MjData, both at qpos0 with the same random velocities (normal,
+    times ``scale``) and controls."""
+    m = wmimic.put_model(mjm, device="cpu")
+    d = wmimic.make_data(m, 1)
+    x = mujoco.MjData(mjm)
+    x.qvel[:] = np.random.default_rng(seed).normal(size=mjm.nv) * scale
+    x.ctrl[:] = ctrl
+    d.qpos.assign(x.qpos[None])
+    d.qvel.assign(x.qvel[None])
+    d.ctrl.assign(x.ctrl[None])
+    return m, d, x
+
+
 @pytest.mark.parametrize("solver,integrator", [("Newton", "Euler"), ("CG", "Euler"), ("PGS", "Euler"),
                                                ("Newton", "implicitfast")])
 def test_friction_loss_steps_as_mujoco(solver, integrator):
@@ -106,21 +120,16 @@ def test_friction_loss_steps_as_mujoco(solver, integrator):
     hinges and the free box, for 300 steps next to mj_step with each solver (and implicitfast): the arm swings
     against the friction, slipping and sticking, the box lands and slides; the friction-loss rows' forces as
     MuJoCo's at every step."""
-    xml = SOLVER_XML.format(solver=solver).replace('solver=', f'integrator="{integrator}" solver=').replace('damping="0.5"/>', 'damping="0.5" frictionloss="0.8"/>').replace(
-        'range="-2 0.5"/>', 'range="-2 0.5" frictionloss="0.3"/>').replace(
-        '<body name="box" pos="1 0 0.3" euler="0.3 0.2 0.1"><freejoint/>',
-        '<body name="box" pos="1 0 0.3" euler="0.3 0.2 0.1"><joint type="free" frictionloss="0.05"/>')
+    xml = SOLVER_XML.format(solver=solver)
+    for old, new in [('solver=', f'integrator="{integrator}" solver='),
+                     ('damping="0.5"/>', 'damping="0.5" frictionloss="0.8"/>'),
+                     ('range="-2 0.5"/>', 'range="-2 0.5" frictionloss="0.3"/>'),
+                     ('<freejoint/>', '<joint type="free" frictionloss="0.05"/>')]:
+        xml = xml.replace(old, new, 1)  # the box's free joint, not the ball's
     mjm = mujoco.MjModel.from_xml_string(xml)
     assert np.count_nonzero(mjm.dof_frictionloss) == 8
-    m = wmimic.put_model(mjm, device="cpu")
+    m, d, x = _side_by_side(mjm, 0, 0.5, [0.3, -1.0, 0.5])
     assert m.nfriction == 8
-    d = wmimic.make_data(m, 1)
-    x = mujoco.MjData(mjm)
-    x.qvel[:] = np.random.default_rng(0).normal(size=mjm.nv) * 0.5
-    x.ctrl[:] = [0.3, -1.0, 0.5]
-    d.qpos.assign(x.qpos[None])
-    d.qvel.assign(x.qvel[None])
-    d.ctrl.assign(x.ctrl[None])
     worst, force_err, saturated = 0.0, [], 0
     loss = mjm.dof_frictionloss[mjm.dof_frictionloss > 0]
     for _ in range(300):
@@ -144,14 +153,7 @@ def test_accepted_solvers_and_actuators_step_as_mujoco(solver):
     for 300 steps (0.6 s) next to mj_step with each of MuJoCo's solvers (the problem has one solution, which
     wmimic's Newton solver finds)."""
     mjm = mujoco.MjModel.from_xml_string(SOLVER_XML.format(solver=solver))
-    m = wmimic.put_model(mjm, device="cpu")
-    d = wmimic.make_data(m, 1)
-    x = mujoco.MjData(mjm)
-    x.qvel[:] = np.random.default_rng(0).normal(size=mjm.nv) * 0.5
-    x.ctrl[:] = [0.8, -1.0, 0.5]
-    d.qpos.assign(x.qpos[None])
-    d.qvel.assign(x.qvel[None])
-    d.ctrl.assign(x.ctrl[None])
+    m, d, x = _side_by_side(mjm, 0, 0.5, [0.8, -1.0, 0.5])
     worst = 0.0
     for _ in range(300):
         wmimic.step(m, d)
@@ -168,14 +170,8 @@ def test_disable_flags_step_as_mujoco(flag):
     have, change neither)."""
     mjm = mujoco.MjModel.from_xml_string(SOLVER_XML.format(solver="Newton"))
     mjm.opt.disableflags |= int(mujoco.mjtDisableBit.__members__[flag])
-    m = wmimic.put_model(mjm, device="cpu")
-    d = wmimic.make_data(m, 1)
-    x = mujoco.MjData(mjm)
-    x.qvel[:] = np.random.default_rng(1).normal(size=mjm.nv) * 0.5
-    x.ctrl[:] = [2.0, -1.0, 0.5]  # the position actuator's target is beyond the shoulder's range (clampctrl)
-    d.qpos.assign(x.qpos[None])
-    d.qvel.assign(x.qvel[None])
-    d.ctrl.assign(x.ctrl[None])
+    # the position actuator's target is beyond the shoulder's range (clampctrl)
+    m, d, x = _side_by_side(mjm, 1, 0.5, [2.0, -1.0, 0.5])
     for _ in range(100):
         wmimic.step(m, d)
         mujoco.mj_step(mjm, x)
@@ -208,15 +204,8 @@ def test_implicitfast_steps_as_mujoco(limit):
     derivative; a box with an arm lands on the floor, 300 steps (1.2 s) next to mj_step. In the clamped case the
     elbow's second actuator saturates, and MuJoCo leaves a saturated actuator's velocity gain out of the matrix."""
     mjm = mujoco.MjModel.from_xml_string(IMPLICITFAST_XML.format(limit=limit))
-    m = wmimic.put_model(mjm, device="cpu")
+    m, d, x = _side_by_side(mjm, 2, 2.0, [0.8, -1.0, 1.5, 0.3, -0.4, 0.2])
     assert m.implicitfast
-    d = wmimic.make_data(m, 1)
-    x = mujoco.MjData(mjm)
-    x.qvel[:] = np.random.default_rng(2).normal(size=mjm.nv) * 2.0
-    x.ctrl[:] = [0.8, -1.0, 1.5, 0.3, -0.4, 0.2]
-    d.qpos.assign(x.qpos[None])
-    d.qvel.assign(x.qvel[None])
-    d.ctrl.assign(x.ctrl[None])
     worst, clamped = 0.0, 0
     for _ in range(300):
         wmimic.step(m, d)

@@ -89,8 +89,9 @@ def _newton_iteration(m: Model, d: Data):
     d.solver_continue.zero_()
     wp.launch_tiled(_sol.solver_update, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), d.efc_rows, d.nefc, d.qfrc_smooth,
-                            d.qacc_smooth, d.efc_J, d.efc_D, m.efc_frictionloss, d.efc_Jp, d.solver_Mp, d.solver_search, d.efc_Jaref,
-                            d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done],
+                            d.qacc_smooth, d.efc_J, d.efc_D, m.efc_frictionloss, d.efc_Jp, d.solver_Mp,
+                            d.solver_search, d.efc_Jaref, d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter,
+                            d.solver_done],
                     outputs=[d.efc_state, d.solver_active, d.solver_nactive, d.solver_grad, d.solver_continue],
                     device=m.device)
     _solver_search(m, d)
