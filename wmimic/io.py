@@ -147,9 +147,9 @@ def _check_model(mjm: mujoco.MjModel):
     stiffness, armature and friction loss; fixed tendons with limits; motor, position, velocity and general
     actuators with a joint transmission, a fixed gain and no or an affine bias; contacts of the pairs in
     :data:`PAIR_SLOTS`; the disable flags that ``put_model`` reads. Sensors are ignored (wmimic computes no
-    ``sensordata``); they do not change the dynamics. Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other than
-    :data:`_ENABLE_IGNORED`, spatial tendons and a fixed tendon's stiffness, damping, friction loss or armature,
-    equality constraints, gravity compensation, contact adhesion, flex objects
+    ``sensordata``); they do not change the dynamics. Refused here: the implicit and RK4 integrators, fluid forces,
+    noslip, enable flags other than :data:`_ENABLE_IGNORED`, spatial tendons and a fixed tendon's stiffness,
+    damping, friction loss or armature, equality constraints, gravity compensation, contact adhesion, flex objects
     and plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
