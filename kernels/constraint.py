@@ -1,23 +1,30 @@
-"""Constraint rows: joint limits and contacts, with their impedance and reference acceleration (MuJoCo's
-engine_core_constraint, reimplemented). Collision is kernels/collision.py, the solver kernels/solver.py.
+"""Constraint rows: joint and tendon limits, equality constraints, contacts and friction loss, with their impedance
+and reference acceleration (MuJoCo's engine_core_constraint, reimplemented). Collision is kernels/collision.py, the
+solver kernels/solver.py.
 
-Layout. Every world has the same fixed rows: first one per joint-limit slot (two per limited hinge or slide, one
-per limited ball joint), then the rows of each contact slot (four for a pyramidal condim-3 contact, one for a
-frictionless condim-1 contact). A contact slot is one of the contacts a geom pair can produce (``PAIR_SLOTS`` in
-wmimic/io.py: a plane with a sphere 1, a capsule 2, a box 4; two spheres, or a sphere and a capsule, 1; two
-capsules 2), so the buffers hold every contact the model can make and cannot overflow. A row that is not
-instantiated this step (limit not reached, contact slot empty) has ``efc_D = 0`` and adds nothing to the problem;
-its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A row's Jacobian is zero outside the
-dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit the row's dofs only.
+Layout. Every world has the same fixed rows, in this order:
 
-After the joint limits come the two sides of each limited fixed tendon (J = +-the tendon's coefficients on its
-joints' dofs), and last the friction-loss rows, one per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always
-instantiated, MuJoCo's mjCNSTR_FRICTION_DOF).
+- one per joint-limit slot (two per limited hinge or slide, one per limited ball joint);
+- two per limited fixed tendon (J = +-the tendon's coefficients on its joints' dofs);
+- the rows of each active equality constraint (connect 3, weld 6, joint 1; always instantiated and always
+  quadratic: frictionloss +inf in the cost below);
+- the rows of each contact slot (four for a pyramidal condim-3 contact, one for a frictionless condim-1 contact). A
+  contact slot is one of the contacts a geom pair can produce (``PAIR_SLOTS`` in wmimic/io.py: a plane with a
+  sphere 1, a capsule 2, a box 4; two boxes 8; ...), so the buffers hold every contact the model can make and
+  cannot overflow;
+- one friction-loss row per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always instantiated, MuJoCo's
+  mjCNSTR_FRICTION_DOF).
+
+A row that is not instantiated this step (limit not reached, contact slot empty) has ``efc_D = 0`` and adds nothing
+to the problem; its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A row's Jacobian is
+zero outside the dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit the
+row's dofs only.
 
 Problem (MuJoCo's primal, pyramidal cones): minimize over qacc
     1/2 (qacc - qacc_smooth)' M (qacc - qacc_smooth) + sum_r s_r(J_r qacc - aref_r),
 with s(x) = 1/2 D min(0, x)^2 for a limit or contact row and, for a friction-loss row, the Huber function
-1/2 D x^2 for |x| < R f, f |x| - 1/2 R f^2 beyond (its force -s'(x) saturates at +-f); strictly convex, so
+1/2 D x^2 for |x| < R f, f |x| - 1/2 R f^2 beyond (its force -s'(x) saturates at +-f; an equality row is one with
+f = +inf, 1/2 D x^2 everywhere); strictly convex, so
 Newton's method with an exact line search reaches MuJoCo's solution.
 """
 
@@ -25,7 +32,12 @@ from __future__ import annotations
 
 import warp as wp
 
-from .math import JNT_BALL, MINVAL, qpos_quat, quat_log, quat_normalize
+from .math import JNT_BALL, MINVAL, qpos_quat, quat_from_wxyz, quat_log, quat_normalize
+
+EQ_CONNECT = wp.constant(0)
+EQ_WELD = wp.constant(1)
+EQ_JOINT = wp.constant(2)
+"""Equality types, numbered as mjtEq (those wmimic simulates; wmimic.io._EQ_SIMULATED)."""
 
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
 
@@ -132,6 +144,156 @@ def tendon_limit_rows(
     efc_pos[worldid, row] = dist
     efc_margin[worldid, row] = margin
     efc_active[worldid, row] = wp.where(active, 1, 0)
+
+
+@wp.func
+def _point_jac(cd: wp.spatial_vector, r: wp.vec3) -> wp.vec3:
+    """The velocity of a point at offset r from its tree's centre of mass per unit velocity of a dof (cdof)."""
+    return wp.vec3(cd[3], cd[4], cd[5]) + wp.cross(wp.vec3(cd[0], cd[1], cd[2]), r)
+
+
+@wp.kernel
+def equality_rows(
+    # Model:
+    eq_type: wp.array[int],
+    eq_obj1id: wp.array[int],
+    eq_obj2id: wp.array[int],
+    eq_efcadr: wp.array[int],
+    eq_data: wp.array2d[float],
+    eq_qposadr1: wp.array[int],
+    eq_dofadr1: wp.array[int],
+    eq_qposadr2: wp.array[int],
+    eq_dofadr2: wp.array[int],
+    eq_ref: wp.array[wp.vec2],
+    eq_relpose: wp.array[wp.quat],
+    body_rootid: wp.array[int],
+    body_dofmask: wp.array2d[int],
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
+    # Data in:
+    qpos: wp.array2d[float],
+    qvel: wp.array2d[float],
+    xpos: wp.array2d[wp.vec3],
+    xquat: wp.array2d[wp.vec4],
+    xmat: wp.array2d[wp.mat33],
+    subtree_com: wp.array2d[wp.vec3],
+    cdof: wp.array2d[wp.spatial_vector],
+    cvel: wp.array2d[wp.spatial_vector],
+    cdof_dot: wp.array2d[wp.spatial_vector],
+    # Data out:
+    efc_J: wp.array3d[float],
+    efc_pos: wp.array2d[float],
+    efc_margin: wp.array2d[float],
+    efc_active: wp.array2d[int],
+    efc_jdotv: wp.array2d[float],
+):
+    """Equality rows as mj_instantiateEquality (body semantics), always instantiated:
+
+    - connect: pos = p1 - p2 for the anchors p1 = x1 + R1 data[0:3] and p2 = x2 + R2 data[3:6], J the difference
+      of the two bodies' point Jacobians there (3 rows);
+    - weld: the same with the anchors p1 = x1 + R1 data[3:6], p2 = x2 + R2 data[0:3], then the orientation error
+      torquescale * vec(conj(q2) q1 relpose) and its Jacobian 0.5 torquescale vec(conj(q2) (w1 - w2) q1 relpose)
+      per dof, w the bodies' rotational Jacobian columns (3 + 3 rows);
+    - joint: pos = q1 - ref1 - data[0] - poly(q2 - ref2) with poly = data[1] x + ... + data[4] x^4, J = e1 - poly'
+      e2 (1 row; without a second joint pos = q1 - ref1 - data[0], J = e1).
+
+    For a connect or weld, ``efc_jdotv`` gets (dJ/dt) qvel of its rows, which MuJoCo 4.0 subtracts from aref
+    (mj_Jdotv): the anchors' velocity-product accelerations, sum over the dofs of cdof_dot_lin + cdof_dot_ang x r
+    + cdof_ang x v_point, and for a weld's orientation rows the derivative of the error's Jacobian along qvel (the
+    orientations' derivatives 0.5 (0, w) q; MuJoCo 4.0.1's aref carries the exact derivative, measured against a
+    finite difference of its efc_J).
+
+    Launch dim: (nworld, neq)."""
+    worldid, e = wp.tid()
+    row = eq_efcadr[e]
+    kind = eq_type[e]
+    if kind == EQ_JOINT:
+        pos = qpos[worldid, eq_qposadr1[e]] - eq_ref[e][0] - eq_data[e, 0]
+        deriv = float(0.0)
+        if eq_qposadr2[e] >= 0:
+            x = qpos[worldid, eq_qposadr2[e]] - eq_ref[e][1]
+            pos -= x * (eq_data[e, 1] + x * (eq_data[e, 2] + x * (eq_data[e, 3] + x * eq_data[e, 4])))
+            deriv = eq_data[e, 1] + x * (2.0 * eq_data[e, 2] + x * (3.0 * eq_data[e, 3] + x * 4.0 * eq_data[e, 4]))
+            efc_J[worldid, row, eq_dofadr2[e]] = -deriv
+        efc_J[worldid, row, eq_dofadr1[e]] = 1.0
+        efc_pos[worldid, row] = pos
+        efc_margin[worldid, row] = 0.0
+        efc_active[worldid, row] = 1
+        return
+    b1 = eq_obj1id[e]
+    b2 = eq_obj2id[e]
+    weld = kind == EQ_WELD
+    a1 = wp.where(weld, 3, 0)  # the eq_data offset of body 1's anchor
+    a2 = wp.where(weld, 0, 3)
+    p1 = xpos[worldid, b1] + xmat[worldid, b1] @ wp.vec3(eq_data[e, a1], eq_data[e, a1 + 1], eq_data[e, a1 + 2])
+    p2 = xpos[worldid, b2] + xmat[worldid, b2] @ wp.vec3(eq_data[e, a2], eq_data[e, a2 + 1], eq_data[e, a2 + 2])
+    r1 = p1 - subtree_com[worldid, body_rootid[b1]]
+    r2 = p2 - subtree_com[worldid, body_rootid[b2]]
+    v1 = cvel[worldid, b1]
+    v2 = cvel[worldid, b2]
+    w1 = wp.vec3(v1[0], v1[1], v1[2])
+    w2 = wp.vec3(v2[0], v2[1], v2[2])
+    pv1 = wp.vec3(v1[3], v1[4], v1[5]) + wp.cross(w1, r1)  # the anchors' velocities
+    pv2 = wp.vec3(v2[3], v2[4], v2[5]) + wp.cross(w2, r2)
+    cpos = p1 - p2
+    n = wp.where(weld, 6, 3)
+    for k in range(3):
+        efc_pos[worldid, row + k] = cpos[k]
+    q = wp.quat_identity()  # q1 relpose
+    qc2 = wp.quat_identity()  # conj(q2)
+    scale = float(0.0)
+    if weld:
+        scale = eq_data[e, 10]
+        q = quat_from_wxyz(xquat[worldid, b1]) * eq_relpose[e]
+        qc2 = wp.quat_inverse(quat_from_wxyz(xquat[worldid, b2]))
+        err = qc2 * q
+        efc_pos[worldid, row + 3] = scale * err[0]
+        efc_pos[worldid, row + 4] = scale * err[1]
+        efc_pos[worldid, row + 5] = scale * err[2]
+    for k in range(n):
+        efc_margin[worldid, row + k] = 0.0
+        efc_active[worldid, row + k] = 1
+    jdv = wp.vec3(0.0)  # (dJ/dt) qvel of the translation rows
+    jrdv = wp.vec3(0.0)  # of the rotational Jacobian difference
+    adr = efc_dofadr[row]
+    for t in range(efc_dofnum[row]):
+        dofid = efc_dof[adr + t]
+        cd = cdof[worldid, dofid]
+        cdd = cdof_dot[worldid, dofid]
+        ang = wp.vec3(cd[0], cd[1], cd[2])
+        angd = wp.vec3(cdd[0], cdd[1], cdd[2])
+        v = qvel[worldid, dofid]
+        jac = wp.vec3(0.0)
+        w = wp.vec3(0.0)
+        if body_dofmask[b1, dofid] != 0:
+            jac += _point_jac(cd, r1)
+            w += ang
+            jdv += (_point_jac(cdd, r1) + wp.cross(ang, pv1)) * v
+            jrdv += angd * v
+        if body_dofmask[b2, dofid] != 0:
+            jac -= _point_jac(cd, r2)
+            w -= ang
+            jdv -= (_point_jac(cdd, r2) + wp.cross(ang, pv2)) * v
+            jrdv -= angd * v
+        for k in range(3):
+            efc_J[worldid, row + k, dofid] = jac[k]
+        if weld:
+            dq = (qc2 * wp.quat(w[0], w[1], w[2], 0.0)) * q
+            for k in range(3):
+                efc_J[worldid, row + 3 + k, dofid] = 0.5 * scale * dq[k]
+    for k in range(3):
+        efc_jdotv[worldid, row + k] = jdv[k]
+    if weld:
+        q2 = quat_from_wxyz(xquat[worldid, b2])
+        # the orientations' time derivatives 0.5 (0, w) q for the world-frame angular velocities w
+        qd1 = wp.quat(w1[0], w1[1], w1[2], 0.0) * quat_from_wxyz(xquat[worldid, b1]) * 0.5
+        qd2c = wp.quat_inverse(wp.quat(w2[0], w2[1], w2[2], 0.0) * q2 * 0.5)  # conj of q2's
+        dw = w1 - w2
+        qt = (qd2c * wp.quat(dw[0], dw[1], dw[2], 0.0)) * q + (qc2 * wp.quat(jrdv[0], jrdv[1], jrdv[2], 0.0)) * q \
+            + (qc2 * wp.quat(dw[0], dw[1], dw[2], 0.0)) * (qd1 * eq_relpose[e])
+        for k in range(3):
+            efc_jdotv[worldid, row + 3 + k] = 0.5 * scale * qt[k]
 
 
 @wp.kernel
@@ -286,12 +448,15 @@ def efc_params(
     efc_b: wp.array[float],
     efc_diagapprox: wp.array[float],
     efc_rscale: wp.array[float],
+    efc_impadr: wp.array[int],
+    efc_impnum: wp.array[int],
     # Data in:
     qvel: wp.array2d[float],
     efc_J: wp.array3d[float],
     efc_pos: wp.array2d[float],
     efc_margin: wp.array2d[float],
     efc_active: wp.array2d[int],
+    efc_jdotv: wp.array2d[float],
     # Data out:
     efc_R: wp.array2d[float],
     efc_D: wp.array2d[float],
@@ -308,7 +473,14 @@ def efc_params(
         return
     pos = efc_pos[worldid, row]
     margin = efc_margin[worldid, row]
-    imp = impedance(efc_solimp[row], pos, margin)
+    violation = pos
+    if efc_impnum[row] > 1:  # a connect's or weld's rows share the impedance at the norm of their violations
+        v2 = float(0.0)
+        for k in range(efc_impnum[row]):
+            p = efc_pos[worldid, efc_impadr[row] + k]
+            v2 += p * p
+        violation = wp.sqrt(v2)
+    imp = impedance(efc_solimp[row], violation, margin)
     r = wp.max(MINVAL, (1.0 - imp) * efc_diagapprox[row] / imp) * efc_rscale[row]
     vel = float(0.0)
     adr = efc_dofadr[row]
@@ -317,4 +489,7 @@ def efc_params(
         vel += efc_J[worldid, row, i] * qvel[worldid, i]
     efc_R[worldid, row] = r
     efc_D[worldid, row] = 1.0 / r
-    efc_aref[worldid, row] = -efc_b[row] * vel - efc_k[row] * imp * (pos - margin)
+    aref = -efc_b[row] * vel - efc_k[row] * imp * (pos - margin)
+    if efc_impnum[row] > 1:  # a connect's or weld's row: less (dJ/dt) qvel, as MuJoCo 4.0's mj_Jdotv
+        aref -= efc_jdotv[worldid, row]
+    efc_aref[worldid, row] = aref

@@ -35,11 +35,12 @@ REFUSED = [
     ({"extra": '<worldbody><site name="s1" pos="0 0 2"/><site name="s2" pos="1 0 2"/></worldbody><tendon>'
                '<spatial name="rope"><site site="s1"/><site site="s2"/></spatial></tendon>'},
      "tendon 'rope': spatial tendons are not simulated"),
-    ({"extra": '<equality><joint name="lock" joint1="hinge"/></equality>'},
-     "equality 'lock' \\(joint\\): equality constraints are not simulated"),
-    ({"extra": '<worldbody><body name="b2"><freejoint/><geom size=".1"/></body></worldbody>'
-               '<equality><connect name="pin" body1="arm" body2="b2" anchor="0 0 0"/></equality>'},
-     "equality 'pin' \\(connect\\)"),
+    ({"extra": '<worldbody><site name="tip" pos="0 0 2"/><body name="b2"><freejoint/><geom size=".1"/>'
+               '<site name="s2"/></body></worldbody><equality><weld name="glue" site1="tip" site2="s2"/></equality>'},
+     "equality 'glue' \\(weld\\): site semantics are not simulated"),
+    ({"extra": '<tendon><fixed name="t1"><joint joint="hinge" coef="1"/></fixed><fixed name="t2"><joint '
+               'joint="hinge" coef="2"/></fixed></tendon><equality><tendon name="tie" tendon1="t1" tendon2="t2"/>'
+               '</equality>'}, "equality 'tie' \\(tendon\\): not simulated"),
     ({"extra": '<worldbody><geom name="floor" type="plane" size="0 0 1"/></worldbody><contact><pair name="p" '
                'geom1="floor" geom2="g" friction="1 0.5 0.005 0.0001 0.0001"/></contact>', "geom": 'name="g"'},
      "contact pair 'p' \\(geoms 'floor' and 'g'\\): friction 1 0.5: two different tangential frictions"),
@@ -278,5 +279,55 @@ def test_fixed_tendon_limits_step_as_mujoco():
         wmimic.step(m, d)
         for x in xs:
             mujoco.mj_step(mjm, x)
+    worst = max(float(np.abs(d.qpos.numpy()[w] - x.qpos).max()) for w, x in enumerate(xs))
+    assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
+
+
+def test_equality_constraints_step_as_mujoco():
+    """Connect (a closed loop), weld (relpose, torquescale), joint (polynomial coupling, and a lock on one joint)
+    equality constraints and an inactive one (tests/models/equality.xml): from 4 random states far from satisfying
+    them, the equality rows (J, pos, R, aref with MuJoCo 4.0's (dJ/dt) qvel) and qacc as MuJoCo's; from 4 states
+    near qpos0, 300 steps (0.6 s, the welded box landing on the floor) next to mj_step. (Later a contact that one
+    of the two makes a step before the other parts them.)"""
+    from conftest import TESTS, random_qpos
+    mjm = mujoco.MjModel.from_xml_path(str(TESTS / "models" / "equality.xml"))
+    m = wmimic.put_model(mjm, device="cpu")
+    assert m.neq == 4  # the inactive connect makes no rows
+    ours = np.flatnonzero(m.host["efc_type"] == 4)
+    assert len(ours) == 3 + 6 + 1 + 1
+    rng = np.random.default_rng(5)
+    qvel = rng.normal(size=(4, mjm.nv)) * 0.5
+    near = np.tile(mjm.qpos0, (4, 1))
+    for j in np.flatnonzero(mjm.jnt_type == mujoco.mjtJoint.mjJNT_FREE):
+        near[:, mjm.jnt_qposadr[j]:mjm.jnt_qposadr[j] + 3] += rng.normal(size=(4, 3)) * 0.002
+    far = np.stack([random_qpos(mjm, rng, 0.3) for _ in range(4)])
+    d = wmimic.make_data(m, 4)
+    d.qpos.assign(far)
+    d.qvel.assign(qvel)
+    wmimic.forward(m, d)
+    for w in range(4):
+        x = mujoco.MjData(mjm)
+        x.qpos[:], x.qvel[:] = far[w], qvel[w]
+        mujoco.mj_forward(mjm, x)
+        ref = np.flatnonzero(x.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        np.testing.assert_allclose(d.efc_J.numpy()[w][ours], x.efc_J.reshape(x.nefc, mjm.nv)[ref], atol=1e-6)
+        np.testing.assert_allclose(d.efc_pos.numpy()[w][ours], x.efc_pos[ref], atol=1e-6)
+        np.testing.assert_allclose(d.efc_R.numpy()[w][ours], x.efc_R[ref], rtol=1e-5)
+        np.testing.assert_allclose(d.efc_aref.numpy()[w][ours], x.efc_aref[ref], rtol=1e-5, atol=2e-3)
+        err = np.linalg.norm(d.qacc.numpy()[w] - x.qacc) / (np.linalg.norm(x.qacc) + 1)
+        assert err < 1e-4, f"world {w}: qacc relative error {err:.2e}"
+    d.qpos.assign(near)
+    d.qvel.assign(qvel)
+    d.qacc_warmstart.zero_()
+    xs = []
+    for w in range(4):
+        x = mujoco.MjData(mjm)
+        x.qpos[:], x.qvel[:] = near[w], qvel[w]
+        xs.append(x)
+    for _ in range(300):
+        wmimic.step(m, d)
+        for x in xs:
+            mujoco.mj_step(mjm, x)
+    assert sum(x.ncon for x in xs) > 0
     worst = max(float(np.abs(d.qpos.numpy()[w] - x.qpos).max()) for w, x in enumerate(xs))
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"

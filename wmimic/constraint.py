@@ -48,6 +48,13 @@ def make_constraint(m: Model, d: Data):
                   inputs=[m.nlimit, m.tlim_tendon, m.tlim_side, m.tendon_adr, m.tendon_num, m.tendon_range,
                           m.tendon_margin, m.wrap_qposadr, m.wrap_dofadr, m.wrap_coef, d.qpos],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
+    if m.neq:
+        wp.launch(_c.equality_rows, dim=(d.nworld, m.neq),
+                  inputs=[m.eq_type, m.eq_obj1id, m.eq_obj2id, m.eq_efcadr, m.eq_data, m.eq_qposadr1, m.eq_dofadr1,
+                          m.eq_qposadr2, m.eq_dofadr2, m.eq_ref, m.eq_relpose, m.body_rootid, m.body_dofmask,
+                          m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qpos, d.qvel, d.xpos, d.xquat, d.xmat,
+                          d.subtree_com, d.cdof, d.cvel, d.cdof_dot],
+                  outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active, d.efc_jdotv], device=m.device)
     if m.nconmax:
         wp.launch(_c.contact_rows, dim=(d.nworld, m.nconmax),
                   inputs=[m.con_geom1, m.con_geom2, m.con_efcadr, m.con_dim, m.con_friction, m.con_includemargin,
@@ -59,7 +66,8 @@ def make_constraint(m: Model, d: Data):
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     wp.launch(_c.efc_params, dim=(d.nworld, m.njmax),
               inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox,
-                      m.efc_rscale, d.qvel, d.efc_J, d.efc_pos, d.efc_margin, d.efc_active],
+                      m.efc_rscale, m.efc_impadr, m.efc_impnum, d.qvel, d.efc_J, d.efc_pos, d.efc_margin,
+                      d.efc_active, d.efc_jdotv],
               outputs=[d.efc_R, d.efc_D, d.efc_aref], device=m.device)
     wp.launch(_c.efc_row_list, dim=d.nworld, inputs=[m.njmax, d.efc_active], outputs=[d.efc_rows, d.nefc],
               device=m.device)

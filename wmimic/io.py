@@ -139,17 +139,22 @@ _ENABLE_IGNORED = ("mjENBL_ENERGY", "mjENBL_FWDINV", "mjENBL_INVDISCRETE")
 forward-inverse comparison and the inverse's integrator); every other enable flag is refused."""
 
 
+_EQ_SIMULATED = (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD), int(mujoco.mjtEq.mjEQ_JOINT))
+"""The equality constraints wmimic simulates (mjtEq): connect and weld between bodies, and joint."""
+
+
 def _check_model(mjm: mujoco.MjModel):
     """Refuses, naming each element and option, what wmimic would simulate differently from MuJoCo.
 
     Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp), implicitfast,
     and the Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
-    stiffness, armature and friction loss; fixed tendons with limits; motor, position, velocity and general
+    stiffness, armature and friction loss; fixed tendons with limits; connect, weld (between bodies) and joint
+    equality constraints, active as in the model (eq_active0); motor, position, velocity and general
     actuators with a joint transmission, a fixed gain and no or an affine bias; contacts of the pairs in
     :data:`PAIR_SLOTS`; the disable flags that ``put_model`` reads. Sensors are ignored (wmimic computes no
     ``sensordata``); they do not change the dynamics. Refused here: the implicit and RK4 integrators, fluid forces,
     noslip, enable flags other than :data:`_ENABLE_IGNORED`, spatial tendons and a fixed tendon's stiffness,
-    damping, friction loss or armature, equality constraints, gravity compensation, contact adhesion, flex objects
+    damping, friction loss or armature, other equality constraints, gravity compensation, contact adhesion, flex objects
     and plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
@@ -188,8 +193,11 @@ def _check_model(mjm: mujoco.MjModel):
     if not opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EQUALITY):
         for e in range(mjm.neq):
             kind = mujoco.mjtEq(mjm.eq_type[e]).name[5:].lower()
-            problems.append(f"equality {name(mujoco.mjtObj.mjOBJ_EQUALITY, e)!r} ({kind}): equality constraints are "
-                            "not simulated")
+            where = f"equality {name(mujoco.mjtObj.mjOBJ_EQUALITY, e)!r} ({kind})"
+            if mjm.eq_type[e] not in _EQ_SIMULATED:
+                problems.append(f"{where}: not simulated (connect, weld and joint equalities are)")
+            elif mjm.eq_type[e] != int(mujoco.mjtEq.mjEQ_JOINT) and mjm.eq_objtype[e] != int(mujoco.mjtObj.mjOBJ_BODY):
+                problems.append(f"{where}: site semantics are not simulated (expected body1 and body2)")
     for b in np.flatnonzero(np.asarray(mjm.body_gravcomp) != 0):
         problems.append(f"body {name(mujoco.mjtObj.mjOBJ_BODY, int(b))!r}: gravcomp={mjm.body_gravcomp[b]:g} is not "
                         "simulated (expected 0)")
@@ -433,8 +441,10 @@ def _candidate_pairs(mjm: mujoco.MjModel, excluded: set[tuple[int, int]]):
 
 def _constraint_layout(mjm: mujoco.MjModel) -> dict:
     """The fixed constraint rows of every world: joint-limit slots first, then the two sides of each limited
-    tendon, the contact slots of each geom pair that may collide, and one friction-loss row per dof with
-    frictionloss (see kernels/constraint.py), with each row's constant parameters.
+    tendon, the rows of each active equality constraint (3 for a connect, 6 for a weld, 1 for a joint), the
+    contact slots of each geom pair that may collide, and one friction-loss row per dof with frictionloss (see
+    kernels/constraint.py), with each row's constant parameters. An equality row has frictionloss +inf: the
+    Huber cost without its bound, always quadratic.
 
     Raises:
       ValueError: for contacts wmimic does not support (a pair not in :data:`PAIR_SLOTS`;
@@ -478,6 +488,26 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                 tlim_tendon.append(t)
                 tlim_side.append(side)
                 add_row(0, solimp, k, b, float(mjm.tendon_invweight0[t]), 1.0)
+    eqs = {"id": [], "efcadr": []}
+    if constrained and not flags & dsbl.mjDSBL_EQUALITY:
+        for e in range(mjm.neq):
+            if not mjm.eq_active0[e]:
+                continue
+            solimp, k, b = _solparams(mjm.eq_solref[e], mjm.eq_solimp[e], dt, refsafe)
+            b1, b2 = int(mjm.eq_obj1id[e]), int(mjm.eq_obj2id[e])
+            eqs["id"].append(e)
+            eqs["efcadr"].append(len(rows["type"]))
+            if mjm.eq_type[e] == int(mujoco.mjtEq.mjEQ_JOINT):
+                dA = float(mjm.dof_invweight0[mjm.jnt_dofadr[b1]])
+                if b2 >= 0:
+                    dA += float(mjm.dof_invweight0[mjm.jnt_dofadr[b2]])
+                add_row(4, solimp, k, b, dA, 1.0, np.inf)
+                continue
+            weld = mjm.eq_type[e] == int(mujoco.mjtEq.mjEQ_WELD)
+            for r in range(6 if weld else 3):
+                rot = int(r > 2)
+                add_row(4, solimp, k, b, float(mjm.body_invweight0[b1, rot] + mjm.body_invweight0[b2, rot]), 1.0,
+                        np.inf)
     pairs = {"geom1": [], "geom2": [], "slot": [], "nslot": [], "margin": []}
     con = {"geom1": [], "geom2": [], "efcadr": [], "dim": [], "friction": [], "includemargin": []}
     if constrained and not flags & dsbl.mjDSBL_CONTACT and mjm.ngeom:
@@ -536,7 +566,7 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
             n = mjm.body_dofnum[a]
             mask[body, mjm.body_dofadr[a]:mjm.body_dofadr[a] + n] = 1
             a = mjm.body_parentid[a]
-    return {"lim_jnt": lim_jnt, "lim_side": lim_side, "tlim_tendon": tlim_tendon, "tlim_side": tlim_side,
+    return {"lim_jnt": lim_jnt, "lim_side": lim_side, "tlim_tendon": tlim_tendon, "tlim_side": tlim_side, "eqs": eqs,
             "pairs": pairs, "con": con, "fric_dof": fric_dof, "rows": rows, "dofmask": mask}
 
 
@@ -598,6 +628,17 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     wrap_dof = np.asarray(mjm.jnt_dofadr)[np.asarray(mjm.wrap_objid, dtype=int)] if mjm.nwrap else np.zeros(0, int)
     for t in cl["tlim_tendon"]:
         row_dofs.append(sorted(set(wrap_dof[mjm.tendon_adr[t]:mjm.tendon_adr[t] + mjm.tendon_num[t]].tolist())))
+    eq_dofs = []
+    for e in cl["eqs"]["id"]:
+        b1, b2 = int(mjm.eq_obj1id[e]), int(mjm.eq_obj2id[e])
+        if mjm.eq_type[e] == int(mujoco.mjtEq.mjEQ_JOINT):
+            dofs = [int(mjm.jnt_dofadr[b1])] + ([int(mjm.jnt_dofadr[b2])] if b2 >= 0 else [])
+            eq_dofs.append(sorted(dofs))
+            row_dofs.append(sorted(dofs))
+        else:
+            dofs = np.flatnonzero(cl["dofmask"][b1] | cl["dofmask"][b2]).tolist()
+            eq_dofs.append(dofs)
+            row_dofs += [dofs] * (6 if mjm.eq_type[e] == int(mujoco.mjtEq.mjEQ_WELD) else 3)
     for g1, g2, dim in zip(con["geom1"], con["geom2"], con["dim"]):
         dofs = np.flatnonzero(cl["dofmask"][mjm.geom_bodyid[g1]] | cl["dofmask"][mjm.geom_bodyid[g2]]).tolist()
         row_dofs += [dofs] * (1 if dim == 1 else 4)
@@ -629,6 +670,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         if b1 and b2:
             dofs = np.flatnonzero(cl["dofmask"][b1] | cl["dofmask"][b2])
             hpairs.update((int(i), int(j)) for i in dofs for j in dofs if j <= i)
+    for dofs in eq_dofs:  # an equality couples the dofs of its two bodies or joints
+        hpairs.update((max(i, j), min(i, j)) for i in dofs for j in dofs)
     for t in cl["tlim_tendon"]:  # a tendon couples its joints' dofs, in any branches
         dofs = wrap_dof[mjm.tendon_adr[t]:mjm.tendon_adr[t] + mjm.tendon_num[t]]
         hpairs.update((int(max(i, j)), int(min(i, j))) for i in dofs for j in dofs)
@@ -642,6 +685,25 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     def iarr(x):
         return wp.array(np.ascontiguousarray(x, dtype=np.int32), dtype=int, device=device)
 
+    eq_ids = np.asarray(cl["eqs"]["id"], dtype=np.int64)
+    eq_data = np.asarray(mjm.eq_data, dtype=np.float64).reshape(-1, mujoco.mjNEQDATA)[eq_ids]
+    # a joint equality's two joints: qpos address, dof address and qpos0 (-1 and 0 where there is none)
+    eq_jnt = np.full((len(eq_ids), 4), -1, dtype=np.int32)
+    eq_ref = np.zeros((len(eq_ids), 2))
+    for k, e in enumerate(eq_ids):
+        if mjm.eq_type[e] == int(mujoco.mjtEq.mjEQ_JOINT):
+            for side, j in enumerate((mjm.eq_obj1id[e], mjm.eq_obj2id[e])):
+                if j >= 0:
+                    eq_jnt[k, 2 * side:2 * side + 2] = mjm.jnt_qposadr[j], mjm.jnt_dofadr[j]
+                    eq_ref[k, side] = mjm.qpos0[mjm.jnt_qposadr[j]]
+    eq_relpose = eq_data[:, [7, 8, 9, 6]]  # a weld's relpose, w x y z -> Warp's x y z w
+    # each row's impedance is taken at the norm of its constraint's violations (a connect's 3 rows, a weld's 6)
+    impadr = np.arange(len(rows["type"]), dtype=np.int32)
+    impnum = np.ones(len(rows["type"]), dtype=np.int32)
+    for e, adr in zip(cl["eqs"]["id"], cl["eqs"]["efcadr"]):
+        n = {int(mujoco.mjtEq.mjEQ_CONNECT): 3, int(mujoco.mjtEq.mjEQ_WELD): 6}.get(int(mjm.eq_type[e]), 1)
+        impadr[adr:adr + n] = adr
+        impnum[adr:adr + n] = n
     host = {
         "body_parentid": parent.astype(np.int32),
         "body_treeend": treeend.astype(np.int32),
@@ -760,6 +822,20 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         wrap_qposadr=iarr(np.asarray(mjm.jnt_qposadr)[np.asarray(mjm.wrap_objid, dtype=int)] if mjm.nwrap else []),
         wrap_dofadr=iarr(wrap_dof),
         wrap_coef=arr(np.asarray(mjm.wrap_prm)),
+        neq=len(cl["eqs"]["id"]),
+        eq_type=iarr(np.asarray(mjm.eq_type)[eq_ids]),
+        eq_obj1id=iarr(np.asarray(mjm.eq_obj1id)[eq_ids]),
+        eq_obj2id=iarr(np.asarray(mjm.eq_obj2id)[eq_ids]),
+        eq_efcadr=iarr(cl["eqs"]["efcadr"]),
+        eq_data=arr(eq_data),
+        eq_qposadr1=iarr(eq_jnt[:, 0]),
+        eq_dofadr1=iarr(eq_jnt[:, 1]),
+        eq_qposadr2=iarr(eq_jnt[:, 2]),
+        eq_dofadr2=iarr(eq_jnt[:, 3]),
+        eq_ref=arr(eq_ref, wp.vec2),
+        eq_relpose=arr(eq_relpose, wp.quat),
+        efc_impadr=iarr(impadr),
+        efc_impnum=iarr(impnum),
         nfriction=len(cl["fric_dof"]),
         fric_dof=iarr(cl["fric_dof"]),
         efc_frictionloss=arr(np.asarray(rows["frictionloss"], dtype=np.float64)),

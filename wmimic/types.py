@@ -164,8 +164,8 @@ class Model:
     """Contact slots per world: every contact the model's geom pairs can produce (see
     kernels/constraint.py), so contacts cannot overflow."""
     njmax: int
-    """Constraint rows per world (joint-limit rows, tendon-limit rows, then 4 rows per pyramidal contact slot, 1 per
-    frictionless, then the friction-loss rows)."""
+    """Constraint rows per world (joint-limit rows, tendon-limit rows, equality rows, then 4 rows per pyramidal
+    contact slot, 1 per frictionless, then the friction-loss rows)."""
     npair: int
     """Geom pairs that can collide."""
     opt_iterations: int
@@ -206,6 +206,34 @@ class Model:
     """dof of each wrap's joint (nwrap,)."""
     wrap_coef: wp.array
     """Coefficient of each wrap's joint in its fixed tendon's length (nwrap,)."""
+    neq: int
+    """Active equality constraints (connect, weld, joint), in model order."""
+    eq_type: wp.array
+    """mjtEq of each (neq,)."""
+    eq_obj1id: wp.array
+    """Body (connect, weld) or joint (joint) 1 of each (neq,)."""
+    eq_obj2id: wp.array
+    """Body or joint 2 of each, -1 for a joint equality on one joint (neq,)."""
+    eq_efcadr: wp.array
+    """First efc row of each (neq,)."""
+    eq_data: wp.array
+    """eq_data of each (neq, mjNEQDATA): anchors, a weld's relpose and torquescale, a joint's polynomial."""
+    eq_qposadr1: wp.array
+    """A joint equality's joint 1 qpos address, else -1 (neq,)."""
+    eq_dofadr1: wp.array
+    """A joint equality's joint 1 dof, else -1 (neq,)."""
+    eq_qposadr2: wp.array
+    """A joint equality's joint 2 qpos address, -1 if none (neq,)."""
+    eq_dofadr2: wp.array
+    """A joint equality's joint 2 dof, -1 if none (neq,)."""
+    eq_ref: wp.array
+    """A joint equality's joints' qpos0 (neq,) vec2."""
+    eq_relpose: wp.array
+    """A weld's relpose as a Warp quaternion (neq,)."""
+    efc_impadr: wp.array
+    """First row of the constraint whose violation norm sets each row's impedance (njmax,)."""
+    efc_impnum: wp.array
+    """Rows of that constraint: 3 for a connect, 6 for a weld, else 1 (njmax,)."""
     nfriction: int
     """Friction-loss rows: one per dof with frictionloss > 0, the last efc rows (njmax - nfriction ..)."""
     fric_dof: wp.array
@@ -410,6 +438,8 @@ class Data:
     """1 / R (nworld, njmax); 0 on rows not instantiated."""
     efc_aref: wp.array
     """Reference acceleration (nworld, njmax)."""
+    efc_jdotv: wp.array
+    """(dJ/dt) qvel of the connect and weld rows, subtracted from their aref (nworld, njmax); unused elsewhere."""
     efc_Jaref: wp.array
     """J qacc - aref, float64 (nworld, njmax)."""
     efc_Jp: wp.array
@@ -507,6 +537,7 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "efc_active": ((nworld, m.njmax), int),
         "efc_R": ((nworld, m.njmax), float),
         "efc_D": ((nworld, m.njmax), float),
+        "efc_jdotv": ((nworld, m.njmax), float),
         "efc_aref": ((nworld, m.njmax), float),
         "efc_Jaref": ((nworld, m.njmax), wp.float64),
         "efc_Jp": ((nworld, m.njmax), wp.float64),
