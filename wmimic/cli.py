@@ -454,6 +454,23 @@ def eval_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_cmd(args: argparse.Namespace) -> int:
+    import json
+
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    from wmimic.check import check, print_report
+
+    res = check(args.model, worlds=args.worlds, steps=args.steps, seed=args.seed, device=args.device)
+    print_report(res)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
+        print(f"written to {args.json}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="wmimic", description="DeepMimic on NVIDIA Warp.")
     parser.add_argument("--version", action="version", version=f"wmimic {_version()}")
@@ -604,6 +621,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")
     p.add_argument("--out", required=True, help="output .pt file")
     p.set_defaults(func=export_cmd)
+
+    p = command("check", "load a character's MJCF as wmimic does (or say what it refuses), list what it built, and "
+                "step it beside MuJoCo")
+    p.add_argument("--model", required=True, help="MJCF file or a shipped character's name (humanoid, humanoid_hinge)")
+    p.add_argument("--worlds", type=COUNT, default=8, help="worlds stepped beside MuJoCo")
+    p.add_argument("--steps", type=COUNT, default=500, help="steps")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial velocities")
+    p.add_argument("--device", default=None, help="Warp device (cpu, cuda); Warp's default if omitted")
+    p.add_argument("--json", default=None, help="also write the report to this JSON file")
+    p.set_defaults(func=check_cmd)
 
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)

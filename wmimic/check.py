@@ -1,0 +1,116 @@
+"""``wmimic check``: what wmimic makes of a character's MJCF, and whether it steps as MuJoCo does.
+
+The report lists what ``put_model`` built (collision pairs by geom types and their contact slots, constraint rows
+by kind, the PD layout and the imitation parts read from the character) and then steps a batch of worlds beside
+``mujoco.mj_step`` from the same states: the character at ``qpos0`` with small random velocities and zero controls,
+falling and landing. MuJoCo's own sensitivity is measured alongside (the same batch in MuJoCo from velocities
+changed by one part in a million), because a falling body's contacts amplify any difference: a wmimic difference of
+the size of MuJoCo's own is as close as two simulators can be.
+"""
+
+from __future__ import annotations
+
+import collections
+
+import mujoco
+import numpy as np
+
+from wmimic.io import character_file, load_mjcf, model_name, put_model
+
+ROW_KINDS = {0: "limit", 1: "contact (pyramid edge)", 2: "contact (frictionless)", 3: "friction loss", 4: "equality"}
+"""Names of the efc row kinds of ``Model.host['efc_type']`` (wmimic.io._constraint_layout)."""
+
+
+def _names(mjm: mujoco.MjModel, ids) -> list[str]:
+    return [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, int(b)) or f"#{b}" for b in ids]
+
+
+def describe(mjm: mujoco.MjModel, m) -> dict:
+    """What ``put_model`` built from ``mjm``: sizes, collision pairs by geom types (with their contact slots),
+    constraint rows by kind, and the imitation parts (PD targets and what drives them, fall set, end effectors)."""
+    host = m.host
+    pairs = collections.Counter()
+    for g1, g2 in zip(host["con_geom1"], host["con_geom2"]):
+        kind = " - ".join(mujoco.mjtGeom(mjm.geom_type[g]).name[7:].lower() for g in (g1, g2))
+        pairs[kind] += 1
+    rows = collections.Counter(ROW_KINDS[int(k)] for k in host["efc_type"])
+    drives = collections.Counter()
+    for a, servo in zip(host["dof_motor"], host["dof_servo"]):
+        if a >= 0:
+            drives["position actuator" if servo else "motor"] += 1
+    fall = np.flatnonzero(np.asarray(m.body_fallcontact.numpy()))
+    return {
+        "model": model_name(mjm),
+        "nq": mjm.nq, "nv": mjm.nv, "nbody": mjm.nbody, "nu": mjm.nu,
+        "timestep": float(mjm.opt.timestep),
+        "integrator": mujoco.mjtIntegrator(mjm.opt.integrator).name[6:].lower(),
+        "contact_slots": dict(pairs),
+        "nconmax": m.nconmax,
+        "constraint_rows": dict(rows),
+        "pd_targets": m.nact,
+        "pd_drives": dict(drives),
+        "pd_missing": m.pd_missing,
+        "fall_bodies": _names(mjm, fall),
+    }
+
+
+def compare(mjm: mujoco.MjModel, m, worlds: int = 8, steps: int = 500, seed: int = 0) -> dict:
+    """``steps`` steps of ``worlds`` worlds in wmimic beside mj_step, from qpos0 with random velocities (normal,
+    0.1) and zero controls. Returns the largest qpos difference to MuJoCo at 10, 100 and ``steps`` steps, the same
+    for MuJoCo against itself started from velocities changed by 1e-6 relative, and the contacts MuJoCo made."""
+    import wmimic
+
+    rng = np.random.default_rng(seed)
+    qvel = rng.normal(size=(worlds, mjm.nv)) * 0.1
+    d = wmimic.make_data(m, worlds)
+    d.qpos.assign(np.tile(mjm.qpos0, (worlds, 1)))
+    d.qvel.assign(qvel)
+    ref, alt = [], []
+    for w in range(worlds):
+        for runs, scale in ((ref, 1.0), (alt, 1.0 + 1e-6)):
+            x = mujoco.MjData(mjm)
+            x.qvel[:] = qvel[w] * scale
+            runs.append(x)
+    marks = sorted({min(10, steps), min(100, steps), steps})
+    out = {"worlds": worlds, "steps": steps, "seconds": steps * float(mjm.opt.timestep), "qpos_diff": {},
+           "mujoco_self_diff": {}, "mujoco_contacts": 0}
+    for t in range(1, steps + 1):
+        wmimic.step(m, d)
+        for x, y in zip(ref, alt):
+            mujoco.mj_step(mjm, x)
+            mujoco.mj_step(mjm, y)
+            out["mujoco_contacts"] += x.ncon
+        if t in marks:
+            qpos = d.qpos.numpy()
+            out["qpos_diff"][t] = max(float(np.abs(qpos[w] - x.qpos).max()) for w, x in enumerate(ref))
+            out["mujoco_self_diff"][t] = max(float(np.abs(y.qpos - x.qpos).max()) for x, y in zip(ref, alt))
+    return out
+
+
+def check(model: str, worlds: int = 8, steps: int = 500, seed: int = 0, device: str | None = None) -> dict:
+    """Loads ``model`` (a file or a shipped character's name), builds it with ``put_model`` and compares its steps
+    with MuJoCo's (:func:`describe`, :func:`compare`). Raises ValueError, naming the element and option, for a
+    model wmimic refuses."""
+    mjm = load_mjcf(character_file(model))
+    m = put_model(mjm, device=device)
+    return {"file": character_file(model), **describe(mjm, m), "mujoco": compare(mjm, m, worlds, steps, seed)}
+
+
+def print_report(res: dict):
+    print(f"{res['file']}: model {res['model']!r}, nq {res['nq']}, nv {res['nv']}, {res['nbody']} bodies, "
+          f"{res['nu']} actuators, timestep {res['timestep']:g} s, {res['integrator']} integrator")
+    slots = ", ".join(f"{k} {v}" for k, v in sorted(res["contact_slots"].items())) or "none"
+    print(f"  contact slots ({res['nconmax']}): {slots}")
+    rows = ", ".join(f"{k} {v}" for k, v in sorted(res["constraint_rows"].items())) or "none"
+    print(f"  constraint rows: {rows}")
+    drives = ", ".join(f"{v} by {k}" for k, v in sorted(res["pd_drives"].items())) or "none"
+    print(f"  PD targets: {res['pd_targets']} ({drives})")
+    if res["pd_missing"]:
+        print(f"  not trainable with wmimic train: {res['pd_missing']}")
+    print(f"  fall set: {', '.join(res['fall_bodies']) or 'none'}")
+    c = res["mujoco"]
+    print(f"  beside mujoco.mj_step, {c['worlds']} worlds from qpos0 with random velocities, {c['steps']} steps "
+          f"({c['seconds']:g} s), {c['mujoco_contacts']} contacts in MuJoCo:")
+    for t in c["qpos_diff"]:
+        print(f"    after {t:>5} steps: qpos within {c['qpos_diff'][t]:.1e} of MuJoCo's "
+              f"(MuJoCo itself from velocities 1e-6 apart: {c['mujoco_self_diff'][t]:.1e})")
