@@ -5,7 +5,8 @@ solver kernels/solver.py.
 Layout. Every world has the same fixed rows, in this order:
 
 - one per joint-limit slot (two per limited hinge or slide, one per limited ball joint);
-- two per limited fixed tendon (J = +-the tendon's coefficients on its joints' dofs);
+- two per limited tendon (J = +-the tendon's length gradient: a fixed tendon's coefficients on its joints' dofs, a
+  spatial tendon's segment directions through its sites' point Jacobians);
 - the rows of each active equality constraint (connect 3, weld 6, joint 1; always instantiated and always
   quadratic: frictionloss +inf in the cost below);
 - the rows of each contact slot (four for a pyramidal condim-3 contact, one for a frictionless condim-1 contact). A
@@ -34,6 +35,10 @@ import warp as wp
 
 from .math import JNT_BALL, MINVAL, qpos_quat, quat_from_wxyz, quat_log, quat_normalize
 
+WRAP_JOINT = wp.constant(1)
+WRAP_PULLEY = wp.constant(2)
+WRAP_SITE = wp.constant(3)
+"""Tendon wrap types, numbered as mjtWrap (those wmimic simulates: wmimic.io._check_model refuses the others)."""
 EQ_CONNECT = wp.constant(0)
 EQ_WELD = wp.constant(1)
 EQ_JOINT = wp.constant(2)
@@ -99,6 +104,20 @@ def limit_rows(
         efc_active[worldid, row] = wp.where(active, 1, 0)
 
 
+@wp.func
+def _point_jac(cd: wp.spatial_vector, r: wp.vec3) -> wp.vec3:
+    """The velocity of a point at offset r from its tree's centre of mass per unit velocity of a dof (cdof)."""
+    return wp.vec3(cd[3], cd[4], cd[5]) + wp.cross(wp.vec3(cd[0], cd[1], cd[2]), r)
+
+
+@wp.func
+def _site_pos(worldid: int, w: int, wrap_body: wp.array[int], wrap_local: wp.array[wp.vec3],
+              xpos: wp.array2d[wp.vec3], xmat: wp.array2d[wp.mat33]) -> wp.vec3:
+    """The world position of site wrap ``w``'s site."""
+    b = wrap_body[w]
+    return xpos[worldid, b] + xmat[worldid, b] @ wrap_local[w]
+
+
 @wp.kernel
 def tendon_limit_rows(
     # Model:
@@ -109,47 +128,98 @@ def tendon_limit_rows(
     tendon_num: wp.array[int],
     tendon_range: wp.array[wp.vec2],
     tendon_margin: wp.array[float],
+    wrap_type: wp.array[int],
     wrap_qposadr: wp.array[int],
     wrap_dofadr: wp.array[int],
+    wrap_body: wp.array[int],
+    wrap_local: wp.array[wp.vec3],
     wrap_coef: wp.array[float],
+    body_rootid: wp.array[int],
+    body_dofmask: wp.array2d[int],
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
     # Data in:
     qpos: wp.array2d[float],
+    xpos: wp.array2d[wp.vec3],
+    xmat: wp.array2d[wp.mat33],
+    subtree_com: wp.array2d[wp.vec3],
+    cdof: wp.array2d[wp.spatial_vector],
     # Data out:
     efc_J: wp.array3d[float],
     efc_pos: wp.array2d[float],
     efc_margin: wp.array2d[float],
     efc_active: wp.array2d[int],
 ):
-    """Limit rows of fixed tendons as mj_instantiateLimit: the tendon's length L = sum coef q over its joints
-    (mj_tendon), dist = L - range[0] on the lower side and range[1] - L on the upper, J = -side coef on the joints'
-    dofs (summed where a joint appears twice); instantiated when dist < margin. Launch dim: (nworld,
-    ntendonlimit); slot k is efc row nlimit + k."""
+    """Tendon-limit rows as mj_instantiateLimit, with the tendon's length L and Jacobian dL/dq as mj_tendon: for a
+    fixed tendon L = sum coef q over its joints; for a spatial one the sum of the straight segments between
+    consecutive sites, each divided by the divisor of the last pulley before it (a pulley also starts a new
+    branch), dL/dq = sum u' (J_next - J_prev) / divisor with u the segment's direction and J the sites' point
+    Jacobians. dist = L - range[0] on the lower side and range[1] - L on the upper, J = -side dL/dq, instantiated
+    when dist < margin. Launch dim: (nworld, ntendonlimit); slot k is efc row nlimit + k."""
     worldid, k = wp.tid()
     t = tlim_tendon[k]
     side = tlim_side[k]
     row = nlimit + k
     adr = tendon_adr[t]
+    end = adr + tendon_num[t]
     length = float(0.0)
-    for w in range(adr, adr + tendon_num[t]):
-        length += wrap_coef[w] * qpos[worldid, wrap_qposadr[w]]
+    divisor = float(1.0)
+    prev = int(-1)  # the previous site wrap of the current branch
+    for w in range(adr, end):
+        kind = wrap_type[w]
+        if kind == WRAP_JOINT:
+            length += wrap_coef[w] * qpos[worldid, wrap_qposadr[w]]
+        elif kind == WRAP_PULLEY:
+            divisor = wrap_coef[w]
+            prev = -1
+        elif kind == WRAP_SITE:
+            if prev >= 0:
+                length += wp.length(_site_pos(worldid, w, wrap_body, wrap_local, xpos, xmat)
+                                    - _site_pos(worldid, prev, wrap_body, wrap_local, xpos, xmat)) / divisor
+            prev = w
     r = tendon_range[t]
     dist = wp.where(side < 0, length - r[0], r[1] - length)
     margin = tendon_margin[t]
     active = dist < margin
-    for w in range(adr, adr + tendon_num[t]):
-        efc_J[worldid, row, wrap_dofadr[w]] = 0.0
-    if active:
-        for w in range(adr, adr + tendon_num[t]):
-            efc_J[worldid, row, wrap_dofadr[w]] += -float(side) * wrap_coef[w]
     efc_pos[worldid, row] = dist
     efc_margin[worldid, row] = margin
     efc_active[worldid, row] = wp.where(active, 1, 0)
-
-
-@wp.func
-def _point_jac(cd: wp.spatial_vector, r: wp.vec3) -> wp.vec3:
-    """The velocity of a point at offset r from its tree's centre of mass per unit velocity of a dof (cdof)."""
-    return wp.vec3(cd[3], cd[4], cd[5]) + wp.cross(wp.vec3(cd[0], cd[1], cd[2]), r)
+    if not active:
+        return
+    sgn = -float(side)
+    dadr = efc_dofadr[row]
+    for n in range(efc_dofnum[row]):
+        dofid = efc_dof[dadr + n]
+        cd = cdof[worldid, dofid]
+        jval = float(0.0)
+        divisor = float(1.0)
+        prev = int(-1)
+        for w in range(adr, end):
+            kind = wrap_type[w]
+            if kind == WRAP_JOINT:
+                if wrap_dofadr[w] == dofid:
+                    jval += wrap_coef[w]
+            elif kind == WRAP_PULLEY:
+                divisor = wrap_coef[w]
+                prev = -1
+            elif kind == WRAP_SITE:
+                if prev >= 0:
+                    p1 = _site_pos(worldid, prev, wrap_body, wrap_local, xpos, xmat)
+                    p2 = _site_pos(worldid, w, wrap_body, wrap_local, xpos, xmat)
+                    seg = p2 - p1
+                    size = wp.length(seg)
+                    if size > MINVAL:
+                        b1 = wrap_body[prev]
+                        b2 = wrap_body[w]
+                        dv = wp.vec3(0.0)
+                        if body_dofmask[b2, dofid] != 0:
+                            dv += _point_jac(cd, p2 - subtree_com[worldid, body_rootid[b2]])
+                        if body_dofmask[b1, dofid] != 0:
+                            dv -= _point_jac(cd, p1 - subtree_com[worldid, body_rootid[b1]])
+                        jval += wp.dot(seg, dv) / (size * divisor)
+                prev = w
+        efc_J[worldid, row, dofid] = sgn * jval
 
 
 @wp.kernel

@@ -190,8 +190,8 @@ def test_train_options_of_termination_observation_and_evaluation(tmp_path):
 
 def test_check_reports_a_model_and_its_steps_beside_mujoco(tmp_path):
     """wmimic check on the tendon test model: what put_model built (contact slots by geom types, rows by kind) and
-    20 steps beside mj_step (qpos within 1e-4 of MuJoCo's); a model with a spatial tendon is refused naming it, and
-    an MJCF MuJoCo cannot compile names the file."""
+    20 steps beside mj_step (qpos within 1e-4 of MuJoCo's); a model with the RK4 integrator is refused naming the
+    option, and an MJCF MuJoCo cannot compile names the file."""
     import json
 
     from conftest import TESTS
@@ -201,16 +201,15 @@ def test_check_reports_a_model_and_its_steps_beside_mujoco(tmp_path):
              "--device", "cpu", "--json", str(out))
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
-    assert res["model"] == "tendon" and res["constraint_rows"]["limit"] == 2 * 6 + 2 * 3  # 6 hinges, 3 tendons
+    assert res["model"] == "tendon" and res["constraint_rows"]["limit"] == 2 * 6 + 2 * 4  # 6 hinges, 4 tendons
     assert res["contact_slots"]["plane - capsule"] == 2 * 5 and "capsule - capsule" in res["contact_slots"]
     assert max(res["mujoco"]["qpos_diff"].values()) < 1e-4
     assert "qpos within" in r.stdout and "PD targets: 6 (none)" in r.stdout
-    spatial = tmp_path / "spatial.xml"
-    spatial.write_text('<mujoco><worldbody><site name="a"/><body><freejoint/><geom size=".1"/><site name="b"/>'
-                       '</body></worldbody><tendon><spatial name="rope"><site site="a"/><site site="b"/></spatial>'
-                       '</tendon></mujoco>')
-    r = _run("check", "--model", str(spatial), "--device", "cpu")
-    assert r.returncode == 2 and "tendon 'rope': spatial tendons are not simulated" in r.stderr
+    refused = tmp_path / "refused.xml"
+    refused.write_text('<mujoco><option integrator="RK4"/><worldbody><body><freejoint/><geom size=".1"/></body>'
+                       '</worldbody></mujoco>')
+    r = _run("check", "--model", str(refused), "--device", "cpu")
+    assert r.returncode == 2 and 'option integrator="RK4": wmimic steps with the Euler and implicitfast' in r.stderr
     broken = tmp_path / "broken.xml"
     broken.write_text("<mujoco><worldbody><geom type='capsule' size='0.1'/></worldbody></mujoco>")
     r = _run("check", "--model", str(broken), "--device", "cpu")

@@ -32,9 +32,10 @@ REFUSED = [
      "tendon 't': stiffness=2 is not simulated"),
     ({"extra": '<tendon><fixed name="t" damping="0.5" frictionloss="0.1"><joint joint="hinge" coef="1"/></fixed>'
                '</tendon>'}, "tendon 't': damping=0.5 is not simulated.*tendon 't': frictionloss=0.1"),
-    ({"extra": '<worldbody><site name="s1" pos="0 0 2"/><site name="s2" pos="1 0 2"/></worldbody><tendon>'
-               '<spatial name="rope"><site site="s1"/><site site="s2"/></spatial></tendon>'},
-     "tendon 'rope': spatial tendons are not simulated"),
+    ({"extra": '<worldbody><site name="s1" pos="0 0 2"/><site name="s2" pos="1 0 2"/><geom name="drum" '
+               'pos="0.5 0 2.1" size="0.05"/></worldbody><tendon><spatial name="rope"><site site="s1"/>'
+               '<geom geom="drum"/><site site="s2"/></spatial></tendon>'},
+     "tendon 'rope': wrapping around a sphere or cylinder is not simulated"),
     ({"extra": '<worldbody><site name="tip" pos="0 0 2"/><body name="b2"><freejoint/><geom size=".1"/>'
                '<site name="s2"/></body></worldbody><equality><weld name="glue" site1="tip" site2="s2"/></equality>'},
      "equality 'glue' \\(weld\\): site semantics are not simulated"),
@@ -231,10 +232,10 @@ def test_implicitfast_steps_as_mujoco(limit):
     assert not np.all(np.isfinite(euler)) or float(np.abs(euler - x.qpos).max()) > 100 * worst
 
 
-def test_fixed_tendon_limits_step_as_mujoco():
-    """Fixed tendons with limits (tests/models/tendon.xml: a hamstring on each leg, one across the two hips, one
-    without limits): from 8 random states, the tendon-limit rows (J, dist, D, aref) and qacc as MuJoCo's, then 100
-    steps next to mj_step."""
+def test_tendon_limits_step_as_mujoco():
+    """Tendons with limits (tests/models/tendon.xml: a fixed hamstring on each leg, one across the two hips, one
+    without limits, and a spatial tendon from the torso over both shins with a pulley): from 8 random states, the
+    tendon-limit rows (J, dist, D, aref) and qacc as MuJoCo's, then 100 steps next to mj_step."""
     from conftest import TESTS, random_qpos
     mjm = mujoco.MjModel.from_xml_path(str(TESTS / "models" / "tendon.xml"))
     rng = np.random.default_rng(3)
@@ -243,12 +244,12 @@ def test_fixed_tendon_limits_step_as_mujoco():
     qpos[:, 2] -= rng.uniform(0.0, 0.3, 8)
     qvel = rng.normal(size=(8, mjm.nv))
     m = wmimic.put_model(mjm, device="cpu")
-    assert m.ntendonlimit == 6
+    assert m.ntendonlimit == 8
     d = wmimic.make_data(m, 8)
     d.qpos.assign(qpos)
     d.qvel.assign(qvel)
     wmimic.forward(m, d)
-    xs, nrows = [], 0
+    xs, nrows, nstrap = [], 0, 0
     for w in range(8):
         x = mujoco.MjData(mjm)
         x.qpos[:], x.qvel[:] = qpos[w], qvel[w]
@@ -261,12 +262,13 @@ def test_fixed_tendon_limits_step_as_mujoco():
         ref = np.flatnonzero(x.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_TENDON)
         assert len(ours) == len(ref)
         nrows += len(ref)
+        nstrap += int(np.sum(x.efc_id[ref] == mjm.tendon("strap").id))
         for r, i in zip(ours, ref):  # both in tendon order, lower side first
             np.testing.assert_allclose(d.efc_J.numpy()[w, r], x.efc_J.reshape(x.nefc, mjm.nv)[i], atol=1e-6)
             np.testing.assert_allclose(d.efc_pos.numpy()[w, r], x.efc_pos[i], atol=1e-6)
             np.testing.assert_allclose(d.efc_D.numpy()[w, r], x.efc_D[i], rtol=1e-4)
             np.testing.assert_allclose(d.efc_aref.numpy()[w, r], x.efc_aref[i], rtol=1e-4, atol=1e-4)
-    assert nrows >= 4, "the states should reach the tendons' limits"
+    assert nrows >= 4 and nstrap >= 1, "the states should reach the tendons' limits, the spatial one's too"
     d.qpos.assign(qpos)
     d.qvel.assign(qvel)
     d.qacc_warmstart.zero_()

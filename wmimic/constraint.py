@@ -46,7 +46,9 @@ def make_constraint(m: Model, d: Data):
     if m.ntendonlimit:
         wp.launch(_c.tendon_limit_rows, dim=(d.nworld, m.ntendonlimit),
                   inputs=[m.nlimit, m.tlim_tendon, m.tlim_side, m.tendon_adr, m.tendon_num, m.tendon_range,
-                          m.tendon_margin, m.wrap_qposadr, m.wrap_dofadr, m.wrap_coef, d.qpos],
+                          m.tendon_margin, m.wrap_type, m.wrap_qposadr, m.wrap_dofadr, m.wrap_body, m.wrap_local,
+                          m.wrap_coef, m.body_rootid, m.body_dofmask, m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qpos,
+                          d.xpos, d.xmat, d.subtree_com, d.cdof],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     if m.neq:
         wp.launch(_c.equality_rows, dim=(d.nworld, m.neq),

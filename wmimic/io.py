@@ -148,14 +148,14 @@ def _check_model(mjm: mujoco.MjModel):
 
     Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp), implicitfast,
     and the Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
-    stiffness, armature and friction loss; fixed tendons with limits; connect, weld (between bodies) and joint
-    equality constraints, active as in the model (eq_active0); motor, position, velocity and general
-    actuators with a joint transmission, a fixed gain and no or an affine bias; contacts of the pairs in
-    :data:`PAIR_SLOTS`; the disable flags that ``put_model`` reads. Sensors are ignored (wmimic computes no
-    ``sensordata``); they do not change the dynamics. Refused here: the implicit and RK4 integrators, fluid forces,
-    noslip, enable flags other than :data:`_ENABLE_IGNORED`, spatial tendons and a fixed tendon's stiffness,
-    damping, friction loss or armature, other equality constraints, gravity compensation, contact adhesion, flex objects
-    and plugins. Actuators and contacts are checked where they are read.
+    stiffness, armature and friction loss; fixed tendons, and spatial tendons through sites and pulleys, with
+    limits; connect, weld (between bodies) and joint equality constraints, active as in the model (eq_active0);
+    motor, position, velocity and general actuators with a joint transmission, a fixed gain and no or an affine
+    bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that ``put_model`` reads. Sensors are
+    ignored (wmimic computes no ``sensordata``); they do not change the dynamics. Refused here: the implicit and RK4
+    integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`, spatial tendons and a fixed
+    tendon's stiffness, damping, friction loss or armature, other equality constraints, gravity compensation,
+    contact adhesion, flex objects and plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
     opt = mjm.opt
@@ -179,9 +179,10 @@ def _check_model(mjm: mujoco.MjModel):
 
     for t in range(mjm.ntendon):
         tendon = f"tendon {name(mujoco.mjtObj.mjOBJ_TENDON, t)!r}"
-        if mjm.tendon_type[t] != int(mujoco.mjtTendon.mjTENDON_FIXED):
-            problems.append(f"{tendon}: spatial tendons are not simulated (fixed tendons are)")
-            continue
+        wraps = np.asarray(mjm.wrap_type[mjm.tendon_adr[t]:mjm.tendon_adr[t] + mjm.tendon_num[t]])
+        if np.any((wraps == int(mujoco.mjtWrap.mjWRAP_SPHERE)) | (wraps == int(mujoco.mjtWrap.mjWRAP_CYLINDER))):
+            problems.append(f"{tendon}: wrapping around a sphere or cylinder is not simulated (spatial tendons "
+                            "through sites and pulleys are)")
         for key in ("stiffness", "damping", "frictionloss", "armature"):
             value = float(np.abs(np.asarray(getattr(mjm, f"tendon_{key}")[t])).max())
             if value:
@@ -625,9 +626,25 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     ball = int(mujoco.mjtJoint.mjJNT_BALL)
     row_dofs = [list(range(mjm.jnt_dofadr[j], mjm.jnt_dofadr[j] + (3 if mjm.jnt_type[j] == ball else 1)))
                 for j in cl["lim_jnt"]]
-    wrap_dof = np.asarray(mjm.jnt_dofadr)[np.asarray(mjm.wrap_objid, dtype=int)] if mjm.nwrap else np.zeros(0, int)
+    # per wrap: a joint's qpos address and dof, or a site's body and position in it (-1 where not)
+    wrap_type = np.asarray(mjm.wrap_type, dtype=np.int32).reshape(-1)
+    wrap_obj = np.asarray(mjm.wrap_objid, dtype=np.int64).reshape(-1)
+    joint = wrap_type == int(mujoco.mjtWrap.mjWRAP_JOINT)
+    site = wrap_type == int(mujoco.mjtWrap.mjWRAP_SITE)
+    wrap_qposadr = np.array([mjm.jnt_qposadr[o] if j else -1 for o, j in zip(wrap_obj, joint)], dtype=np.int32)
+    wrap_dof = np.array([mjm.jnt_dofadr[o] if j else -1 for o, j in zip(wrap_obj, joint)], dtype=np.int32)
+    wrap_body = np.array([mjm.site_bodyid[o] if k else -1 for o, k in zip(wrap_obj, site)], dtype=np.int32)
+    wrap_local = np.array([mjm.site_pos[o] if k else np.zeros(3) for o, k in zip(wrap_obj, site)]).reshape(-1, 3)
+
+    def tendon_dofs(t):
+        w = slice(mjm.tendon_adr[t], mjm.tendon_adr[t] + mjm.tendon_num[t])
+        dofs = set(wrap_dof[w][wrap_dof[w] >= 0].tolist())
+        for b in wrap_body[w][wrap_body[w] >= 0]:
+            dofs.update(np.flatnonzero(cl["dofmask"][b]).tolist())
+        return sorted(dofs)
+
     for t in cl["tlim_tendon"]:
-        row_dofs.append(sorted(set(wrap_dof[mjm.tendon_adr[t]:mjm.tendon_adr[t] + mjm.tendon_num[t]].tolist())))
+        row_dofs.append(tendon_dofs(t))
     eq_dofs = []
     for e in cl["eqs"]["id"]:
         b1, b2 = int(mjm.eq_obj1id[e]), int(mjm.eq_obj2id[e])
@@ -672,8 +689,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             hpairs.update((int(i), int(j)) for i in dofs for j in dofs if j <= i)
     for dofs in eq_dofs:  # an equality couples the dofs of its two bodies or joints
         hpairs.update((max(i, j), min(i, j)) for i in dofs for j in dofs)
-    for t in cl["tlim_tendon"]:  # a tendon couples its joints' dofs, in any branches
-        dofs = wrap_dof[mjm.tendon_adr[t]:mjm.tendon_adr[t] + mjm.tendon_num[t]]
+    for t in cl["tlim_tendon"]:  # a tendon couples its joints' or sites' dofs, in any branches
+        dofs = tendon_dofs(t)
         hpairs.update((int(max(i, j)), int(min(i, j))) for i in dofs for j in dofs)
     hpair_i, hpair_j = (list(x) for x in zip(*sorted(hpairs))) if hpairs else ([], [])
     flags = int(mjm.opt.disableflags)
@@ -819,9 +836,12 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         tendon_num=iarr(np.asarray(mjm.tendon_num)),
         tendon_range=arr(np.asarray(mjm.tendon_range).reshape(-1, 2), wp.vec2),
         tendon_margin=arr(np.asarray(mjm.tendon_margin)),
-        wrap_qposadr=iarr(np.asarray(mjm.jnt_qposadr)[np.asarray(mjm.wrap_objid, dtype=int)] if mjm.nwrap else []),
+        wrap_type=iarr(wrap_type),
+        wrap_qposadr=iarr(wrap_qposadr),
         wrap_dofadr=iarr(wrap_dof),
-        wrap_coef=arr(np.asarray(mjm.wrap_prm)),
+        wrap_body=iarr(wrap_body),
+        wrap_local=arr(wrap_local.reshape(-1, 3), wp.vec3),
+        wrap_coef=arr(np.asarray(mjm.wrap_prm).reshape(-1)),
         neq=len(cl["eqs"]["id"]),
         eq_type=iarr(np.asarray(mjm.eq_type)[eq_ids]),
         eq_obj1id=iarr(np.asarray(mjm.eq_obj1id)[eq_ids]),

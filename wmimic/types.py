@@ -200,12 +200,18 @@ class Model:
     """Tendon length ranges (ntendon,) vec2."""
     tendon_margin: wp.array
     """Tendon-limit margins (ntendon,)."""
+    wrap_type: wp.array
+    """mjtWrap of each wrap (nwrap,): a fixed tendon's joints, a spatial tendon's sites and pulleys."""
     wrap_qposadr: wp.array
-    """qpos address of each wrap's joint (nwrap,)."""
+    """qpos address of a joint wrap's joint, else -1 (nwrap,)."""
     wrap_dofadr: wp.array
-    """dof of each wrap's joint (nwrap,)."""
+    """dof of a joint wrap's joint, else -1 (nwrap,)."""
+    wrap_body: wp.array
+    """Body of a site wrap's site, else -1 (nwrap,)."""
+    wrap_local: wp.array
+    """Position of a site wrap's site in its body's frame (nwrap,) vec3."""
     wrap_coef: wp.array
-    """Coefficient of each wrap's joint in its fixed tendon's length (nwrap,)."""
+    """wrap_prm: a joint's coefficient in its fixed tendon's length, a pulley's divisor (nwrap,)."""
     neq: int
     """Active equality constraints (connect, weld, joint), in model order."""
     eq_type: wp.array

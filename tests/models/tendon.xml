@@ -1,5 +1,6 @@
-<!-- Test model: a torso on two legs of hinges whose fixed tendons have limits: a hamstring on each leg (hip and
-     knee, as in MuJoCo's humanoid) and one tendon across the two hips (joints in different branches), with
+<!-- Test model: a torso on two legs of hinges whose tendons have limits: a fixed hamstring on each leg (hip and
+     knee, as in MuJoCo's humanoid), one fixed tendon across the two hips (joints in different branches), and a
+     spatial tendon from the torso down the right shin and, after a pulley, from the torso to the left shin; with
      self-collision between the legs and contacts with the floor. -->
 <mujoco model="tendon">
   <compiler angle="degree"/>
@@ -13,6 +14,7 @@
     <body name="torso" pos="0 0 0.95">
       <freejoint/>
       <geom fromto="0 -0.1 0 0 0.1 0" size="0.08"/>
+      <site name="front" pos="0.08 0 0"/>
       <body name="thigh_r" pos="0 -0.08 -0.08">
         <joint name="hip_r" axis="0 1 0" range="-120 30"/>
         <joint name="hipx_r" axis="1 0 0" range="-30 30"/>
@@ -20,6 +22,8 @@
         <body name="shin_r" pos="0 0.02 -0.42">
           <joint name="knee_r" axis="0 -1 0" range="-150 0"/>
           <geom fromto="0 0 0 0 0 -0.36" size="0.04"/>
+          <site name="shin_r_top" pos="0.04 0 -0.05"/>
+          <site name="shin_r_low" pos="0.04 0 -0.3"/>
         </body>
       </body>
       <body name="thigh_l" pos="0 0.08 -0.08">
@@ -29,6 +33,7 @@
         <body name="shin_l" pos="0 -0.02 -0.42">
           <joint name="knee_l" axis="0 -1 0" range="-150 0"/>
           <geom fromto="0 0 0 0 0 -0.36" size="0.04"/>
+          <site name="shin_l_top" pos="0.04 0 -0.05"/>
         </body>
       </body>
     </body>
@@ -40,6 +45,9 @@
       <joint joint="hip_l" coef="0.6"/><joint joint="knee_l" coef="-0.4"/></fixed>
     <fixed name="hips" limited="true" range="-0.5 0.5">
       <joint joint="hip_r" coef="1"/><joint joint="hip_l" coef="-1"/></fixed>
+    <spatial name="strap" limited="true" range="0.5 1.05">
+      <site site="front"/><site site="shin_r_top"/><site site="shin_r_low"/>
+      <pulley divisor="2"/><site site="front"/><site site="shin_l_top"/></spatial>
     <fixed name="free_hips"><joint joint="hipx_r" coef="1"/><joint joint="hipx_l" coef="1"/></fixed>
   </tendon>
 </mujoco>
