@@ -14,7 +14,7 @@ Layout. Every world has the same fixed rows, in this order:
   sphere 1, a capsule 2, a box 4; two boxes 8; ...), so the buffers hold every contact the model can make and
   cannot overflow;
 - one friction-loss row per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always instantiated, MuJoCo's
-  mjCNSTR_FRICTION_DOF).
+  mjCNSTR_FRICTION_DOF), then one per tendon with frictionloss (J = the tendon's Jacobian).
 
 A row that is not instantiated this step (limit not reached, contact slot empty) has ``efc_D = 0`` and adds nothing
 to the problem; its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A row's Jacobian is
@@ -119,15 +119,10 @@ def _site_pos(worldid: int, w: int, wrap_body: wp.array[int], wrap_local: wp.arr
 
 
 @wp.kernel
-def tendon_limit_rows(
+def tendon(
     # Model:
-    nlimit: int,
-    tlim_tendon: wp.array[int],
-    tlim_side: wp.array[int],
     tendon_adr: wp.array[int],
     tendon_num: wp.array[int],
-    tendon_range: wp.array[wp.vec2],
-    tendon_margin: wp.array[float],
     wrap_type: wp.array[int],
     wrap_qposadr: wp.array[int],
     wrap_dofadr: wp.array[int],
@@ -136,9 +131,9 @@ def tendon_limit_rows(
     wrap_coef: wp.array[float],
     body_rootid: wp.array[int],
     body_dofmask: wp.array2d[int],
-    efc_dofadr: wp.array[int],
-    efc_dofnum: wp.array[int],
-    efc_dof: wp.array[int],
+    ten_dofadr: wp.array[int],
+    ten_dofnum: wp.array[int],
+    ten_dof: wp.array[int],
     # Data in:
     qpos: wp.array2d[float],
     xpos: wp.array2d[wp.vec3],
@@ -146,21 +141,15 @@ def tendon_limit_rows(
     subtree_com: wp.array2d[wp.vec3],
     cdof: wp.array2d[wp.spatial_vector],
     # Data out:
-    efc_J: wp.array3d[float],
-    efc_pos: wp.array2d[float],
-    efc_margin: wp.array2d[float],
-    efc_active: wp.array2d[int],
+    ten_length: wp.array2d[float],
+    ten_J: wp.array3d[float],
 ):
-    """Tendon-limit rows as mj_instantiateLimit, with the tendon's length L and Jacobian dL/dq as mj_tendon: for a
-    fixed tendon L = sum coef q over its joints; for a spatial one the sum of the straight segments between
+    """As mj_tendon: each tendon's length and Jacobian. A fixed tendon's length is sum coef q over its joints (J:
+    the coefficients, summed where a joint appears twice); a spatial one's the sum of the straight segments between
     consecutive sites, each divided by the divisor of the last pulley before it (a pulley also starts a new
-    branch), dL/dq = sum u' (J_next - J_prev) / divisor with u the segment's direction and J the sites' point
-    Jacobians. dist = L - range[0] on the lower side and range[1] - L on the upper, J = -side dL/dq, instantiated
-    when dist < margin. Launch dim: (nworld, ntendonlimit); slot k is efc row nlimit + k."""
-    worldid, k = wp.tid()
-    t = tlim_tendon[k]
-    side = tlim_side[k]
-    row = nlimit + k
+    branch), with J = sum u' (J_next - J_prev) / divisor, u the segment's direction and J the sites' point
+    Jacobians. Writes J on the tendon's dofs (``ten_dof``) only. Launch dim: (nworld, ntendon)."""
+    worldid, t = wp.tid()
     adr = tendon_adr[t]
     end = adr + tendon_num[t]
     length = float(0.0)
@@ -178,19 +167,10 @@ def tendon_limit_rows(
                 length += wp.length(_site_pos(worldid, w, wrap_body, wrap_local, xpos, xmat)
                                     - _site_pos(worldid, prev, wrap_body, wrap_local, xpos, xmat)) / divisor
             prev = w
-    r = tendon_range[t]
-    dist = wp.where(side < 0, length - r[0], r[1] - length)
-    margin = tendon_margin[t]
-    active = dist < margin
-    efc_pos[worldid, row] = dist
-    efc_margin[worldid, row] = margin
-    efc_active[worldid, row] = wp.where(active, 1, 0)
-    if not active:
-        return
-    sgn = -float(side)
-    dadr = efc_dofadr[row]
-    for n in range(efc_dofnum[row]):
-        dofid = efc_dof[dadr + n]
+    ten_length[worldid, t] = length
+    dadr = ten_dofadr[t]
+    for n in range(ten_dofnum[t]):
+        dofid = ten_dof[dadr + n]
         cd = cdof[worldid, dofid]
         jval = float(0.0)
         divisor = float(1.0)
@@ -219,7 +199,89 @@ def tendon_limit_rows(
                             dv -= _point_jac(cd, p1 - subtree_com[worldid, body_rootid[b1]])
                         jval += wp.dot(seg, dv) / (size * divisor)
                 prev = w
-        efc_J[worldid, row, dofid] = sgn * jval
+        ten_J[worldid, t, dofid] = jval
+
+
+@wp.kernel
+def tendon_limit_rows(
+    # Model:
+    nlimit: int,
+    tlim_tendon: wp.array[int],
+    tlim_side: wp.array[int],
+    tendon_range: wp.array[wp.vec2],
+    tendon_margin: wp.array[float],
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
+    # Data in:
+    ten_length: wp.array2d[float],
+    ten_J: wp.array3d[float],
+    # Data out:
+    efc_J: wp.array3d[float],
+    efc_pos: wp.array2d[float],
+    efc_margin: wp.array2d[float],
+    efc_active: wp.array2d[int],
+):
+    """Tendon-limit rows as mj_instantiateLimit (the length and Jacobian from :func:`tendon`): dist = L - range[0]
+    on the lower side and range[1] - L on the upper, J = -side ten_J, instantiated when dist < margin. Launch dim:
+    (nworld, ntendonlimit); slot k is efc row nlimit + k."""
+    worldid, k = wp.tid()
+    t = tlim_tendon[k]
+    side = tlim_side[k]
+    row = nlimit + k
+    length = ten_length[worldid, t]
+    r = tendon_range[t]
+    dist = wp.where(side < 0, length - r[0], r[1] - length)
+    margin = tendon_margin[t]
+    active = dist < margin
+    efc_pos[worldid, row] = dist
+    efc_margin[worldid, row] = margin
+    efc_active[worldid, row] = wp.where(active, 1, 0)
+    if not active:
+        return
+    adr = efc_dofadr[row]
+    for n in range(efc_dofnum[row]):
+        dofid = efc_dof[adr + n]
+        efc_J[worldid, row, dofid] = -float(side) * ten_J[worldid, t, dofid]
+
+
+@wp.kernel
+def tendon_passive(
+    # Model:
+    spring: int,
+    damper: int,
+    tendon_stiffness: wp.array[float],
+    tendon_lengthspring: wp.array[wp.vec2],
+    tendon_damping: wp.array[float],
+    ten_dofadr: wp.array[int],
+    ten_dofnum: wp.array[int],
+    ten_dof: wp.array[int],
+    # Data in:
+    qvel: wp.array2d[float],
+    ten_length: wp.array2d[float],
+    ten_J: wp.array3d[float],
+    # Data out:
+    qfrc_passive: wp.array2d[float],
+):
+    """As mj_passive's tendon springs and dampers: the force -stiffness (L - lo) below the spring's dead band
+    [lo, hi], -stiffness (L - hi) above it, minus damping times the tendon's velocity J qvel, added to qfrc_passive
+    through J. Launch dim: (nworld, ntendon), after the joints' (kernels/dynamics.passive)."""
+    worldid, t = wp.tid()
+    adr = ten_dofadr[t]
+    n = ten_dofnum[t]
+    vel = float(0.0)
+    for i in range(n):
+        dofid = ten_dof[adr + i]
+        vel += ten_J[worldid, t, dofid] * qvel[worldid, dofid]
+    length = ten_length[worldid, t]
+    band = tendon_lengthspring[t]
+    stretch = wp.where(length > band[1], length - band[1], wp.where(length < band[0], length - band[0], 0.0))
+    force = -float(spring) * tendon_stiffness[t] * stretch - float(damper) * tendon_damping[t] * vel
+    if force == 0.0:
+        return
+    for i in range(n):
+        dofid = ten_dof[adr + i]
+        wp.atomic_add(qfrc_passive, worldid, dofid, ten_J[worldid, t, dofid] * force)
 
 
 @wp.kernel
@@ -372,17 +434,30 @@ def friction_rows(
     njmax: int,
     nfriction: int,
     fric_dof: wp.array[int],
+    fric_tendon: wp.array[int],
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
+    # Data in:
+    ten_J: wp.array3d[float],
     # Data out:
     efc_J: wp.array3d[float],
     efc_pos: wp.array2d[float],
     efc_margin: wp.array2d[float],
     efc_active: wp.array2d[int],
 ):
-    """Friction-loss rows as mj_instantiateFriction: J = 1 on the dof, pos and margin 0, always instantiated.
-    Launch dim: (nworld, nfriction); row k is efc row njmax - nfriction + k."""
+    """Friction-loss rows as mj_instantiateFriction: J = 1 on a dof's, the tendon's Jacobian on a tendon's; pos and
+    margin 0, always instantiated. Launch dim: (nworld, nfriction); row k is efc row njmax - nfriction + k."""
     worldid, k = wp.tid()
     row = njmax - nfriction + k
-    efc_J[worldid, row, fric_dof[k]] = 1.0
+    t = fric_tendon[k]
+    if t < 0:
+        efc_J[worldid, row, fric_dof[k]] = 1.0
+    else:
+        adr = efc_dofadr[row]
+        for n in range(efc_dofnum[row]):
+            dofid = efc_dof[adr + n]
+            efc_J[worldid, row, dofid] = ten_J[worldid, t, dofid]
     efc_pos[worldid, row] = 0.0
     efc_margin[worldid, row] = 0.0
     efc_active[worldid, row] = 1

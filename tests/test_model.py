@@ -28,10 +28,11 @@ REFUSED = [
     ({"option": 'noslip_iterations="3"'}, "option noslip_iterations=3"),
     ({"option": '><flag override="enable"/></option><option'}, 'option flag override="enable": not simulated'),
     ({"body": 'gravcomp="1"'}, "body 'arm': gravcomp=1 is not simulated"),
-    ({"extra": '<tendon><fixed name="t" stiffness="2"><joint joint="hinge" coef="1"/></fixed></tendon>'},
-     "tendon 't': stiffness=2 is not simulated"),
-    ({"extra": '<tendon><fixed name="t" damping="0.5" frictionloss="0.1"><joint joint="hinge" coef="1"/></fixed>'
-               '</tendon>'}, "tendon 't': damping=0.5 is not simulated.*tendon 't': frictionloss=0.1"),
+    ({"extra": '<tendon><fixed name="t" armature="0.1"><joint joint="hinge" coef="1"/></fixed></tendon>'},
+     "tendon 't': armature=0.1 is not simulated"),
+    ({"option": 'integrator="implicitfast"', "extra": '<tendon><fixed name="t" damping="0.5"><joint joint="hinge" '
+                                                      'coef="1"/></fixed></tendon>'},
+     "tendon 't': damping=0.5 with the implicitfast integrator is not simulated"),
     ({"extra": '<worldbody><site name="s1" pos="0 0 2"/><site name="s2" pos="1 0 2"/><geom name="drum" '
                'pos="0.5 0 2.1" size="0.05"/></worldbody><tendon><spatial name="rope"><site site="s1"/>'
                '<geom geom="drum"/><site site="s2"/></spatial></tendon>'},
@@ -233,9 +234,10 @@ def test_implicitfast_steps_as_mujoco(limit):
 
 
 def test_tendon_limits_step_as_mujoco():
-    """Tendons with limits (tests/models/tendon.xml: a fixed hamstring on each leg, one across the two hips, one
-    without limits, and a spatial tendon from the torso over both shins with a pulley): from 8 random states, the
-    tendon-limit rows (J, dist, D, aref) and qacc as MuJoCo's, then 100 steps next to mj_step."""
+    """Tendons (tests/models/tendon.xml: a fixed hamstring on each leg, one across the two hips, one without limits,
+    and a spatial tendon from the torso over both shins with a pulley; springs, one with a dead band, dampers and
+    friction loss on some): from 8 random states, ten_length and ten_J, the tendon-limit rows (J, dist, D, aref),
+    the tendons' friction-loss forces and qacc as MuJoCo's, then 100 steps next to mj_step."""
     from conftest import TESTS, random_qpos
     mjm = mujoco.MjModel.from_xml_path(str(TESTS / "models" / "tendon.xml"))
     rng = np.random.default_rng(3)
@@ -260,6 +262,14 @@ def test_tendon_limits_step_as_mujoco():
         assert err < 1e-4, f"world {w}: qacc relative error {err:.2e}"
         ours = [r for r in range(m.nlimit, m.nlimit + m.ntendonlimit) if d.efc_active.numpy()[w, r]]
         ref = np.flatnonzero(x.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_TENDON)
+        np.testing.assert_allclose(d.ten_length.numpy()[w], x.ten_length, atol=1e-6)
+        ten_J = np.zeros((mjm.ntendon, mjm.nv))  # MuJoCo's is sparse
+        for t in range(mjm.ntendon):
+            cols = slice(mjm.ten_J_rowadr[t], mjm.ten_J_rowadr[t] + mjm.ten_J_rownnz[t])
+            ten_J[t, mjm.ten_J_colind[cols]] = x.ten_J[cols]
+        np.testing.assert_allclose(d.ten_J.numpy()[w], ten_J, atol=1e-6)
+        fric = x.efc_force[x.efc_type == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON]
+        np.testing.assert_allclose(d.efc_force.numpy()[w][m.njmax - m.nfriction:], fric, atol=1e-3)
         assert len(ours) == len(ref)
         nrows += len(ref)
         nstrap += int(np.sum(x.efc_id[ref] == mjm.tendon("strap").id))

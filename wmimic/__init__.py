@@ -6,7 +6,7 @@ and each pipeline stage is a function of ``(m, d)`` named as MuJoCo's.
 
 from __future__ import annotations
 
-from wmimic.constraint import collision, fwd_constraint, make_constraint
+from wmimic.constraint import collision, fwd_constraint, make_constraint, tendon
 from wmimic.control import control_step, mujoco_pd_ctrl, pd_control
 from wmimic.forward import (
     crb,
@@ -64,4 +64,5 @@ __all__ = [
     "reference_state",
     "reward_buffers",
     "save_motion",
+    "tendon",
 ]

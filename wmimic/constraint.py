@@ -33,6 +33,17 @@ def collision(m: Model, d: Data):
               outputs=[d.ncon, d.body_contact], device=m.device)
 
 
+def tendon(m: Model, d: Data):
+    """As mj_tendon: ``ten_length`` and ``ten_J`` of every tendon; needs kinematics and com_pos."""
+    if m.ntendon == 0:
+        return
+    wp.launch(_c.tendon, dim=(d.nworld, m.ntendon),
+              inputs=[m.tendon_adr, m.tendon_num, m.wrap_type, m.wrap_qposadr, m.wrap_dofadr, m.wrap_body,
+                      m.wrap_local, m.wrap_coef, m.body_rootid, m.body_dofmask, m.ten_dofadr, m.ten_dofnum, m.ten_dof,
+                      d.qpos, d.xpos, d.xmat, d.subtree_com, d.cdof],
+              outputs=[d.ten_length, d.ten_J], device=m.device)
+
+
 def make_constraint(m: Model, d: Data):
     """As mj_makeConstraint and mj_referenceConstraint: ``efc_J``, ``efc_pos``, ``efc_margin``, ``efc_R``,
     ``efc_D``, ``efc_aref`` and ``nefc``; needs :func:`collision`, com_pos and qvel."""
@@ -45,10 +56,8 @@ def make_constraint(m: Model, d: Data):
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     if m.ntendonlimit:
         wp.launch(_c.tendon_limit_rows, dim=(d.nworld, m.ntendonlimit),
-                  inputs=[m.nlimit, m.tlim_tendon, m.tlim_side, m.tendon_adr, m.tendon_num, m.tendon_range,
-                          m.tendon_margin, m.wrap_type, m.wrap_qposadr, m.wrap_dofadr, m.wrap_body, m.wrap_local,
-                          m.wrap_coef, m.body_rootid, m.body_dofmask, m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qpos,
-                          d.xpos, d.xmat, d.subtree_com, d.cdof],
+                  inputs=[m.nlimit, m.tlim_tendon, m.tlim_side, m.tendon_range, m.tendon_margin, m.efc_dofadr,
+                          m.efc_dofnum, m.efc_dof, d.ten_length, d.ten_J],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     if m.neq:
         wp.launch(_c.equality_rows, dim=(d.nworld, m.neq),
@@ -64,7 +73,9 @@ def make_constraint(m: Model, d: Data):
                           d.subtree_com, d.cdof, d.contact_dist, d.contact_pos, d.contact_frame, d.contact_active],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     if m.nfriction:
-        wp.launch(_c.friction_rows, dim=(d.nworld, m.nfriction), inputs=[m.njmax, m.nfriction, m.fric_dof],
+        wp.launch(_c.friction_rows, dim=(d.nworld, m.nfriction),
+                  inputs=[m.njmax, m.nfriction, m.fric_dof, m.fric_tendon, m.efc_dofadr, m.efc_dofnum, m.efc_dof,
+                          d.ten_J],
                   outputs=[d.efc_J, d.efc_pos, d.efc_margin, d.efc_active], device=m.device)
     wp.launch(_c.efc_params, dim=(d.nworld, m.njmax),
               inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.efc_solimp, m.efc_k, m.efc_b, m.efc_diagapprox,

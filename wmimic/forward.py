@@ -11,7 +11,8 @@ import contextlib
 import warp as wp
 import warp._src.context as _wp_context
 
-from wmimic.constraint import collision, fwd_constraint, make_constraint
+from wmimic.constraint import collision, fwd_constraint, make_constraint, tendon
+from wmimic.kernels import constraint as _c
 from wmimic.kernels import dynamics as _dyn
 from wmimic.kernels import solver as _sol
 from wmimic.smooth import com_pos, com_vel, kinematics
@@ -97,11 +98,17 @@ def rne(m: Model, d: Data):
 
 
 def passive(m: Model, d: Data):
-    """As mj_passive for joint springs and dampers: ``qfrc_passive``."""
+    """As mj_passive for joint and tendon springs and dampers: ``qfrc_passive``; needs :func:`tendon`."""
     wp.launch(_dyn.passive, dim=(d.nworld, m.njnt),
               inputs=[int(not m.disable_spring), int(not m.disable_damper), m.jnt_type, m.jnt_qposadr, m.jnt_dofadr,
                       m.jnt_stiffness, m.qpos_spring, m.dof_damping, d.qpos, d.qvel],
               outputs=[d.qfrc_passive], device=m.device)
+    if m.ntendon:
+        wp.launch(_c.tendon_passive, dim=(d.nworld, m.ntendon),
+                  inputs=[int(not m.disable_spring), int(not m.disable_damper), m.tendon_stiffness,
+                          m.tendon_lengthspring, m.tendon_damping, m.ten_dofadr, m.ten_dofnum, m.ten_dof, d.qvel,
+                          d.ten_length, d.ten_J],
+                  outputs=[d.qfrc_passive], device=m.device)
 
 
 def fwd_actuation(m: Model, d: Data):
@@ -134,6 +141,7 @@ def forward(m: Model, d: Data):
     parallel branches of the graph."""
     kinematics(m, d)
     com_pos(m, d)
+    tendon(m, d)
     with wp.ScopedStream(m.side_stream) if m.side_stream is not None else contextlib.nullcontext():
         crb(m, d)
         com_vel(m, d)

@@ -149,12 +149,12 @@ def _check_model(mjm: mujoco.MjModel):
     Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp), implicitfast,
     and the Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
     stiffness, armature and friction loss; fixed tendons, and spatial tendons through sites and pulleys, with
-    limits; connect, weld (between bodies) and joint equality constraints, active as in the model (eq_active0);
+    limits, stiffness (with a dead band), damping (Euler) and friction loss; connect, weld (between bodies) and joint equality constraints, active as in the model (eq_active0);
     motor, position, velocity and general actuators with a joint transmission, a fixed gain and no or an affine
     bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that ``put_model`` reads. Sensors are
     ignored (wmimic computes no ``sensordata``); they do not change the dynamics. Refused here: the implicit and RK4
-    integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`, spatial tendons and a fixed
-    tendon's stiffness, damping, friction loss or armature, other equality constraints, gravity compensation,
+    integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`, tendons wrapping around a sphere
+    or cylinder, a tendon's armature, and its damping under implicitfast, other equality constraints, gravity compensation,
     contact adhesion, flex objects and plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
@@ -183,14 +183,14 @@ def _check_model(mjm: mujoco.MjModel):
         if np.any((wraps == int(mujoco.mjtWrap.mjWRAP_SPHERE)) | (wraps == int(mujoco.mjtWrap.mjWRAP_CYLINDER))):
             problems.append(f"{tendon}: wrapping around a sphere or cylinder is not simulated (spatial tendons "
                             "through sites and pulleys are)")
-        for key in ("stiffness", "damping", "frictionloss", "armature"):
-            value = float(np.abs(np.asarray(getattr(mjm, f"tendon_{key}")[t])).max())
-            if value:
-                problems.append(f"{tendon}: {key}={value:g} is not simulated (expected 0; fixed tendons with limits "
-                                "are)")
-        for key in ("stiffnesspoly", "dampingpoly"):
+        if mjm.tendon_armature[t]:
+            problems.append(f"{tendon}: armature={mjm.tendon_armature[t]:g} is not simulated (expected 0)")
+        for key in ("stiffnesspoly", "dampingpoly", "springyield"):
             if np.any(np.asarray(getattr(mjm, f"tendon_{key}")[t]) != 0):
                 problems.append(f"{tendon}: {key} is not simulated (expected 0)")
+        if mjm.tendon_damping[t] and opt.integrator == int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
+            problems.append(f"{tendon}: damping={mjm.tendon_damping[t]:g} with the implicitfast integrator is not "
+                            "simulated (MuJoCo integrates it implicitly; Euler is simulated)")
     if not opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EQUALITY):
         for e in range(mjm.neq):
             kind = mujoco.mjtEq(mjm.eq_type[e]).name[5:].lower()
@@ -554,12 +554,18 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                     rscale = 2 * f0 * f0 / max(MJMINVAL, mjm.opt.impratio)
                     for _ in range(4):
                         add_row(1, solimp, k, bb, tran + f0 * f0 * tran, rscale)
-    fric_dof = []
+    fric_dof, fric_tendon = [], []
     if constrained and not flags & dsbl.mjDSBL_FRICTIONLOSS:
         for dof in np.flatnonzero(np.asarray(mjm.dof_frictionloss) > 0):
             solimp, k, b = _solparams(mjm.dof_solref[dof], mjm.dof_solimp[dof], dt, refsafe)
             fric_dof.append(int(dof))
+            fric_tendon.append(-1)
             add_row(3, solimp, k, b, float(mjm.dof_invweight0[dof]), 1.0, float(mjm.dof_frictionloss[dof]))
+        for t in np.flatnonzero(np.asarray(mjm.tendon_frictionloss) > 0):
+            solimp, k, b = _solparams(mjm.tendon_solref_fri[t], mjm.tendon_solimp_fri[t], dt, refsafe)
+            fric_dof.append(-1)
+            fric_tendon.append(int(t))
+            add_row(3, solimp, k, b, float(mjm.tendon_invweight0[t]), 1.0, float(mjm.tendon_frictionloss[t]))
     mask = np.zeros((mjm.nbody, mjm.nv), dtype=np.int32)
     for body in range(mjm.nbody):
         a = body
@@ -568,7 +574,8 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
             mask[body, mjm.body_dofadr[a]:mjm.body_dofadr[a] + n] = 1
             a = mjm.body_parentid[a]
     return {"lim_jnt": lim_jnt, "lim_side": lim_side, "tlim_tendon": tlim_tendon, "tlim_side": tlim_side, "eqs": eqs,
-            "pairs": pairs, "con": con, "fric_dof": fric_dof, "rows": rows, "dofmask": mask}
+            "pairs": pairs, "con": con, "fric_dof": fric_dof, "fric_tendon": fric_tendon, "rows": rows,
+            "dofmask": mask}
 
 
 def _names(mjm: mujoco.MjModel, objtype: mujoco.mjtObj, n: int) -> list[str]:
@@ -659,7 +666,11 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     for g1, g2, dim in zip(con["geom1"], con["geom2"], con["dim"]):
         dofs = np.flatnonzero(cl["dofmask"][mjm.geom_bodyid[g1]] | cl["dofmask"][mjm.geom_bodyid[g2]]).tolist()
         row_dofs += [dofs] * (1 if dim == 1 else 4)
-    row_dofs += [[dof] for dof in cl["fric_dof"]]
+    row_dofs += [[dof] if t < 0 else tendon_dofs(t) for dof, t in zip(cl["fric_dof"], cl["fric_tendon"])]
+    ten_dofs = [tendon_dofs(t) for t in range(mjm.ntendon)]
+    ten_dofnum = np.array([len(x) for x in ten_dofs], dtype=np.int32)
+    ten_dofadr = np.concatenate([[0], np.cumsum(ten_dofnum)[:-1]]).astype(np.int32) if mjm.ntendon else ten_dofnum
+    ten_dof = np.array([i for x in ten_dofs for i in x], dtype=np.int32)
     assert len(row_dofs) == len(rows["type"])
     efc_dofnum = np.array([len(x) for x in row_dofs], dtype=np.int32)
     efc_dofadr = np.concatenate([[0], np.cumsum(efc_dofnum)[:-1]]).astype(np.int32)
@@ -689,7 +700,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             hpairs.update((int(i), int(j)) for i in dofs for j in dofs if j <= i)
     for dofs in eq_dofs:  # an equality couples the dofs of its two bodies or joints
         hpairs.update((max(i, j), min(i, j)) for i in dofs for j in dofs)
-    for t in cl["tlim_tendon"]:  # a tendon couples its joints' or sites' dofs, in any branches
+    for t in set(cl["tlim_tendon"]) | {t for t in cl["fric_tendon"] if t >= 0}:  # a tendon's dofs, in any branches
         dofs = tendon_dofs(t)
         hpairs.update((int(max(i, j)), int(min(i, j))) for i in dofs for j in dofs)
     hpair_i, hpair_j = (list(x) for x in zip(*sorted(hpairs))) if hpairs else ([], [])
@@ -858,6 +869,14 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         efc_impnum=iarr(impnum),
         nfriction=len(cl["fric_dof"]),
         fric_dof=iarr(cl["fric_dof"]),
+        fric_tendon=iarr(cl["fric_tendon"]),
+        ntendon=int(mjm.ntendon),
+        ten_dofadr=iarr(ten_dofadr),
+        ten_dofnum=iarr(ten_dofnum),
+        ten_dof=iarr(ten_dof),
+        tendon_stiffness=arr(np.asarray(mjm.tendon_stiffness).reshape(-1)),
+        tendon_lengthspring=arr(np.asarray(mjm.tendon_lengthspring).reshape(-1, 2), wp.vec2),
+        tendon_damping=arr(np.asarray(mjm.tendon_damping).reshape(-1)),
         efc_frictionloss=arr(np.asarray(rows["frictionloss"], dtype=np.float64)),
         pair_geom1=iarr(pairs["geom1"]),
         pair_geom2=iarr(pairs["geom2"]),

@@ -240,10 +240,26 @@ class Model:
     """First row of the constraint whose violation norm sets each row's impedance (njmax,)."""
     efc_impnum: wp.array
     """Rows of that constraint: 3 for a connect, 6 for a weld, else 1 (njmax,)."""
+    ntendon: int
+    """Tendons (fixed and spatial), all of them: their length and Jacobian are computed each step (mj_tendon)."""
+    ten_dofadr: wp.array
+    """First entry in ``ten_dof`` of each tendon (ntendon,)."""
+    ten_dofnum: wp.array
+    """Dofs each tendon's Jacobian can touch (ntendon,)."""
+    ten_dof: wp.array
+    """The dofs of each tendon, tendon after tendon, ascending."""
+    tendon_stiffness: wp.array
+    """Tendon stiffness (ntendon,)."""
+    tendon_lengthspring: wp.array
+    """Tendon spring's dead band [lo, hi] (ntendon,) vec2: the spring pulls toward it from outside."""
+    tendon_damping: wp.array
+    """Tendon damping (ntendon,)."""
+    fric_tendon: wp.array
+    """Tendon of each friction-loss row, -1 for a dof's (nfriction,)."""
     nfriction: int
     """Friction-loss rows: one per dof with frictionloss > 0, the last efc rows (njmax - nfriction ..)."""
     fric_dof: wp.array
-    """Dof of each friction-loss row (nfriction,)."""
+    """Dof of each friction-loss row, -1 for a tendon's (nfriction,): the dofs' rows first, then the tendons'."""
     efc_frictionloss: wp.array
     """frictionloss of each efc row, 0 but on friction-loss rows (njmax,)."""
     pair_geom1: wp.array
@@ -444,6 +460,10 @@ class Data:
     """1 / R (nworld, njmax); 0 on rows not instantiated."""
     efc_aref: wp.array
     """Reference acceleration (nworld, njmax)."""
+    ten_length: wp.array
+    """Tendon lengths (nworld, ntendon) (mjData's ten_length)."""
+    ten_J: wp.array
+    """Tendon Jacobians (nworld, ntendon, nv), zero outside each tendon's dofs (mjData's ten_J, dense)."""
     efc_jdotv: wp.array
     """(dJ/dt) qvel of the connect and weld rows, subtracted from their aref (nworld, njmax); unused elsewhere."""
     efc_Jaref: wp.array
@@ -544,6 +564,8 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "efc_R": ((nworld, m.njmax), float),
         "efc_D": ((nworld, m.njmax), float),
         "efc_jdotv": ((nworld, m.njmax), float),
+        "ten_length": ((nworld, max(1, m.ntendon)), float),
+        "ten_J": ((nworld, max(1, m.ntendon), m.nv), float),
         "efc_aref": ((nworld, m.njmax), float),
         "efc_Jaref": ((nworld, m.njmax), wp.float64),
         "efc_Jp": ((nworld, m.njmax), wp.float64),

@@ -1,7 +1,8 @@
 <!-- Test model: a torso on two legs of hinges whose tendons have limits: a fixed hamstring on each leg (hip and
      knee, as in MuJoCo's humanoid), one fixed tendon across the two hips (joints in different branches), and a
-     spatial tendon from the torso down the right shin and, after a pulley, from the torso to the left shin; with
-     self-collision between the legs and contacts with the floor. -->
+     spatial tendon from the torso down the right shin and, after a pulley, from the torso to the left shin; springs
+     (one with a dead band), dampers and friction loss on some; with self-collision between the legs and contacts
+     with the floor. -->
 <mujoco model="tendon">
   <compiler angle="degree"/>
   <option timestep="0.004"/>
@@ -39,15 +40,15 @@
     </body>
   </worldbody>
   <tendon>
-    <fixed name="hamstring_r" limited="true" range="-0.4 1.5" margin="0.01">
+    <fixed name="hamstring_r" limited="true" range="-0.4 1.5" margin="0.01" stiffness="20" springlength="0.1 0.3" damping="0.5">
       <joint joint="hip_r" coef="0.6"/><joint joint="knee_r" coef="-0.4"/></fixed>
     <fixed name="hamstring_l" limited="true" range="-0.4 1.5" solreflimit="0.03 1" solimplimit="0.8 0.95 0.002">
       <joint joint="hip_l" coef="0.6"/><joint joint="knee_l" coef="-0.4"/></fixed>
     <fixed name="hips" limited="true" range="-0.5 0.5">
       <joint joint="hip_r" coef="1"/><joint joint="hip_l" coef="-1"/></fixed>
-    <spatial name="strap" limited="true" range="0.5 1.05">
+    <spatial name="strap" limited="true" range="0.5 1.05" frictionloss="0.5" stiffness="30" springlength="0.9">
       <site site="front"/><site site="shin_r_top"/><site site="shin_r_low"/>
       <pulley divisor="2"/><site site="front"/><site site="shin_l_top"/></spatial>
-    <fixed name="free_hips"><joint joint="hipx_r" coef="1"/><joint joint="hipx_l" coef="1"/></fixed>
+    <fixed name="free_hips" stiffness="5" damping="0.3" frictionloss="0.2"><joint joint="hipx_r" coef="1"/><joint joint="hipx_l" coef="1"/></fixed>
   </tendon>
 </mujoco>
