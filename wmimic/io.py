@@ -149,13 +149,14 @@ def _check_model(mjm: mujoco.MjModel):
     Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp), implicitfast,
     and the Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
     stiffness, armature and friction loss; fixed tendons, and spatial tendons through sites and pulleys, with
-    limits, stiffness (with a dead band), damping (Euler) and friction loss; connect, weld (between bodies) and joint equality constraints, active as in the model (eq_active0);
-    motor, position, velocity and general actuators with a joint transmission, a fixed gain and no or an affine
-    bias; contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that ``put_model`` reads. Sensors are
-    ignored (wmimic computes no ``sensordata``); they do not change the dynamics. Refused here: the implicit and RK4
-    integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`, tendons wrapping around a sphere
-    or cylinder, a tendon's armature, and its damping under implicitfast, other equality constraints, gravity compensation,
-    contact adhesion, flex objects and plugins. Actuators and contacts are checked where they are read.
+    limits, stiffness (with a dead band), damping (Euler) and friction loss; connect, weld (between bodies) and
+    joint equality constraints, active as in the model (eq_active0); motor, position, velocity and general actuators
+    with a joint transmission, a fixed gain and no or an affine bias; contacts of the pairs in :data:`PAIR_SLOTS`;
+    the disable flags that ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not
+    change the dynamics. Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other
+    than :data:`_ENABLE_IGNORED`, tendons wrapping around a sphere or cylinder, a tendon's armature, and its damping
+    under implicitfast, other equality constraints, gravity compensation, contact adhesion, flex objects and
+    plugins. Actuators and contacts are checked where they are read.
     """
     problems = []
     opt = mjm.opt
