@@ -233,6 +233,24 @@ def test_implicitfast_steps_as_mujoco(limit):
     assert not np.all(np.isfinite(euler)) or float(np.abs(euler - x.qpos).max()) > 100 * worst
 
 
+def _steps_beside_mujoco(mjm, m, d, qpos, qvel, nstep):
+    """Sets ``d``'s worlds to (qpos, qvel) (warm start zeroed) and steps them ``nstep`` times beside MjData started
+    the same; returns the largest qpos difference at the end and the MjData."""
+    d.qpos.assign(qpos)
+    d.qvel.assign(qvel)
+    d.qacc_warmstart.zero_()
+    xs = []
+    for q, v in zip(qpos, qvel):
+        x = mujoco.MjData(mjm)
+        x.qpos[:], x.qvel[:] = q, v
+        xs.append(x)
+    for _ in range(nstep):
+        wmimic.step(m, d)
+        for x in xs:
+            mujoco.mj_step(mjm, x)
+    return max(float(np.abs(d.qpos.numpy()[w] - x.qpos).max()) for w, x in enumerate(xs)), xs
+
+
 def test_tendon_limits_step_as_mujoco():
     """Tendons (tests/models/tendon.xml: a fixed hamstring on each leg, one across the two hips, one without limits,
     and a spatial tendon from the torso over both shins with a pulley; springs, one with a dead band, dampers and
@@ -251,12 +269,11 @@ def test_tendon_limits_step_as_mujoco():
     d.qpos.assign(qpos)
     d.qvel.assign(qvel)
     wmimic.forward(m, d)
-    xs, nrows, nstrap = [], 0, 0
+    nrows, nstrap = 0, 0
     for w in range(8):
         x = mujoco.MjData(mjm)
         x.qpos[:], x.qvel[:] = qpos[w], qvel[w]
         mujoco.mj_forward(mjm, x)
-        xs.append(x)
         assert d.nefc.numpy()[w] == x.nefc
         err = np.linalg.norm(d.qacc.numpy()[w] - x.qacc) / (np.linalg.norm(x.qacc) + 1)
         assert err < 1e-4, f"world {w}: qacc relative error {err:.2e}"
@@ -279,19 +296,7 @@ def test_tendon_limits_step_as_mujoco():
             np.testing.assert_allclose(d.efc_D.numpy()[w, r], x.efc_D[i], rtol=1e-4)
             np.testing.assert_allclose(d.efc_aref.numpy()[w, r], x.efc_aref[i], rtol=1e-4, atol=1e-4)
     assert nrows >= 4 and nstrap >= 1, "the states should reach the tendons' limits, the spatial one's too"
-    d.qpos.assign(qpos)
-    d.qvel.assign(qvel)
-    d.qacc_warmstart.zero_()
-    xs = []
-    for w in range(8):
-        x = mujoco.MjData(mjm)
-        x.qpos[:], x.qvel[:] = qpos[w], qvel[w]
-        xs.append(x)
-    for _ in range(100):
-        wmimic.step(m, d)
-        for x in xs:
-            mujoco.mj_step(mjm, x)
-    worst = max(float(np.abs(d.qpos.numpy()[w] - x.qpos).max()) for w, x in enumerate(xs))
+    worst, _ = _steps_beside_mujoco(mjm, m, d, qpos, qvel, 100)
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
 
 
@@ -328,18 +333,6 @@ def test_equality_constraints_step_as_mujoco():
         np.testing.assert_allclose(d.efc_aref.numpy()[w][ours], x.efc_aref[ref], rtol=1e-5, atol=2e-3)
         err = np.linalg.norm(d.qacc.numpy()[w] - x.qacc) / (np.linalg.norm(x.qacc) + 1)
         assert err < 1e-4, f"world {w}: qacc relative error {err:.2e}"
-    d.qpos.assign(near)
-    d.qvel.assign(qvel)
-    d.qacc_warmstart.zero_()
-    xs = []
-    for w in range(4):
-        x = mujoco.MjData(mjm)
-        x.qpos[:], x.qvel[:] = near[w], qvel[w]
-        xs.append(x)
-    for _ in range(300):
-        wmimic.step(m, d)
-        for x in xs:
-            mujoco.mj_step(mjm, x)
+    worst, xs = _steps_beside_mujoco(mjm, m, d, near, qvel, 300)
     assert sum(x.ncon for x in xs) > 0
-    worst = max(float(np.abs(d.qpos.numpy()[w] - x.qpos).max()) for w, x in enumerate(xs))
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
