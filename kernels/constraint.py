@@ -521,13 +521,11 @@ def contact_rows(
     for t in range(efc_dofnum[row]):
         dofid = efc_dof[adr + t]
         cd = cdof[worldid, dofid]
-        ang = wp.vec3(cd[0], cd[1], cd[2])
-        lin = wp.vec3(cd[3], cd[4], cd[5])
         jac = wp.vec3(0.0)
         if body_dofmask[b2, dofid] != 0:
-            jac += lin + wp.cross(ang, r2)
+            jac += _point_jac(cd, r2)
         if body_dofmask[b1, dofid] != 0:
-            jac -= lin + wp.cross(ang, r1)
+            jac -= _point_jac(cd, r1)
         jn = frame[0, 0] * jac[0] + frame[0, 1] * jac[1] + frame[0, 2] * jac[2]
         if dim == 1:
             efc_J[worldid, row, dofid] = jn

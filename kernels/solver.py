@@ -242,8 +242,8 @@ def solver_hessian(
 ):
     """H = M + J' diag(D over the quadratic rows) J on the lower triangle's pairs (i, j) that can be nonzero
     (``h_pair``: the mass matrix's (dof, ancestor dof), the dof pairs of the two bodies of a contact between two
-    moving bodies, and of a limited tendon's joints), the rows those of ``solver_active`` whose state is quadratic;
-    the other entries stay 0 from allocation. Launch dim:
+    moving bodies, of an equality constraint and of a tendon with limit or friction-loss rows), the rows those of
+    ``solver_active`` whose state is quadratic; the other entries stay 0 from allocation. Launch dim:
     (nworld, nhpair)."""
     worldid, pairid = wp.tid()
     if solver_done[worldid] != 0:

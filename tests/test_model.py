@@ -310,7 +310,7 @@ def test_equality_constraints_step_as_mujoco():
     mjm = mujoco.MjModel.from_xml_path(str(TESTS / "models" / "equality.xml"))
     m = wmimic.put_model(mjm, device="cpu")
     assert m.neq == 4  # the inactive connect makes no rows
-    ours = np.flatnonzero(m.host["efc_type"] == 4)
+    ours = np.flatnonzero(m.host["efc_type"] == wmimic.io.EFC_EQUALITY)
     assert len(ours) == 3 + 6 + 1 + 1
     rng = np.random.default_rng(5)
     qvel = rng.normal(size=(4, mjm.nv)) * 0.5

@@ -15,10 +15,7 @@ import collections
 import mujoco
 import numpy as np
 
-from wmimic.io import character_file, load_mjcf, model_name, put_model
-
-ROW_KINDS = {0: "limit", 1: "contact (pyramid edge)", 2: "contact (frictionless)", 3: "friction loss", 4: "equality"}
-"""Names of the efc row kinds of ``Model.host['efc_type']`` (wmimic.io._constraint_layout)."""
+from wmimic.io import EFC_KIND_NAMES, character_file, load_mjcf, model_name, put_model
 
 
 def _names(mjm: mujoco.MjModel, ids) -> list[str]:
@@ -33,7 +30,7 @@ def describe(mjm: mujoco.MjModel, m) -> dict:
     for g1, g2 in zip(host["con_geom1"], host["con_geom2"]):
         kind = " - ".join(mujoco.mjtGeom(mjm.geom_type[g]).name[7:].lower() for g in (g1, g2))
         pairs[kind] += 1
-    rows = collections.Counter(ROW_KINDS[int(k)] for k in host["efc_type"])
+    rows = collections.Counter(EFC_KIND_NAMES[int(k)] for k in host["efc_type"])
     drives = collections.Counter()
     for a, servo in zip(host["dof_motor"], host["dof_servo"]):
         if a >= 0:

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
+from wmimic.kernels.collision import BOX_MAXVERT
 from wmimic.kernels.constraint import vec5
 from wmimic.kernels.dynamics import MAX_BODY_DOF
 from wmimic.kernels.kinematics import MAX_BODY_JNT
@@ -327,7 +328,7 @@ PAIR_SLOTS = {
     (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_BOX)): 1,
     (int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CAPSULE)): 2,
     (int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_BOX)): 2,
-    (int(_G.mjGEOM_BOX), int(_G.mjGEOM_BOX)): 8,
+    (int(_G.mjGEOM_BOX), int(_G.mjGEOM_BOX)): BOX_MAXVERT,
 }
 """The geom-type pairs wmimic collides (lower type first, as MuJoCo orders a pair) and the most contacts each can
 make (mjc_PlaneSphere, mjc_PlaneCapsule, the plane-ellipsoid support point, mjc_PlaneCylinder, mjc_PlaneBox,
@@ -441,6 +442,13 @@ def _candidate_pairs(mjm: mujoco.MjModel, excluded: set[tuple[int, int]]):
                 yield g1, g2, _contact_params(mjm, g1, g2)
 
 
+EFC_LIMIT, EFC_PYRAMID, EFC_FRICTIONLESS, EFC_FRICTION, EFC_EQUALITY = range(5)
+EFC_KIND_NAMES = {EFC_LIMIT: "limit", EFC_PYRAMID: "contact (pyramid edge)", EFC_FRICTIONLESS: "contact (frictionless)",
+                  EFC_FRICTION: "friction loss", EFC_EQUALITY: "equality"}
+"""The kinds of efc rows (``Model.host["efc_type"]``): joint and tendon limits, the edges of a pyramidal contact, a
+frictionless contact, friction loss (a dof's or a tendon's), equality constraints."""
+
+
 def _constraint_layout(mjm: mujoco.MjModel) -> dict:
     """The fixed constraint rows of every world: joint-limit slots first, then the two sides of each limited
     tendon, the rows of each active equality constraint (3 for a connect, 6 for a weld, 1 for a joint), the
@@ -481,7 +489,7 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
             for side in sides:
                 lim_jnt.append(j)
                 lim_side.append(side)
-                add_row(0, solimp, k, b, float(mjm.dof_invweight0[mjm.jnt_dofadr[j]]), 1.0)
+                add_row(EFC_LIMIT, solimp, k, b, float(mjm.dof_invweight0[mjm.jnt_dofadr[j]]), 1.0)
         for t in range(mjm.ntendon):
             if not mjm.tendon_limited[t]:
                 continue
@@ -489,7 +497,7 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
             for side in (-1, 1):
                 tlim_tendon.append(t)
                 tlim_side.append(side)
-                add_row(0, solimp, k, b, float(mjm.tendon_invweight0[t]), 1.0)
+                add_row(EFC_LIMIT, solimp, k, b, float(mjm.tendon_invweight0[t]), 1.0)
     eqs = {"id": [], "efcadr": []}
     if constrained and not flags & dsbl.mjDSBL_EQUALITY:
         for e in range(mjm.neq):
@@ -503,13 +511,13 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                 dA = float(mjm.dof_invweight0[mjm.jnt_dofadr[b1]])
                 if b2 >= 0:
                     dA += float(mjm.dof_invweight0[mjm.jnt_dofadr[b2]])
-                add_row(4, solimp, k, b, dA, 1.0, np.inf)
+                add_row(EFC_EQUALITY, solimp, k, b, dA, 1.0, np.inf)
                 continue
             weld = mjm.eq_type[e] == int(mujoco.mjtEq.mjEQ_WELD)
             for r in range(6 if weld else 3):
                 rot = int(r > 2)
-                add_row(4, solimp, k, b, float(mjm.body_invweight0[b1, rot] + mjm.body_invweight0[b2, rot]), 1.0,
-                        np.inf)
+                add_row(EFC_EQUALITY, solimp, k, b, float(mjm.body_invweight0[b1, rot] + mjm.body_invweight0[b2, rot]),
+                        1.0, np.inf)
     pairs = {"geom1": [], "geom2": [], "slot": [], "nslot": [], "margin": []}
     con = {"geom1": [], "geom2": [], "efcadr": [], "dim": [], "friction": [], "includemargin": []}
     if constrained and not flags & dsbl.mjDSBL_CONTACT and mjm.ngeom:
@@ -549,24 +557,25 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
                 con["friction"].append(friction[[0, 0]])
                 con["includemargin"].append(margin)
                 if condim == 1:
-                    add_row(2, solimp, k, bb, tran, 1.0)
+                    add_row(EFC_FRICTIONLESS, solimp, k, bb, tran, 1.0)
                 else:
                     f0 = friction[0]
                     rscale = 2 * f0 * f0 / max(MJMINVAL, mjm.opt.impratio)
                     for _ in range(4):
-                        add_row(1, solimp, k, bb, tran + f0 * f0 * tran, rscale)
+                        add_row(EFC_PYRAMID, solimp, k, bb, tran + f0 * f0 * tran, rscale)
     fric_dof, fric_tendon = [], []
     if constrained and not flags & dsbl.mjDSBL_FRICTIONLOSS:
         for dof in np.flatnonzero(np.asarray(mjm.dof_frictionloss) > 0):
             solimp, k, b = _solparams(mjm.dof_solref[dof], mjm.dof_solimp[dof], dt, refsafe)
             fric_dof.append(int(dof))
             fric_tendon.append(-1)
-            add_row(3, solimp, k, b, float(mjm.dof_invweight0[dof]), 1.0, float(mjm.dof_frictionloss[dof]))
+            add_row(EFC_FRICTION, solimp, k, b, float(mjm.dof_invweight0[dof]), 1.0, float(mjm.dof_frictionloss[dof]))
         for t in np.flatnonzero(np.asarray(mjm.tendon_frictionloss) > 0):
             solimp, k, b = _solparams(mjm.tendon_solref_fri[t], mjm.tendon_solimp_fri[t], dt, refsafe)
             fric_dof.append(-1)
             fric_tendon.append(int(t))
-            add_row(3, solimp, k, b, float(mjm.tendon_invweight0[t]), 1.0, float(mjm.tendon_frictionloss[t]))
+            add_row(EFC_FRICTION, solimp, k, b, float(mjm.tendon_invweight0[t]), 1.0,
+                    float(mjm.tendon_frictionloss[t]))
     mask = np.zeros((mjm.nbody, mjm.nv), dtype=np.int32)
     for body in range(mjm.nbody):
         a = body
@@ -651,8 +660,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             dofs.update(np.flatnonzero(cl["dofmask"][b]).tolist())
         return sorted(dofs)
 
-    for t in cl["tlim_tendon"]:
-        row_dofs.append(tendon_dofs(t))
+    ten_dofs = [tendon_dofs(t) for t in range(mjm.ntendon)]
+    row_dofs += [ten_dofs[t] for t in cl["tlim_tendon"]]
     eq_dofs = []
     for e in cl["eqs"]["id"]:
         b1, b2 = int(mjm.eq_obj1id[e]), int(mjm.eq_obj2id[e])
@@ -667,8 +676,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     for g1, g2, dim in zip(con["geom1"], con["geom2"], con["dim"]):
         dofs = np.flatnonzero(cl["dofmask"][mjm.geom_bodyid[g1]] | cl["dofmask"][mjm.geom_bodyid[g2]]).tolist()
         row_dofs += [dofs] * (1 if dim == 1 else 4)
-    row_dofs += [[dof] if t < 0 else tendon_dofs(t) for dof, t in zip(cl["fric_dof"], cl["fric_tendon"])]
-    ten_dofs = [tendon_dofs(t) for t in range(mjm.ntendon)]
+    row_dofs += [[dof] if t < 0 else ten_dofs[t] for dof, t in zip(cl["fric_dof"], cl["fric_tendon"])]
     ten_dofnum = np.array([len(x) for x in ten_dofs], dtype=np.int32)
     ten_dofadr = np.concatenate([[0], np.cumsum(ten_dofnum)[:-1]]).astype(np.int32) if mjm.ntendon else ten_dofnum
     ten_dof = np.array([i for x in ten_dofs for i in x], dtype=np.int32)
@@ -702,7 +710,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     for dofs in eq_dofs:  # an equality couples the dofs of its two bodies or joints
         hpairs.update((max(i, j), min(i, j)) for i in dofs for j in dofs)
     for t in set(cl["tlim_tendon"]) | {t for t in cl["fric_tendon"] if t >= 0}:  # a tendon's dofs, in any branches
-        dofs = tendon_dofs(t)
+        dofs = ten_dofs[t]
         hpairs.update((int(max(i, j)), int(min(i, j))) for i in dofs for j in dofs)
     hpair_i, hpair_j = (list(x) for x in zip(*sorted(hpairs))) if hpairs else ([], [])
     flags = int(mjm.opt.disableflags)
