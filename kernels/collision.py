@@ -12,6 +12,12 @@ from .math import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_PL
 PARALLEL_SIN2 = wp.constant(1.0e-6)
 """Capsule axes closer than 1e-3 rad are parallel for the capsule-capsule test (see ``_capsule_capsule``)."""
 
+COINCIDENT = wp.constant(2.0e-6)
+"""Sphere centres closer than this, relative to their distance from the origin (at least 1 m), coincide for the
+sphere-sphere test: about 16 float32 roundings of a position, where MuJoCo's own threshold (mjMINVAL, in float64)
+is far below what float32 resolves. Centres that coincide by construction (segments meeting at a joint) land
+within a few roundings of each other, and their normal then comes from the geoms' axes as MuJoCo's does."""
+
 
 @wp.func
 def make_frame(normal: wp.vec3, tangent: wp.vec3) -> wp.mat33:
@@ -157,8 +163,9 @@ def _sphere_sphere(
     contact_frame: wp.array2d[wp.mat33], contact_active: wp.array2d[int],
 ) -> int:
     """Two spheres (or the nearest points of two segments with radii), as MuJoCo's sphere-sphere test: the normal
-    from the first centre to the second (for coincident centres the cross product of the geoms' z axes, or +x),
-    the position on it at the first radius plus half the distance. Returns the contacts stored (0 or 1)."""
+    from the first centre to the second (for centres that coincide, :data:`COINCIDENT`, the cross product of the
+    geoms' z axes, or +x), the position on it at the first radius plus half the distance. Returns the contacts
+    stored (0 or 1)."""
     dif = p2 - p1
     reach = margin + r1 + r2
     d2 = wp.dot(dif, dif)
@@ -167,7 +174,7 @@ def _sphere_sphere(
     length = wp.sqrt(d2)
     dist = length - r1 - r2
     normal = wp.vec3(1.0, 0.0, 0.0)
-    if length >= MINVAL:
+    if length >= COINCIDENT * wp.max(1.0, wp.max(wp.length(p1), wp.length(p2))):
         normal = dif / length
     else:
         n = wp.cross(wp.vec3(mat1[0, 2], mat1[1, 2], mat1[2, 2]), wp.vec3(mat2[0, 2], mat2[1, 2], mat2[2, 2]))

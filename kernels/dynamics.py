@@ -273,6 +273,22 @@ def actuation(
 
 
 @wp.kernel
+def clamp_joint_actuation(
+    # Model:
+    dof_actfrclimited: wp.array[int],
+    dof_actfrcrange: wp.array[wp.vec2],
+    # Data out:
+    qfrc_actuator: wp.array2d[float],
+):
+    """As mj_fwdActuation's last step: the total actuator force on each hinge or slide joint with
+    ``actuatorfrcrange`` clamped to it. Launch dim: (nworld, nv)."""
+    worldid, dof = wp.tid()
+    if dof_actfrclimited[dof] != 0:
+        r = dof_actfrcrange[dof]
+        qfrc_actuator[worldid, dof] = wp.clamp(qfrc_actuator[worldid, dof], r[0], r[1])
+
+
+@wp.kernel
 def smooth_force(
     # Data in:
     qfrc_passive: wp.array2d[float],
@@ -369,15 +385,18 @@ def implicit_actuators(
     actuator_forcelimited: wp.array[int],
     jnt_type: wp.array[int],
     jnt_dofadr: wp.array[int],
+    dof_actfrclimited: wp.array[int],
+    dof_actfrcrange: wp.array[wp.vec2],
     # Data in:
     actuator_force: wp.array2d[float],
+    qfrc_actuator: wp.array2d[float],
     # Data out:
     qH: wp.array3d[float],
 ):
     """implicitfast's matrix, actuator part, as mjd_actuator_vel (qH holds qM; the damping diagonal is added where
     it is factored): qH += h kv gear gear^T for each actuator with a
     velocity term (kv = -biasprm[2]: position and velocity actuators), except where its force is clamped at
-    forcerange (MuJoCo skips those). Launch dim: (nworld, nu)."""
+    forcerange or its joint's total at actuatorfrcrange (MuJoCo skips those). Launch dim: (nworld, nu)."""
     worldid, actid = wp.tid()
     kv = -actuator_bias[actid][2]
     if kv == 0.0:
@@ -390,6 +409,11 @@ def implicit_actuators(
     jid = actuator_trnid[actid]
     gear = actuator_gear[actid]
     dadr = jnt_dofadr[jid]
+    if dof_actfrclimited[dadr] != 0:
+        r = dof_actfrcrange[dadr]
+        q = qfrc_actuator[worldid, dadr]
+        if q <= r[0] or q >= r[1]:
+            return
     if jnt_type[jid] == JNT_BALL:
         for i in range(3):
             for j in range(3):

@@ -432,6 +432,25 @@ def test_capsule_pairs_match_mujoco(z1, h1, e1, z2, h2, e2):
     _assert_contacts_match(m, d, 0, x)
 
 
+@pytest.mark.parametrize("hub", ["0 0 1", "3 -2 1.5"], ids=["near_origin", "away"])
+@pytest.mark.parametrize("filterparent", [True, False], ids=["siblings", "parent_child"])
+def test_capsules_meeting_at_a_joint_match_mujoco(hub, filterparent):
+    """Capsules whose segments meet at one point, as a character's limbs do at a shared joint: two sibling
+    capsules from their parent's origin (their nearest points coincide), and, with filterparent disabled, the parent's
+    capsule ending there too. MuJoCo takes such a contact's normal from the geoms' axes (their cross product), not
+    from the rounding left between the two points; the hub is also placed 3.6 m from the origin, where float32
+    rounds a position to about 2e-7."""
+    flag = "" if filterparent else '<option><flag filterparent="disable"/></option>'
+    xml = f"""<mujoco>{flag}<worldbody>
+      <body pos="{hub}"><freejoint/><geom type="capsule" fromto="0 0 0.3 0 0 0" size="0.06"/>
+        <body><joint type="hinge" axis="0 1 0"/><geom type="capsule" fromto="0 0 0 0.2 0.1 -0.3" size="0.05"/></body>
+        <body><joint type="hinge" axis="1 0 0"/><geom type="capsule" fromto="0 0 0 -0.25 0 -0.2" size="0.04"/></body>
+      </body></worldbody></mujoco>"""
+    mjm, m, d, x = _rest_pair(xml)
+    assert x.ncon == (1 if filterparent else 3)
+    _assert_contacts_match(m, d, 0, x)
+
+
 @pytest.mark.parametrize("local", [(0.03, 0.05, 0.02), (0.23, 0.02, 0.0), (0.22, 0.17, 0.11), (0.0, 0.0, 0.14)],
                          ids=["centre_inside", "near_face", "near_corner", "above"])
 def test_sphere_box_matches_mujoco(local):

@@ -82,10 +82,22 @@ def test_50_step_trajectory(name):
             np.testing.assert_allclose(np.linalg.norm(d.qpos.numpy()[:, a : a + 4], axis=1), 1.0, atol=1e-5)
 
 
-def test_unsupported_actuator_is_named():
-    xml = """<mujoco><worldbody><body><joint name="j" axis="1 0 0"/><geom size="0.1"/></body></worldbody>
-      <actuator><general name="muscle_like" joint="j" dyntype="filter"/></actuator></mujoco>"""
-    with pytest.raises(ValueError, match="actuator 'muscle_like': activation dynamics"):
+@pytest.mark.parametrize("actuator,message", [
+    ('<general name="a" joint="j" dyntype="filter"/>', "actuator 'a': activation dynamics"),
+    ('<motor name="a" tendon="t"/>', "actuator 'a': transmission type 3 is not supported"),
+    ('<motor name="a" site="s"/>', "actuator 'a': transmission type 4 is not supported"),
+    ('<general name="a" joint="j" gaintype="affine" gainprm="1 2 3"/>', "actuator 'a': only a fixed gain"),
+    ('<general name="a" joint="j" biastype="muscle" lengthrange="-1 1" '
+     'biasprm="0.75 1.05 -1 200 0.5 1.6 1.5 1.3 1.2"/>',
+     "actuator 'a': only no bias or an affine bias"),
+    ('<motor name="a" joint="root"/>', "actuator 'a': actuators on free joints are not supported"),
+])
+def test_unsupported_actuator_is_named(actuator, message):
+    xml = f"""<mujoco><worldbody><body><freejoint name="root"/><geom size="0.1"/><site name="s"/>
+      <body><joint name="j" axis="1 0 0"/><geom size="0.1"/></body></body></worldbody>
+      <tendon><fixed name="t"><joint joint="j" coef="1"/></fixed></tendon>
+      <actuator>{actuator}</actuator></mujoco>"""
+    with pytest.raises(ValueError, match=message):
         wmimic.put_model(mujoco.MjModel.from_xml_string(xml), device="cpu")
 
 

@@ -53,6 +53,8 @@ REFUSED = [
     ({"extra": '<worldbody><geom name="floor" type="plane" size="0 0 1"/></worldbody><contact><pair name="sticky" '
                'geom1="floor" geom2="g" adhesion="2"/></contact>', "geom": 'name="g"'},
      "contact pair 'sticky': adhesion=2 is not simulated"),
+    ({"extra": '<worldbody><body name="target" mocap="true" pos="1 0 1"><geom size="0.1"/></body></worldbody>'},
+     "body 'target': mocap bodies are not supported"),
 ]
 
 
@@ -91,7 +93,7 @@ SOLVER_XML = """<mujoco><option timestep="0.002" solver="{solver}"/>
 <worldbody><geom type="plane" size="0 0 1"/>
   <body name="arm" pos="0 0 1"><joint name="shoulder" type="hinge" axis="0 1 0" range="-1 1" damping="0.5"/>
     <geom type="capsule" fromto="0 0 0 0.4 0 0" size="0.04" contype="0" conaffinity="0"/>
-    <body pos="0.4 0 0"><joint name="elbow" type="hinge" axis="0 1 0" range="-2 0.5"/>
+    <body pos="0.4 0 0"><joint name="elbow" type="hinge" axis="0 1 0" range="-2 0.5" actuatorfrcrange="-1.5 1.5"/>
       <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" contype="0" conaffinity="0"/></body></body>
   <body name="box" pos="1 0 0.3" euler="0.3 0.2 0.1"><freejoint/>
     <geom type="box" size="0.1 0.08 0.05" conaffinity="0"/></body>
@@ -126,7 +128,7 @@ def test_friction_loss_steps_as_mujoco(solver, integrator):
     xml = SOLVER_XML.format(solver=solver)
     for old, new in [('solver=', f'integrator="{integrator}" solver='),
                      ('damping="0.5"/>', 'damping="0.5" frictionloss="0.8"/>'),
-                     ('range="-2 0.5"/>', 'range="-2 0.5" frictionloss="0.3"/>'),
+                     ('range="-2 0.5"', 'range="-2 0.5" frictionloss="0.3"'),
                      ('<freejoint/>', '<joint type="free" frictionloss="0.05"/>')]:
         xml = xml.replace(old, new, 1)  # the box's free joint, not the ball's
     mjm = mujoco.MjModel.from_xml_string(xml)
@@ -154,15 +156,18 @@ def test_friction_loss_steps_as_mujoco(solver, integrator):
 def test_accepted_solvers_and_actuators_step_as_mujoco(solver):
     """Position, velocity and general (affine) actuators, joint limits and a box and a ball landing on the floor,
     for 300 steps (0.6 s) next to mj_step with each of MuJoCo's solvers (the problem has one solution, which
-    wmimic's Newton solver finds)."""
+    wmimic's Newton solver finds). The elbow's two actuators are clamped together by its ``actuatorfrcrange`` in
+    some of the steps."""
     mjm = mujoco.MjModel.from_xml_string(SOLVER_XML.format(solver=solver))
     m, d, x = _side_by_side(mjm, 0, 0.5, [0.8, -1.0, 0.5])
-    worst = 0.0
+    worst, clamped = 0.0, 0
     for _ in range(300):
         wmimic.step(m, d)
         mujoco.mj_step(mjm, x)
         worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
+        clamped += int(abs(x.qfrc_actuator[1]) >= 1.5)
     assert x.ncon >= 4  # the box and the ball rest on the floor
+    assert 0 < clamped < 300
     assert worst < 1e-4, f"{solver}: qpos {worst:.2e} from MuJoCo's"
 
 
@@ -200,23 +205,37 @@ IMPLICITFAST_XML = """<mujoco><option timestep="0.004" integrator="implicitfast"
 </mujoco>"""
 
 
-@pytest.mark.parametrize("limit", ["", 'forcelimited="true" forcerange="-0.5 0.5"'], ids=["free", "clamped"])
+JOINT_CLAMP = ("joint", 'actuatorfrcrange="-0.6 0.6"')
+
+
+@pytest.mark.parametrize("limit", ["", 'forcelimited="true" forcerange="-0.5 0.5"', JOINT_CLAMP],
+                         ids=["free", "clamped", "joint-clamped"])
 def test_implicitfast_steps_as_mujoco(limit):
     """The implicitfast integrator: joint damping and the velocity gains of position and velocity actuators on
     hinges and a ball joint (one along a skew gear) integrated implicitly, as mj_implicit without the Coriolis
     derivative; a box with an arm lands on the floor, 300 steps (1.2 s) next to mj_step. In the clamped case the
-    elbow's second actuator saturates, and MuJoCo leaves a saturated actuator's velocity gain out of the matrix."""
-    mjm = mujoco.MjModel.from_xml_string(IMPLICITFAST_XML.format(limit=limit))
+    elbow's second actuator saturates, and MuJoCo leaves a saturated actuator's velocity gain out of the matrix;
+    in the joint-clamped case the elbow's ``actuatorfrcrange`` clamps the sum of its two actuators, and MuJoCo
+    leaves both velocity gains out while it does."""
+    xml = IMPLICITFAST_XML.format(limit="" if limit == JOINT_CLAMP else limit)
+    if limit == JOINT_CLAMP:
+        xml = xml.replace('name="elbow" type="hinge"', f'name="elbow" type="hinge" {limit[1]}')
+    mjm = mujoco.MjModel.from_xml_string(xml)
     m, d, x = _side_by_side(mjm, 2, 2.0, [0.8, -1.0, 1.5, 0.3, -0.4, 0.2])
     assert m.implicitfast
     worst, clamped = 0.0, 0
+    elbow = mjm.jnt_dofadr[mjm.joint("elbow").id]
     for _ in range(300):
         wmimic.step(m, d)
         mujoco.mj_step(mjm, x)
         worst = max(worst, float(np.abs(d.qpos.numpy()[0] - x.qpos).max()))
-        clamped += int(limit != "" and abs(x.actuator_force[2]) >= 0.5)
+        if limit == JOINT_CLAMP:
+            clamped += int(abs(x.qfrc_actuator[elbow]) >= 0.6)
+        else:
+            clamped += int(limit != "" and abs(x.actuator_force[2]) >= 0.5)
     assert x.ncon >= 1
     assert (clamped > 0) == (limit != "")
+    assert limit != JOINT_CLAMP or clamped < 300  # the joint's sum is clamped in some steps, not all
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
     # the same model stepped with Euler differs from MuJoCo's implicitfast: the test tells them apart
     mjm.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)

@@ -121,6 +121,9 @@ def fwd_actuation(m: Model, d: Data):
                       m.actuator_bias, m.actuator_ctrlrange, m.actuator_forcerange, m.actuator_ctrllimited,
                       m.actuator_forcelimited, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, d.qpos, d.qvel, d.ctrl],
               outputs=[d.actuator_force, d.qfrc_actuator], device=m.device)
+    if m.actfrclimited:
+        wp.launch(_dyn.clamp_joint_actuation, dim=(d.nworld, m.nv), inputs=[m.dof_actfrclimited, m.dof_actfrcrange],
+                  outputs=[d.qfrc_actuator], device=m.device)
 
 
 def fwd_acceleration(m: Model, d: Data):
@@ -195,7 +198,8 @@ def _implicitfast(m: Model, d: Data):
     if m.nu and not m.disable_actuation:
         wp.launch(_dyn.implicit_actuators, dim=(d.nworld, m.nu),
                   inputs=[h, m.actuator_trnid, m.actuator_gear, m.actuator_bias, m.actuator_forcerange,
-                          m.actuator_forcelimited, m.jnt_type, m.jnt_dofadr, d.actuator_force],
+                          m.actuator_forcelimited, m.jnt_type, m.jnt_dofadr, m.dof_actfrclimited,
+                          m.dof_actfrcrange, d.actuator_force, d.qfrc_actuator],
                   outputs=[d.qH], device=m.device)
     wp.launch_tiled(_dyn.cholesky_kernels(m.nv).factor_solve_m, dim=d.nworld,
                     inputs=[0.0 if m.disable_damper else h, m.dof_damping, d.qH, _total_force(m, d)],

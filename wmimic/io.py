@@ -149,15 +149,16 @@ def _check_model(mjm: mujoco.MjModel):
 
     Simulated as MuJoCo (each matched in the tests): the Euler integrator (with or without eulerdamp), implicitfast,
     and the Newton, CG or PGS solver with pyramidal cones; free, ball, slide and hinge joints with limits, damping,
-    stiffness, armature and friction loss; fixed tendons, and spatial tendons through sites and pulleys, with
-    limits, stiffness (with a dead band), damping (Euler) and friction loss; connect, weld (between bodies) and
-    joint equality constraints, active as in the model (eq_active0); motor, position, velocity and general actuators
-    with a joint transmission, a fixed gain and no or an affine bias; contacts of the pairs in :data:`PAIR_SLOTS`;
-    the disable flags that ``put_model`` reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not
-    change the dynamics. Refused here: the implicit and RK4 integrators, fluid forces, noslip, enable flags other
-    than :data:`_ENABLE_IGNORED`, tendons wrapping around a sphere or cylinder, a tendon's armature, and its damping
-    under implicitfast, other equality constraints, gravity compensation, contact adhesion, flex objects and
-    plugins. Actuators and contacts are checked where they are read.
+    stiffness, armature, friction loss and (hinges and slides) ``actuatorfrcrange``; fixed tendons, and spatial
+    tendons through sites and pulleys, with limits, stiffness (with a dead band), damping (Euler) and friction loss;
+    connect, weld (between bodies) and joint equality constraints, active as in the model (eq_active0); motor,
+    position, velocity and general actuators with a joint transmission, a fixed gain and no or an affine bias;
+    contacts of the pairs in :data:`PAIR_SLOTS`; the disable flags that ``put_model`` reads. Sensors are ignored
+    (wmimic computes no ``sensordata``); they do not change the dynamics. Refused here: the implicit and RK4
+    integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`, tendons wrapping around a
+    sphere or cylinder, a tendon's armature, and its damping under implicitfast, other equality constraints, gravity
+    compensation, contact adhesion, flex objects and plugins. Actuators, mocap bodies and contacts are checked where
+    they are read.
     """
     problems = []
     opt = mjm.opt
@@ -611,7 +612,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     device = str(wp.get_device(device))
     _check_model(mjm)
     if mjm.nmocap:
-        raise ValueError(f"model {mjm.names[:20]!r}...: mocap bodies are not supported")
+        b = int(np.flatnonzero(np.asarray(mjm.body_mocapid) >= 0)[0])
+        raise ValueError(f"body {mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) or f'#{b}'!r}: mocap bodies "
+                         "are not supported")
     jntnum = np.asarray(mjm.body_jntnum)
     if jntnum.max(initial=0) > MAX_BODY_JNT:
         b = int(np.argmax(jntnum))
@@ -636,6 +639,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             break
     char = _character(mjm)
     jnt_actadr, nact, dof_motor, dof_servo, pd_missing = _pd_layout(mjm)
+    scalar = np.isin(mjm.jnt_type, (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)))
+    actfrc = np.flatnonzero(scalar & (np.asarray(mjm.jnt_actfrclimited) != 0))  # MuJoCo clamps hinges and slides
     cl = _constraint_layout(mjm)
     rows, pairs, con = cl["rows"], cl["pairs"], cl["con"]
     # the dofs each efc row's Jacobian can touch: a limit its joint's, a contact its bodies' ancestors', a friction
@@ -832,6 +837,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         actuator_forcerange=arr(act["forcerange"], wp.vec2),
         actuator_ctrllimited=iarr(act["ctrllimited"]),
         actuator_forcelimited=iarr(act["forcelimited"]),
+        actfrclimited=bool(len(actfrc)),
+        dof_actfrclimited=iarr(np.isin(np.arange(mjm.nv), np.asarray(mjm.jnt_dofadr)[actfrc])),
+        dof_actfrcrange=arr(np.asarray(mjm.jnt_actfrcrange)[np.asarray(mjm.dof_jntid)], wp.vec2),
         jnt_actadr=iarr(jnt_actadr),
         dof_motor=iarr(dof_motor),
         dof_servo=iarr(dof_servo),
@@ -911,7 +919,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         disable_damper=bool(flags & dsbl.mjDSBL_DAMPER),
         disable_clampctrl=bool(flags & dsbl.mjDSBL_CLAMPCTRL),
         disable_actuation=bool(flags & dsbl.mjDSBL_ACTUATION),
-        implicit_damping=bool(np.any(mjm.dof_damping > 0)) and not (flags & dsbl.mjDSBL_EULERDAMP),
+        implicit_damping=bool(np.any(mjm.dof_damping > 0)) and not flags & (dsbl.mjDSBL_EULERDAMP | dsbl.mjDSBL_DAMPER),
         implicitfast=int(mjm.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST),
         body_diffweight=arr(char["diffweight"]),
         body_endeff=iarr(char["endeff"]),

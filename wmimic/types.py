@@ -149,6 +149,12 @@ class Model:
     """1 if the control is clamped to ctrlrange (nu,)."""
     actuator_forcelimited: wp.array
     """1 if the force is clamped to forcerange (nu,)."""
+    actfrclimited: bool
+    """Whether any hinge or slide joint clamps its total actuator force (``actuatorfrcrange``)."""
+    dof_actfrclimited: wp.array
+    """1 where the dof's hinge or slide joint clamps its total actuator force, else 0 (nv,)."""
+    dof_actfrcrange: wp.array
+    """That joint's actuator force range [N or N m] (nv,) vec2."""
     jnt_actadr: wp.array
     """Address of each joint's PD targets in the action vector, -1 for free joints (njnt,)."""
     dof_motor: wp.array
