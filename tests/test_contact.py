@@ -259,6 +259,37 @@ def test_constraint_rows_match_mujoco():
     np.testing.assert_allclose(d.efc_aref.numpy()[0][order], x.efc_aref, rtol=1e-3, atol=1e-3)
 
 
+@pytest.mark.parametrize("ball,floor", [
+    ('priority="1" friction="0.3" solref="0.01 0.5" condim="1"', 'friction="1.2" solref="0.05 1"'),
+    ('friction="0.3"', 'priority="2" friction="0.8 0.1 0.1" solref="0.04 1.5" solimp="0.7 0.9 0.01 0.5 2"'),
+    ('solmix="0.2" solref="0.01 0.5" solimp="0.8 0.95 0.002 0.3 3"', 'solmix="3" solref="0.03 1"'),
+    ('solmix="0" solref="0.01 0.5"', 'solref="0.03 1"'),
+    ('solref="-5000 -40"', 'solref="-2000 -90" condim="1"'),
+    ('friction="0.4" condim="1"', 'friction="0.9"'),
+], ids=["priority_ball", "priority_floor", "solmix", "solmix_zero", "direct_solref", "condim_max"])
+def test_contact_parameters_mix_as_mujoco(ball, floor):
+    """A ball pressed into the floor with the two geoms' contact parameters differing: the higher priority geom's
+    win, else the larger condim and friction and the solmix-weighted solref and solimp (the smaller of two direct
+    solrefs). The contact's rows (their count, efc_J, which holds the friction pyramid, efc_D and efc_aref) are
+    MuJoCo's."""
+    xml = f"""<mujoco><worldbody><geom type="plane" size="0 0 1" {floor}/>
+      <body pos="0 0 0.095"><freejoint/><geom size="0.1" {ball}/></body></worldbody></mujoco>"""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    m, d, (x,) = _load(mjm, [(mjm.qpos0.copy(), np.array([0.3, -0.2, -0.5, 1.0, 0.5, -2.0]), np.zeros(0),
+                              np.zeros(mjm.nv))])
+    wmimic.forward(m, d)
+    mujoco.mj_forward(mjm, x)
+    pairs, (_, _, _, slots) = _match(m, d, 0, x)
+    assert x.ncon == 1
+    slot = slots[pairs[0][1]]
+    nrow = 1 if m.host["con_dim"][slot] == 1 else 2 * (m.host["con_dim"][slot] - 1)
+    order = list(range(m.host["con_efcadr"][slot], m.host["con_efcadr"][slot] + nrow))
+    assert nrow == x.nefc
+    np.testing.assert_allclose(d.efc_J.numpy()[0][order], x.efc_J.reshape(x.nefc, mjm.nv), atol=1e-5)
+    np.testing.assert_allclose(d.efc_D.numpy()[0][order], x.efc_D, rtol=1e-4)
+    np.testing.assert_allclose(d.efc_aref.numpy()[0][order], x.efc_aref, rtol=1e-4, atol=1e-4)
+
+
 def _divergence(mjm, states, nstep, eps=1e-6, seed=0):
     """MuJoCo's own largest qpos change after nstep steps when the initial qpos moves by eps."""
     rng = np.random.default_rng(seed)
