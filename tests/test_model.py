@@ -252,6 +252,55 @@ def test_implicitfast_steps_as_mujoco(limit):
     assert not np.all(np.isfinite(euler)) or float(np.abs(euler - x.qpos).max()) > 100 * worst
 
 
+LIMIT_MARGIN_XML = """<mujoco><option timestep="0.002"/><worldbody>
+  <body name="upper" pos="0 0 1"><joint name="shoulder" type="ball" range="0 1.0" margin="0.15"/>
+    <geom type="capsule" fromto="0 0 0 0.3 0 -0.2" size="0.04"/>
+    <body pos="0.3 0 -0.2"><joint name="elbow" type="hinge" axis="0 1 0" range="-1.2 0.4" margin="0.1"
+        solreflimit="0.03 0.8" solimplimit="0.8 0.95 0.05"/>
+      <geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.03"/>
+      <body pos="0.25 0 0"><joint name="slider" type="slide" axis="1 0 0" range="-0.05 0.05" margin="0.02"/>
+        <geom type="box" size="0.05 0.03 0.03"/></body></body></body>
+</worldbody></mujoco>"""
+
+
+def test_joint_limit_margins_as_mujoco():
+    """Joint limits with a margin (ball, hinge, slide): a limit's row exists within the margin before the limit is
+    reached, with MuJoCo's impedance there; random states near the limits give MuJoCo's rows and qacc, then 100
+    steps (0.2 s) as MuJoCo's (after 200 the swinging chain's limits make MuJoCo differ from itself by 3e-5 for a
+    1e-6 change of the velocities)."""
+    mjm = mujoco.MjModel.from_xml_string(LIMIT_MARGIN_XML)
+    m = wmimic.put_model(mjm, device="cpu")
+    rng = np.random.default_rng(4)
+    nworld = 8
+    qpos = np.tile(mjm.qpos0, (nworld, 1))
+    for w in range(nworld):
+        axis = rng.normal(size=3)
+        angle = rng.uniform(0.85, 1.05)  # the ball's range is 1 rad, its margin 0.15
+        mujoco.mju_axisAngle2Quat(qpos[w, :4], axis / np.linalg.norm(axis), angle)
+        qpos[w, 4] = rng.choice([-1.0, 1.0]) * rng.uniform(0.3, 0.45) + (-0.4 if w % 2 else 0.0)
+        qpos[w, 5] = rng.uniform(-0.065, 0.065)
+    qvel = rng.normal(size=(nworld, mjm.nv)) * 0.5
+    d = wmimic.make_data(m, nworld)
+    d.qpos.assign(qpos)
+    d.qvel.assign(qvel)
+    wmimic.forward(m, d)
+    within = 0
+    for w in range(nworld):
+        x = mujoco.MjData(mjm)
+        x.qpos[:], x.qvel[:] = qpos[w], qvel[w]
+        mujoco.mj_forward(mjm, x)
+        within += int(np.sum((x.efc_pos > 0) & (x.efc_pos < x.efc_margin)))
+        active = d.efc_active.numpy()[w].astype(bool)
+        assert active.sum() == x.nefc, f"world {w}: {active.sum()} rows, MuJoCo has {x.nefc}"
+        np.testing.assert_allclose(d.efc_pos.numpy()[w][active], x.efc_pos, atol=1e-5)
+        np.testing.assert_allclose(d.efc_D.numpy()[w][active], x.efc_D, rtol=1e-4)
+        np.testing.assert_allclose(d.efc_aref.numpy()[w][active], x.efc_aref, rtol=1e-4, atol=1e-4)
+        np.testing.assert_allclose(d.qacc.numpy()[w], x.qacc, rtol=1e-3, atol=1e-3 * np.abs(x.qacc).max())
+    assert within >= 4, "some rows should be within their margin, short of the limit"
+    worst, _ = _steps_beside_mujoco(mjm, m, d, qpos, qvel, 100)
+    assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
+
+
 def _steps_beside_mujoco(mjm, m, d, qpos, qvel, nstep):
     """Sets ``d``'s worlds to (qpos, qvel) (warm start zeroed) and steps them ``nstep`` times beside MjData started
     the same; returns the largest qpos difference at the end and the MjData."""
