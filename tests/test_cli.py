@@ -214,3 +214,20 @@ def test_check_reports_a_model_and_its_steps_beside_mujoco(tmp_path):
     broken.write_text("<mujoco><worldbody><geom type='capsule' size='0.1'/></worldbody></mujoco>")
     r = _run("check", "--model", str(broken), "--device", "cpu")
     assert r.returncode == 2 and "broken.xml: MuJoCo could not compile this MJCF" in r.stderr
+
+
+def test_check_controls_stay_in_the_middle_of_ctrlrange():
+    """wmimic check's random controls: within the middle 20% of a limited actuator's ctrlrange, 0 for an actuator
+    without limits, and the same float32 numbers that wmimic's ctrl array holds."""
+    import mujoco
+    import numpy as np
+
+    from wmimic.check import random_controls
+
+    mjm = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body><joint name="j" axis="1 0 0"/><geom size=".1"/></body></worldbody><actuator>'
+        '<motor joint="j" ctrlrange="0 2"/><motor joint="j" ctrllimited="false"/></actuator></mujoco>')
+    u = random_controls(mjm, 500, np.random.default_rng(0))
+    assert u.shape == (500, 2) and np.all(u[:, 1] == 0.0)
+    assert 0.8 <= u[:, 0].min() < 0.82 and 1.18 < u[:, 0].max() <= 1.2
+    np.testing.assert_array_equal(u, u.astype(np.float32))

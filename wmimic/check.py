@@ -2,10 +2,10 @@
 
 The report lists what ``put_model`` built (collision pairs by geom types and their contact slots, constraint rows
 by kind, the PD layout and the imitation parts read from the character) and then steps a batch of worlds beside
-``mujoco.mj_step`` from the same states: the character at ``qpos0`` with small random velocities and zero controls,
-falling and landing. MuJoCo's own sensitivity is measured alongside (the same batch in MuJoCo from velocities
-changed by one part in a million), because a falling body's contacts amplify any difference: a wmimic difference of
-the size of MuJoCo's own is as close as two simulators can be.
+``mujoco.mj_step`` from the same states: the character at ``qpos0`` with small random velocities and random fixed
+controls, falling and landing. MuJoCo's own sensitivity is measured alongside (the same batch in MuJoCo from
+velocities changed by one part in a million), because a falling body's contacts amplify any difference: a wmimic
+difference of the size of MuJoCo's own is as close as two simulators can be.
 """
 
 from __future__ import annotations
@@ -51,22 +51,38 @@ def describe(mjm: mujoco.MjModel, m) -> dict:
     }
 
 
+def random_controls(mjm: mujoco.MjModel, worlds: int, rng: np.random.Generator) -> np.ndarray:
+    """A fixed control per world and actuator, uniform over the middle 20% of its ctrlrange (0 where the actuator
+    has no control limits): motors push, position actuators hold targets off zero, so that the actuators, their
+    gears and force limits take part in the comparison."""
+    lo, hi = np.asarray(mjm.actuator_ctrlrange).reshape(mjm.nu, 2).T
+    mid, half = 0.5 * (lo + hi), 0.1 * (hi - lo)
+    limited = np.asarray(mjm.actuator_ctrllimited, dtype=bool).reshape(mjm.nu)
+    u = mid + half * rng.uniform(-1.0, 1.0, size=(worlds, mjm.nu))
+    return np.where(limited, u, 0.0).astype(np.float32).astype(np.float64)  # the same numbers in both simulators
+
+
 def compare(mjm: mujoco.MjModel, m, worlds: int = 8, steps: int = 500, seed: int = 0) -> dict:
     """``steps`` steps of ``worlds`` worlds in wmimic beside mj_step, from qpos0 with random velocities (normal,
-    0.1) and zero controls. Returns the largest qpos difference to MuJoCo at 10, 100 and ``steps`` steps, the same
-    for MuJoCo against itself started from velocities changed by 1e-6 relative, and the contacts MuJoCo made."""
+    0.1) and random fixed controls (:func:`random_controls`). Returns the largest qpos difference to MuJoCo at 10,
+    100 and ``steps`` steps, the same for MuJoCo against itself started from velocities changed by 1e-6 relative,
+    and the contacts MuJoCo made."""
     import wmimic
 
     rng = np.random.default_rng(seed)
     qvel = rng.normal(size=(worlds, mjm.nv)) * 0.1
+    ctrl = random_controls(mjm, worlds, rng)
     d = wmimic.make_data(m, worlds)
     d.qpos.assign(np.tile(mjm.qpos0, (worlds, 1)))
     d.qvel.assign(qvel)
+    if mjm.nu:
+        d.ctrl.assign(ctrl)
     ref, alt = [], []
     for w in range(worlds):
         for runs, scale in ((ref, 1.0), (alt, 1.0 + 1e-6)):
             x = mujoco.MjData(mjm)
             x.qvel[:] = qvel[w] * scale
+            x.ctrl[:] = ctrl[w]
             runs.append(x)
     marks = sorted({min(10, steps), min(100, steps), steps})
     out = {"worlds": worlds, "steps": steps, "seconds": steps * float(mjm.opt.timestep), "qpos_diff": {},
@@ -106,8 +122,8 @@ def print_report(res: dict):
         print(f"  not trainable with wmimic train: {res['pd_missing']}")
     print(f"  fall set: {', '.join(res['fall_bodies']) or 'none'}")
     c = res["mujoco"]
-    print(f"  beside mujoco.mj_step, {c['worlds']} worlds from qpos0 with random velocities, {c['steps']} steps "
-          f"({c['seconds']:g} s), {c['mujoco_contacts']} contacts in MuJoCo:")
+    print(f"  beside mujoco.mj_step, {c['worlds']} worlds from qpos0 with random velocities and controls, "
+          f"{c['steps']} steps ({c['seconds']:g} s), {c['mujoco_contacts']} contacts in MuJoCo:")
     for t in c["qpos_diff"]:
         print(f"    after {t:>5} steps: qpos within {c['qpos_diff'][t]:.1e} of MuJoCo's "
               f"(MuJoCo itself from velocities 1e-6 apart: {c['mujoco_self_diff'][t]:.1e})")
