@@ -15,11 +15,11 @@ import collections
 import mujoco
 import numpy as np
 
-from wmimic.io import EFC_KIND_NAMES, character_file, load_mjcf, model_name, put_model
+from wmimic.io import EFC_KIND_NAMES, character_file, element_name, load_mjcf, model_name, put_model
 
 
 def _names(mjm: mujoco.MjModel, ids) -> list[str]:
-    return [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, int(b)) or f"#{b}" for b in ids]
+    return [element_name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in ids]
 
 
 def describe(mjm: mujoco.MjModel, m) -> dict:

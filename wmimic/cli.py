@@ -627,7 +627,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", required=True, help="MJCF file or a shipped character's name (humanoid, humanoid_hinge)")
     p.add_argument("--worlds", type=COUNT, default=8, help="worlds stepped beside MuJoCo")
     p.add_argument("--steps", type=COUNT, default=500, help="steps")
-    p.add_argument("--seed", type=int, default=0, help="seed of the initial velocities")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial velocities and controls")
     p.add_argument("--device", default=None, help="Warp device (cpu, cuda); Warp's default if omitted")
     p.add_argument("--json", default=None, help="also write the report to this JSON file")
     p.set_defaults(func=check_cmd)

@@ -47,6 +47,11 @@ def model_name(mjm: mujoco.MjModel) -> str:
     return bytes(mjm.names).split(b"\0", 1)[0].decode()
 
 
+def element_name(mjm: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
+    """An element's MJCF name, or ``#i`` for an unnamed one: how errors and reports name a joint, geom or body."""
+    return mujoco.mj_id2name(mjm, obj, int(i)) or f"#{i}"
+
+
 def load_mjcf(path: str | os.PathLike) -> mujoco.MjModel:
     """Compiles an MJCF file with MuJoCo, with an error that names the file when it cannot."""
     path = os.fspath(path)
@@ -178,7 +183,7 @@ def _check_model(mjm: mujoco.MjModel):
             problems.append(f"option flag {flag[7:].lower()}=\"enable\": not simulated")
 
     def name(obj, i):
-        return mujoco.mj_id2name(mjm, obj, i) or f"#{i}"
+        return element_name(mjm, obj, i)
 
     for t in range(mjm.ntendon):
         tendon = f"tendon {name(mujoco.mjtObj.mjOBJ_TENDON, t)!r}"
@@ -225,7 +230,7 @@ def _actuators(mjm: mujoco.MjModel) -> dict[str, np.ndarray]:
     dynamics, a fixed gain and no or affine bias (MuJoCo's motor, position and velocity actuators)."""
     nu = mjm.nu
     for a in range(nu):
-        name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
+        name = element_name(mjm, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
         if mjm.actuator_trntype[a] != int(mujoco.mjtTrn.mjTRN_JOINT):
             raise ValueError(f"actuator {name!r}: transmission type {mjm.actuator_trntype[a]} is not supported; "
                              "expected a joint transmission")
@@ -305,7 +310,7 @@ def _pd_layout(mjm: mujoco.MjModel) -> tuple[np.ndarray, int, np.ndarray, np.nda
     for i in range(mjm.nv):
         j = mjm.dof_jntid[i]
         if jnt_actadr[j] >= 0 and dof_motor[i] < 0:
-            name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
+            name = element_name(mjm, mujoco.mjtObj.mjOBJ_JOINT, j)
             missing = (f"joint {name!r} dof {i - mjm.jnt_dofadr[j]} has no motor (gain 1, unit gear along it) and no "
                        "position actuator with unit gear on it" + (" (ball joints take motors only)"
                                                                    if mjm.jnt_type[j] == ball else ""))
@@ -338,8 +343,10 @@ clipped face: a quadrilateral clipped by four half-planes has at most 8 vertices
 ``kernels/collision.collide`` dispatches on the same pairs."""
 
 
-def _geom_name(mjm: mujoco.MjModel, g: int) -> str:
-    return mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
+def _geoms(mjm: mujoco.MjModel, g1: int, g2: int) -> str:
+    """How errors name a geom pair: ``geoms 'a' and 'b'``."""
+    geom = mujoco.mjtObj.mjOBJ_GEOM
+    return f"geoms {element_name(mjm, geom, g1)!r} and {element_name(mjm, geom, g2)!r}"
 
 
 def _collides(mjm: mujoco.MjModel, g1: int, g2: int, excluded: set[tuple[int, int]]) -> bool:
@@ -426,8 +433,8 @@ def _candidate_pairs(mjm: mujoco.MjModel, excluded: set[tuple[int, int]]):
     explicit = set()
     for p in range(mjm.npair):
         g1, g2 = int(mjm.pair_geom1[p]), int(mjm.pair_geom2[p])
-        name = mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_PAIR, p) or f"#{p}"
-        where = f"contact pair {name!r} (geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r})"
+        name = element_name(mjm, mujoco.mjtObj.mjOBJ_PAIR, p)
+        where = f"contact pair {name!r} ({_geoms(mjm, g1, g2)})"
         friction = np.asarray(mjm.pair_friction[p], dtype=np.float64)
         if friction[0] != friction[1]:
             raise ValueError(f"{where}: friction {friction[0]:g} {friction[1]:g}: two different tangential "
@@ -534,14 +541,13 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
             if kind not in PAIR_SLOTS:
                 names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
                 raise ValueError(
-                    f"geoms {_geom_name(mjm, g1)!r} and {_geom_name(mjm, g2)!r} ({names}) may collide, but "
+                    f"{_geoms(mjm, g1, g2)} ({names}) may collide, but "
                     "wmimic collides a plane with spheres, capsules, ellipsoids, cylinders and boxes, spheres with "
                     "spheres, capsules and boxes, capsules with capsules and boxes, and boxes with boxes, only "
                     "(exclude the pair with contype/conaffinity or <exclude>)")
             condim, friction, solref, solimp, margin, gap = params
             if condim not in (1, 3):
-                raise ValueError(f"geoms {_geom_name(mjm, a)!r} and {_geom_name(mjm, b)!r}: condim {condim} is "
-                                 "not supported; expected 1 or 3")
+                raise ValueError(f"{_geoms(mjm, a, b)}: condim {condim} is not supported; expected 1 or 3")
             solimp, k, bb = _solparams(solref, solimp, dt, refsafe)
             ba, bb_ = mjm.geom_bodyid[a], mjm.geom_bodyid[b]
             tran = float(mjm.body_invweight0[ba, 0] + mjm.body_invweight0[bb_, 0])
@@ -613,8 +619,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     _check_model(mjm)
     if mjm.nmocap:
         b = int(np.flatnonzero(np.asarray(mjm.body_mocapid) >= 0)[0])
-        raise ValueError(f"body {mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) or f'#{b}'!r}: mocap bodies "
-                         "are not supported")
+        raise ValueError(f"body {element_name(mjm, mujoco.mjtObj.mjOBJ_BODY, b)!r}: mocap bodies are not supported")
     jntnum = np.asarray(mjm.body_jntnum)
     if jntnum.max(initial=0) > MAX_BODY_JNT:
         b = int(np.argmax(jntnum))
@@ -639,8 +644,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
             break
     char = _character(mjm)
     jnt_actadr, nact, dof_motor, dof_servo, pd_missing = _pd_layout(mjm)
+    # MuJoCo clamps the total actuator force of hinges and slides (one dof each) only
     scalar = np.isin(mjm.jnt_type, (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)))
-    actfrc = np.flatnonzero(scalar & (np.asarray(mjm.jnt_actfrclimited) != 0))  # MuJoCo clamps hinges and slides
+    dof_actfrclimited = (scalar & (np.asarray(mjm.jnt_actfrclimited) != 0))[np.asarray(mjm.dof_jntid)]
     cl = _constraint_layout(mjm)
     rows, pairs, con = cl["rows"], cl["pairs"], cl["con"]
     # the dofs each efc row's Jacobian can touch: a limit its joint's, a contact its bodies' ancestors', a friction
@@ -683,11 +689,11 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         row_dofs += [dofs] * (1 if dim == 1 else 4)
     row_dofs += [[dof] if t < 0 else ten_dofs[t] for dof, t in zip(cl["fric_dof"], cl["fric_tendon"])]
     ten_dofnum = np.array([len(x) for x in ten_dofs], dtype=np.int32)
-    ten_dofadr = np.concatenate([[0], np.cumsum(ten_dofnum)[:-1]]).astype(np.int32) if mjm.ntendon else ten_dofnum
+    ten_dofadr = np.cumsum(ten_dofnum) - ten_dofnum
     ten_dof = np.array([i for x in ten_dofs for i in x], dtype=np.int32)
     assert len(row_dofs) == len(rows["type"])
     efc_dofnum = np.array([len(x) for x in row_dofs], dtype=np.int32)
-    efc_dofadr = np.concatenate([[0], np.cumsum(efc_dofnum)[:-1]]).astype(np.int32)
+    efc_dofadr = np.cumsum(efc_dofnum) - efc_dofnum
     efc_dof = np.array([i for x in row_dofs for i in x], dtype=np.int32)
     pair_body, pair_anc = [], []
     for b in range(1, mjm.nbody):
@@ -837,8 +843,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         actuator_forcerange=arr(act["forcerange"], wp.vec2),
         actuator_ctrllimited=iarr(act["ctrllimited"]),
         actuator_forcelimited=iarr(act["forcelimited"]),
-        actfrclimited=bool(len(actfrc)),
-        dof_actfrclimited=iarr(np.isin(np.arange(mjm.nv), np.asarray(mjm.jnt_dofadr)[actfrc])),
+        actfrclimited=bool(dof_actfrclimited.any()),
+        dof_actfrclimited=iarr(dof_actfrclimited),
         dof_actfrcrange=arr(np.asarray(mjm.jnt_actfrcrange)[np.asarray(mjm.dof_jntid)], wp.vec2),
         jnt_actadr=iarr(jnt_actadr),
         dof_motor=iarr(dof_motor),
