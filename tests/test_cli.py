@@ -142,24 +142,26 @@ def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path):
     assert r.returncode == 2 and f"is at iteration {saved + 1} already" in r.stderr
 
 
-def test_plot_of_two_runs(tmp_path):
-    """A 2-iteration training, resumed to 3, and a second run: one figure with both, whose run folder is read back."""
+def test_plot_of_two_runs(tmp_path, capsys):
+    """A 2-iteration training, resumed to 3, and a second run: one figure with both, whose run folder is read back.
+    In one process (main), as the other training tests: the command line's own parsing is tested by _run above."""
     from PIL import Image
 
+    from wmimic.cli import main
+
     for name, iterations in (("a", "2"), ("b", "1")):
-        r = _run("train", "--device", "cpu", "--num-envs", "2", "--iterations", iterations, "--out",
-                 str(tmp_path / name), "--no-progress")
-        assert r.returncode == 0, r.stderr
-    r = _run("train", "--out", str(tmp_path / "a"), "--resume", "--iterations", "3", "--no-progress")
-    assert r.returncode == 0, r.stderr
+        assert main(["train", "--device", "cpu", "--num-envs", "2", "--iterations", iterations, "--out",
+                     str(tmp_path / name), "--no-progress"]) == 0
+    assert main(["train", "--out", str(tmp_path / "a"), "--resume", "--iterations", "3", "--no-progress"]) == 0
     rows = (tmp_path / "a" / "metrics.csv").read_text().splitlines()
     header = rows[0].split(",")
     wall = [float(row.split(",")[header.index("wall_s")]) for row in rows[1:]]
     assert len(wall) == 3 and wall[0] > 0 and wall[0] < wall[1] < wall[2], "wall_s must grow over the resume"
     out = tmp_path / "curves.png"
-    r = _run("plot", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out))
-    assert r.returncode == 0, r.stderr
-    assert "a (3 iterations), " in r.stdout and "b (1 iterations)" in r.stdout
+    capsys.readouterr()
+    assert main(["plot", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out)]) == 0
+    stdout = capsys.readouterr().out
+    assert "a (3 iterations), " in stdout and "b (1 iterations)" in stdout
     width, height = Image.open(out).size
     assert width > 600 and height > 600
     r = _run("plot", str(tmp_path / "nothing"))
