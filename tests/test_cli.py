@@ -111,7 +111,7 @@ def test_bad_clip_messages(tmp_path):
     assert "the clip was made for character 'humanoid'; this model is 'chain'" in r.stderr
 
 
-def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path):
+def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path, capsys):
     """SIGINT mid-run: no traceback, exit status 130, a last.pt of a whole iteration that matches metrics.csv, a
     message naming the resume command, and the resume goes on from there."""
     out = tmp_path / "run"
@@ -135,11 +135,13 @@ def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path):
     rows = (out / "metrics.csv").read_text().splitlines()[1:]
     assert saved >= 2 and len(rows) == saved and rows[-1].startswith(f"{saved},")
     assert list(out.glob(".*tmp*")) == []
-    r = _run("train", "--out", str(out), "--resume", "--iterations", str(saved + 1), "--no-progress")
-    assert r.returncode == 0, r.stderr
+    from wmimic.cli import main
+
+    assert main(["train", "--out", str(out), "--resume", "--iterations", str(saved + 1), "--no-progress"]) == 0
     assert load_checkpoint(out / "last.pt")["iteration"] == saved + 1
-    r = _run("train", "--out", str(out), "--resume", "--iterations", str(saved))
-    assert r.returncode == 2 and f"is at iteration {saved + 1} already" in r.stderr
+    capsys.readouterr()
+    assert main(["train", "--out", str(out), "--resume", "--iterations", str(saved)]) == 2
+    assert f"is at iteration {saved + 1} already" in capsys.readouterr().err
 
 
 def test_plot_of_two_runs(tmp_path, capsys):
