@@ -211,26 +211,34 @@ def _train_cfg(out, iterations):
                        eval_seconds=0.5)
 
 
-def _cli(*args):
-    import subprocess
-    import sys
+def _cli(capsys, *args):
+    """``wmimic ARGS`` in this process (main), as the other training tests: its exit status and what it printed."""
+    from types import SimpleNamespace
 
-    return subprocess.run([sys.executable, "-m", "wmimic", *args], capture_output=True, text=True, timeout=300)
+    from wmimic.cli import main
+
+    capsys.readouterr()
+    try:
+        rc = main(list(args))
+    except SystemExit as e:  # argparse's errors
+        rc = e.code
+    printed = capsys.readouterr()
+    return SimpleNamespace(returncode=rc, stdout=printed.out, stderr=printed.err)
 
 
-def test_cli_train_eval_and_play_with_the_heading_task(tmp_path):
+def test_cli_train_eval_and_play_with_the_heading_task(tmp_path, capsys):
     from pxr import Usd, UsdGeom
 
     run = tmp_path / "run"
-    r = _cli("train", "--task", "heading", "--iterations", "2", "--num-envs", "4", "--device", "cpu", "--out",
+    r = _cli(capsys, "train", "--task", "heading", "--iterations", "2", "--num-envs", "4", "--device", "cpu", "--out",
              str(run), "--eval-every", "1", "--eval-envs", "2", "--eval-seconds", "0.5", "--no-progress")
     assert r.returncode == 0, r.stderr
     assert "task heading: target speed" in r.stdout and "reward 0.7 imitation + 0.3 task" in r.stdout
-    r = _cli("eval", "--checkpoint", str(run / "last.pt"), "--episodes", "2", "--seconds", "1")
+    r = _cli(capsys, "eval", "--checkpoint", str(run / "last.pt"), "--episodes", "2", "--seconds", "1")
     assert r.returncode == 0, r.stderr
     assert "goal_heading_err" in r.stdout and "goal_within_1rad" in r.stdout and "task: heading" in r.stdout
     usd = tmp_path / "turns.usda"
-    r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1",
+    r = _cli(capsys, "play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1",
              "--heading-schedule", "0:0,0.5:90")
     assert r.returncode == 0, r.stderr
     assert "target direction as a green arrow" in r.stdout
@@ -242,14 +250,15 @@ def test_cli_train_eval_and_play_with_the_heading_task(tmp_path):
     root = UsdGeom.Xformable(stage.GetPrimAtPath("/World/env_0/sim/root")).GetOrderedXformOps()[0].Get(30)
     assert translate[0] == pytest.approx(root[0]) and translate[1] == pytest.approx(root[1])
     fixed = tmp_path / "fixed.usda"
-    r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(fixed), "--seconds", "0.5", "--heading", "45")
+    r = _cli(capsys, "play", "--checkpoint", str(run / "last.pt"), "--usd", str(fixed), "--seconds", "0.5",
+             "--heading", "45")
     assert r.returncode == 0, r.stderr
     stage = Usd.Stage.Open(str(fixed))
     rotate = UsdGeom.Xformable(stage.GetPrimAtPath("/World/env_0/target")).GetOrderedXformOps()[1]
     assert rotate.Get(0) == pytest.approx(45.0) and rotate.Get(15) == pytest.approx(45.0)
-    r = _cli("play", "--checkpoint", "walk", "--usd", str(usd), "--seconds", "0.5", "--heading", "45")
+    r = _cli(capsys, "play", "--checkpoint", "walk", "--usd", str(usd), "--seconds", "0.5", "--heading", "45")
     assert r.returncode != 0 and "trained with --task heading" in r.stderr
-    r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--heading-schedule", "1:0,2:90")
+    r = _cli(capsys, "play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--heading-schedule", "1:0,2:90")
     assert r.returncode != 0 and "must start at 0" in r.stderr
 
 
@@ -359,20 +368,20 @@ def test_training_with_a_task_resumes_exactly(tmp_path, task):
     assert {"reward_task", "reward_imitation"} | expected <= set(header)
 
 
-def test_cli_train_eval_and_play_with_the_strike_task(tmp_path):
+def test_cli_train_eval_and_play_with_the_strike_task(tmp_path, capsys):
     from pxr import Usd, UsdGeom
 
     run = tmp_path / "run"
-    r = _cli("train", "--task", "strike", "--effector", "right_wrist", "--iterations", "2", "--num-envs", "4",
+    r = _cli(capsys, "train", "--task", "strike", "--effector", "right_wrist", "--iterations", "2", "--num-envs", "4",
              "--device", "cpu", "--out", str(run), "--eval-every", "1", "--eval-envs", "2", "--eval-seconds", "0.5",
              "--no-progress")
     assert r.returncode == 0, r.stderr
     assert "task strike: right_wrist hits a 0.2 m sphere" in r.stdout
-    r = _cli("eval", "--checkpoint", str(run / "last.pt"), "--episodes", "4", "--seconds", "1")
+    r = _cli(capsys, "eval", "--checkpoint", str(run / "last.pt"), "--episodes", "4", "--seconds", "1")
     assert r.returncode == 0, r.stderr
     assert "goal_hit_rate" in r.stdout and "goal_hit_time_s" in r.stdout and "task: strike" in r.stdout
     usd = tmp_path / "strike.usda"
-    r = _cli("play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1")
+    r = _cli(capsys, "play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1")
     assert r.returncode == 0, r.stderr
     assert "target as a sphere" in r.stdout
     stage = Usd.Stage.Open(str(usd))
@@ -380,7 +389,7 @@ def test_cli_train_eval_and_play_with_the_strike_task(tmp_path):
     assert sphere.GetRadiusAttr().Get() == pytest.approx(0.2)
     colours = {tuple(round(c, 2) for c in sphere.GetDisplayColorAttr().Get(k)[0]) for k in range(31)}
     assert colours <= {(0.9, 0.2, 0.2), (0.2, 0.8, 0.3)} and colours
-    r = _cli("train", "--task", "strike", "--effector", "nose", "--iterations", "1", "--device", "cpu", "--out",
+    r = _cli(capsys, "train", "--task", "strike", "--effector", "nose", "--iterations", "1", "--device", "cpu", "--out",
              str(tmp_path / "bad"))
     assert r.returncode != 0 and "task_options.effector: no body 'nose'" in r.stderr
 
@@ -401,13 +410,13 @@ def test_strike_on_deepmimic_punch_restarts_before_the_strike():
     assert spin.task.start_limit() is None and spin.task.effector in ("left_ankle", "right_ankle")
 
 
-def test_shipped_heading_policy_turns_around(tmp_path):
+def test_shipped_heading_policy_turns_around(tmp_path, capsys):
     """The README's command for the shipped heading policy: replayed on the CPU (MuJoCo C physics), it walks along
     +x, is told to turn back at 3 s, and walks along -x without falling; eval's direction metrics agree."""
     from pxr import Usd, UsdGeom
 
     usd = tmp_path / "turn.usda"
-    r = _cli("play", "--checkpoint", "walk_heading", "--usd", str(usd), "--seconds", "7", "--heading-schedule",
+    r = _cli(capsys, "play", "--checkpoint", "walk_heading", "--usd", str(usd), "--seconds", "7", "--heading-schedule",
              "0:0,3:180", "--device", "cpu")
     assert r.returncode == 0, r.stderr
     assert "(0 fell)" in r.stdout
@@ -418,7 +427,7 @@ def test_shipped_heading_policy_turns_around(tmp_path):
     assert x[1] - x[0] > 1.0, f"walked {x[1] - x[0]:.2f} m along +x in the first 3 s"
     assert x[3] - x[2] < -1.0, f"walked {x[3] - x[2]:.2f} m along +x in the last 2 s, after the reversal"
     res_path = tmp_path / "eval.json"
-    r = _cli("eval", "--checkpoint", "walk_heading", "--episodes", "4", "--seconds", "9", "--device", "cpu",
+    r = _cli(capsys, "eval", "--checkpoint", "walk_heading", "--episodes", "4", "--seconds", "9", "--device", "cpu",
              "--json", str(res_path))
     assert r.returncode == 0, r.stderr
     import json
