@@ -26,7 +26,7 @@ Problem (MuJoCo's primal, pyramidal cones): minimize over qacc
 with s(x) = 1/2 D min(0, x)^2 for a limit or contact row and, for a friction-loss row, the Huber function
 1/2 D x^2 for |x| < R f, f |x| - 1/2 R f^2 beyond (its force -s'(x) saturates at +-f; an equality row is one with
 f = +inf, 1/2 D x^2 everywhere); strictly convex, so
-Newton's method with an exact line search reaches MuJoCo's solution.
+Newton's method reaches MuJoCo's solution (kernels/solver.py takes MuJoCo's steps on the way).
 """
 
 from __future__ import annotations

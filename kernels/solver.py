@@ -1,5 +1,5 @@
-"""MuJoCo's soft-constraint problem solved by Newton's method with an exact line search (MuJoCo's engine_solver,
-reimplemented); the problem and the row layout are in kernels/constraint.py.
+"""MuJoCo's soft-constraint problem solved by Newton's method with MuJoCo's line search and convergence test
+(MuJoCo 4.0's engine_solver, reimplemented); the problem and the row layout are in kernels/constraint.py.
 """
 
 from __future__ import annotations
@@ -9,8 +9,9 @@ from typing import Any
 
 import warp as wp
 
+from .math import MINVAL
+
 f64 = wp.float64
-LS_ITERATIONS = wp.constant(40)
 SOLVER_BLOCK_DIM = 32
 """Threads per world of the solver's block kernels (warm start, gradient, line search) on CUDA: one warp, which
 timed faster than 64 threads (bench/RESULTS.md, H200, 2026-12-13)."""
@@ -302,14 +303,67 @@ def newton_kernel(nv: int) -> wp.Kernel:
     return solver_newton
 
 
+@wp.func
+def _inertia_scale(worldid: int, lane: int, nthread: int, nv: int, qM: wp.array3d[float]) -> f64:
+    """MuJoCo's scale of the solver's improvement, gradient and line-search tolerance: 1 / trace(M)."""
+    t = f64(0.0)
+    for i in range(lane, nv, nthread):
+        t += f64(qM[worldid, i, i])
+    return f64(1.0) / _block_sum(t)
+
+
+@wp.func
+def _ls_eval(
+    worldid: int, lane: int, nthread: int, nrow: int, efc_rows: wp.array2d[int], efc_D: wp.array2d[float],
+    efc_frictionloss: wp.array[float], efc_Jp: wp.array2d[f64], efc_Jaref: wp.array2d[f64], c1: f64, c2: f64,
+    alpha: f64, cost0: f64,
+) -> wp.vec4d:
+    """A line-search point as MuJoCo's: (alpha, cost(alpha) - cost0, d cost / d alpha, d2 cost / d alpha2) at
+    qacc + alpha p, where the Gauss term grows by c1 alpha + c2 alpha^2 / 2 from alpha = 0 and the rows' costs are
+    :func:`_row_cost`; the second derivative at least MINVAL."""
+    cost = f64(0.0)
+    g = f64(0.0)
+    h = f64(0.0)
+    for k in range(lane, nrow, nthread):
+        r = efc_rows[worldid, k]
+        dr = f64(efc_D[worldid, r])
+        f = efc_frictionloss[r]
+        jp = efc_Jp[worldid, r]
+        x = efc_Jaref[worldid, r] + alpha * jp
+        state = _row_state(dr, f, x)
+        cost += _row_cost(dr, f, x)
+        g -= _row_force(dr, f, state, x) * jp
+        if state == 1:
+            h += dr * jp * jp
+    cost = alpha * (c1 + f64(0.5) * alpha * c2) + _block_sum(cost) - cost0
+    g = c1 + alpha * c2 + _block_sum(g)
+    h = wp.max(c2 + _block_sum(h), f64(MINVAL))
+    return wp.vec4d(alpha, cost, g, h)
+
+
+@wp.func
+def _ls_next(p: wp.vec4d) -> f64:
+    """The Newton point from line-search point p: alpha - d / d2."""
+    return p[0] - p[2] / p[3]
+
+
+@wp.func
+def _ls_closer(p: wp.vec4d, q: wp.vec4d) -> bool:
+    """Whether q may replace the bracket end p (MuJoCo's updateBracket): both on the same side of the minimum, q's
+    derivative nearer zero."""
+    zero = f64(0.0)
+    return (p[2] < zero and q[2] < zero and p[2] < q[2]) or (p[2] > zero and q[2] > zero and p[2] > q[2])
+
+
 @wp.kernel
 def solver_update(
     # Model:
     nv: int,
-    iterations: int,
     tolerance: float,
-    scale: float,
+    ls_iterations: int,
+    ls_tolerance: float,
     # Data in:
+    qM: wp.array3d[float],
     efc_rows: wp.array2d[int],
     nefc: wp.array[int],
     qfrc_smooth: wp.array2d[float],
@@ -332,61 +386,120 @@ def solver_update(
     solver_active: wp.array2d[int],
     solver_nactive: wp.array[int],
     solver_grad: wp.array2d[f64],
-    solver_continue: wp.array[int],
+    solver_improvement: wp.array[f64],
 ):
-    """One iteration's move, as MuJoCo's Newton solver makes it. Exact line search along p = -search: the cost is
-    a convex piecewise quadratic in the step alpha, whose derivative is found to vanish by safeguarded Newton
-    iterations in a bracket. Then qacc += alpha p, Ma += alpha M p and Jaref += alpha J p (updated, not recomputed,
-    as MuJoCo does), the row states and the active rows' list, the new cost and the gradient. Last MuJoCo's
-    convergence test: done when the scaled improvement or the scaled gradient norm is below tolerance, or at the
-    iteration limit; otherwise the loop's flag is raised. The rows visited are the instantiated ones
-    (``efc_rows``), whose D is positive. One block per world: the threads share the dofs and rows, sums are block
-    reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim nworld."""
+    """One iteration's move, as MuJoCo 4.0's Newton solver makes it. First MuJoCo's line search along
+    p = -search, on the cost relative to alpha = 0 (a convex piecewise quadratic in the step alpha): one Newton step
+    from 0; then Newton steps on while the derivative keeps its sign; then a bracket between the last two points,
+    shrunk by its ends' Newton points and its midpoint; it stops at a point whose derivative is below gtol =
+    tolerance ls_tolerance |p| trace(M) and (outside the bracket) whose cost is lower, or after ``ls_iterations``
+    points (then the last point, or the bracket's lower end if lower than 0, else 0). A step of 0 ends the solve
+    without counting an iteration. Then qacc += alpha p, Ma += alpha M p and Jaref += alpha J p (updated, not
+    recomputed, as MuJoCo does), the row states and the active rows' list, the cost and the gradient, and the
+    improvement (the line search's cost decrease over trace(M)) for :func:`solver_check`. The rows visited are the
+    instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads share the dofs and rows,
+    sums are block reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     if solver_done[worldid] != 0:
         return
     nthread = wp.block_dim()
     zero = f64(0.0)
+    scale = _inertia_scale(worldid, lane, nthread, nv, qM)
     c1 = zero
     c2 = zero
+    s2 = zero
     for i in range(lane, nv, nthread):
         p = -solver_search[worldid, i]
         c1 += p * (solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i]))
         c2 += p * solver_Mp[worldid, i]
+        s2 += p * p
     c1 = _block_sum(c1)
     c2 = _block_sum(c2)
-    lo = zero
-    hi = f64(-1.0)
-    alpha = f64(1.0)
+    snorm = wp.sqrt(_block_sum(s2))
     nrow = nefc[worldid]
-    for _ in range(LS_ITERATIONS):
-        g = zero
-        h = zero
-        for k in range(lane, nrow, nthread):
-            r = efc_rows[worldid, k]
-            dr = f64(efc_D[worldid, r])
-            f = efc_frictionloss[r]
-            jp = efc_Jp[worldid, r]
-            x = efc_Jaref[worldid, r] + alpha * jp
-            state = _row_state(dr, f, x)
-            g -= _row_force(dr, f, state, x) * jp
-            if state == 1:
-                h += dr * jp * jp
-        g = c1 + alpha * c2 + _block_sum(g)
-        h = c2 + _block_sum(h)
-        if g < zero:
-            lo = alpha
-        else:
-            hi = alpha
-        if wp.abs(g) <= f64(1.0e-12) * wp.abs(c1) or h <= zero:
-            break
-        step = alpha - g / h
-        if hi >= zero and (step <= lo or step >= hi):
-            step = f64(0.5) * (lo + hi)
-        if wp.abs(step - alpha) <= f64(1.0e-12) * wp.abs(alpha):
-            alpha = step
-            break
-        alpha = step
+    alpha = zero
+    decrease = zero
+    if snorm >= f64(MINVAL):
+        gtol = f64(tolerance) * f64(ls_tolerance) * snorm / scale
+        p0 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp, efc_Jaref, c1, c2,
+                      zero, zero)
+        cost0 = p0[1]
+        p0 = wp.vec4d(zero, zero, p0[2], p0[3])
+        p1 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp, efc_Jaref, c1, c2,
+                      _ls_next(p0), cost0)
+        neval = int(2)
+        best = p1  # the point taken
+        found = int(0)
+        if wp.abs(p1[2]) < gtol and (p1[0] == zero or p1[1] < zero):
+            found = 1
+        if found == 0:  # Newton steps while the derivative keeps its sign
+            direction = wp.where(p1[2] < zero, f64(1.0), f64(-1.0))
+            p2 = p0
+            while p1[2] * direction <= -gtol and neval < ls_iterations:
+                p2 = p1
+                p1 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp, efc_Jaref,
+                              c1, c2, _ls_next(p1), cost0)
+                neval += 1
+                if wp.abs(p1[2]) < gtol and p1[1] < zero:
+                    found = 1
+                    break
+            best = p1
+            if found == 0 and neval >= ls_iterations:  # could not bracket: the last point
+                found = 1
+            if found == 0:  # the bracket [p1, p2]
+                p2next = p1
+                p1next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp,
+                                  efc_Jaref, c1, c2, _ls_next(p1), cost0)
+                neval += 1
+                while neval < ls_iterations:
+                    pmid = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp,
+                                    efc_Jaref, c1, c2, f64(0.5) * (p1[0] + p2[0]), cost0)
+                    neval += 1
+                    for c in range(3):  # the lowest candidate whose derivative is below tolerance
+                        q = wp.where(c == 0, p1next, wp.where(c == 1, p2next, pmid))
+                        if wp.abs(q[2]) < gtol and (found == 0 or q[1] < best[1]):
+                            best = q
+                            found = 1
+                    if found != 0:
+                        break
+                    n1 = p1next
+                    n2 = p2next
+                    moved1 = int(0)
+                    moved2 = int(0)
+                    for c in range(3):
+                        q = wp.where(c == 0, n1, wp.where(c == 1, n2, pmid))
+                        if _ls_closer(p1, q):
+                            p1 = q
+                            moved1 = 1
+                    for c in range(3):
+                        q = wp.where(c == 0, n1, wp.where(c == 1, n2, pmid))
+                        if _ls_closer(p2, q):
+                            p2 = q
+                            moved2 = 1
+                    if moved1 != 0:
+                        p1next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp,
+                                          efc_Jaref, c1, c2, _ls_next(p1), cost0)
+                        neval += 1
+                    if moved2 != 0:
+                        p2next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp,
+                                          efc_Jaref, c1, c2, _ls_next(p2), cost0)
+                        neval += 1
+                    if moved1 == 0 and moved2 == 0:  # no bracket end moved: the midpoint
+                        best = pmid
+                        found = 1
+                        break
+                if found == 0:  # out of evaluations: the lower bracket end if it improves, else no step
+                    best = p0
+                    if p1[1] <= p2[1] and p1[1] < zero:
+                        best = p1
+                    elif p2[1] <= p1[1] and p2[1] < zero:
+                        best = p2
+        alpha = best[0]
+        decrease = -best[1]
+    if alpha == zero:  # no step: done, as MuJoCo, without counting the iteration
+        if lane == 0:
+            solver_done[worldid] = 1
+        return
     cost = zero
     for i in range(lane, nv, nthread):
         a = solver_qacc[worldid, i] - alpha * solver_search[worldid, i]
@@ -401,16 +514,60 @@ def solver_update(
         efc_state[worldid, r] = _row_state(f64(efc_D[worldid, r]), efc_frictionloss[r], x)
         cost += _row_cost(f64(efc_D[worldid, r]), efc_frictionloss[r], x)
     cost = _block_sum(cost)
-    improvement = f64(scale) * (solver_cost[worldid] - cost)
-    niter = solver_niter[worldid] + 1
     nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
-    gnorm = f64(scale) * wp.sqrt(_gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma,
-                                           solver_active, efc_J, efc_D, efc_frictionloss, efc_state, efc_Jaref,
-                                           solver_grad))
+    _gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J, efc_D,
+              efc_frictionloss, efc_state, efc_Jaref, solver_grad)
     if lane == 0:
         solver_cost[worldid] = cost
-        solver_niter[worldid] = niter
-        if improvement < f64(tolerance) or gnorm < f64(tolerance) or niter >= iterations:
+        solver_niter[worldid] = solver_niter[worldid] + 1
+        solver_improvement[worldid] = scale * decrease
+
+
+@wp.kernel
+def solver_check(
+    # Model:
+    nv: int,
+    iterations: int,
+    tolerance: float,
+    # Data in:
+    qM: wp.array3d[float],
+    solver_grad: wp.array2d[f64],
+    solver_search: wp.array2d[f64],
+    solver_niter: wp.array[int],
+    solver_improvement: wp.array[f64],
+    # Data in/out:
+    solver_done: wp.array[int],
+    # Data out:
+    solver_continue: wp.array[int],
+):
+    """MuJoCo 4.0's convergence test, once the next Newton direction (search = H^-1 grad) is known, with the
+    gradient norm and the Newton decrement 1/2 grad' H^-1 grad over trace(M): before the first iteration, done when
+    both are below tolerance; after an iteration, when either is, or the improvement is (and positive), or at the
+    iteration limit. Otherwise the loop's flag is raised. One block per world. Launch: ``wp.launch_tiled``, dim
+    nworld."""
+    worldid, lane = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    nthread = wp.block_dim()
+    scale = _inertia_scale(worldid, lane, nthread, nv, qM)
+    g2 = f64(0.0)
+    gs = f64(0.0)
+    for i in range(lane, nv, nthread):
+        g = solver_grad[worldid, i]
+        g2 += g * g
+        gs += g * solver_search[worldid, i]
+    gradient = scale * wp.sqrt(_block_sum(g2))
+    decrement = wp.max(f64(0.0), f64(0.5) * scale * _block_sum(gs))
+    tol = f64(tolerance)
+    niter = solver_niter[worldid]
+    if niter == 0:
+        done = gradient < tol and decrement < tol
+    else:
+        improvement = solver_improvement[worldid]
+        done = (improvement > f64(0.0) and improvement < tol) or gradient < tol or decrement < tol or (
+            niter >= iterations)
+    if lane == 0:
+        if done:
             solver_done[worldid] = 1
         else:
             solver_continue[0] = 1

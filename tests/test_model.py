@@ -171,6 +171,61 @@ def test_accepted_solvers_and_actuators_step_as_mujoco(solver):
     assert worst < 1e-4, f"{solver}: qpos {worst:.2e} from MuJoCo's"
 
 
+TRUNCATED_XML = """<mujoco><option timestep="0.002" {option}/>
+<worldbody><geom type="plane" size="5 5 0.1"/>
+  <body name="torso" pos="0 0 1"><freejoint/><geom type="capsule" fromto="0 0 -0.2 0 0 0.2" size="0.1"/>
+    <body name="arm" pos="0 0 0.2"><joint type="ball" range="0 1.2"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 -0.3" size="0.05"/>
+      <body name="fore" pos="0.3 0 -0.3"><joint name="elbow" type="hinge" axis="0 1 0" range="-1 1"/>
+        <geom type="box" size="0.06 0.06 0.15" pos="0 0 -0.15"/></body></body>
+    <body name="leg" pos="0 0 -0.2"><joint name="hip" type="hinge" axis="1 0 0" range="-0.5 0.5"/>
+      <geom type="sphere" size="0.08" pos="0 0 -0.2"/></body></body>
+</worldbody>
+<actuator><motor joint="elbow" ctrlrange="-5 5"/><motor joint="hip" ctrlrange="-5 5"/></actuator>
+</mujoco>"""
+
+
+@pytest.mark.parametrize("case", ["one tree, iterations 1", "one tree, 3 iterations of 2 points",
+                                  "three trees as one island, iterations 1"])
+def test_truncated_newton_solves_as_mujoco(case):
+    """A solve cut short by the model's ``iterations`` or ``ls_iterations`` (as fast RL settings do) ends where
+    MuJoCo's does: MuJoCo's line search (its Newton steps, bracket and tolerance), its convergence test (the
+    Newton decrement over trace(M)) and its rule that a step of 0 ends the solve. A one-tree character falls onto
+    the floor and onto itself, or SOLVER_XML's arm, box and ball move with MuJoCo's islands off (MuJoCo solves
+    islands apart, wmimic a world at once: with islands on, that case ends 0.23 off); at each of 300 steps both
+    solve from MuJoCo's state (rounded to float32), and qacc and the iteration count are compared (equal in every
+    solve here). wmimic's former exact line search ended 0.03 and 0.54 off on the first two in qacc relative to
+    its largest entry."""
+    if case.startswith("three trees"):
+        xml = SOLVER_XML.format(solver="Newton").replace(
+            "/>", ' iterations="1" ls_iterations="4"><flag island="disable"/></option>', 1)
+        mjm = mujoco.MjModel.from_xml_string(xml)
+        m, d, x = _side_by_side(mjm, 0, 0.5, np.float32([0.8, -1.0, 0.5]))
+    else:
+        option = 'iterations="1" ls_iterations="4"' if case.endswith("iterations 1") else (
+            'tolerance="1e-12" iterations="3" ls_iterations="2"')
+        mjm = mujoco.MjModel.from_xml_string(TRUNCATED_XML.format(option=option))
+        m, d, x = _side_by_side(mjm, 1, 0.3, np.float32([2.3, -1.7]))
+    worst, same_niter, solved, truncated = 0.0, 0, 0, 0
+    for _ in range(300):
+        for f in (x.qpos, x.qvel, x.qacc_warmstart):
+            f[:] = f.astype(np.float32)
+        d.qpos.assign(x.qpos[None])
+        d.qvel.assign(x.qvel[None])
+        d.qacc_warmstart.assign(x.qacc_warmstart[None])
+        wmimic.forward(m, d)
+        mujoco.mj_forward(mjm, x)
+        if x.nefc:
+            solved += 1
+            worst = max(worst, float(np.abs(d.qacc.numpy()[0] - x.qacc).max() / (np.abs(x.qacc).max() + 1.0)))
+            same_niter += int(d.solver_niter.numpy()[0] == x.solver_niter[0])
+            truncated += int(x.solver_niter[0] == mjm.opt.iterations or x.solver[0].neval == mjm.opt.ls_iterations)
+        mujoco.mj_step(mjm, x)
+    assert solved > 200 and truncated > 50, "the solve should be cut short in many steps"
+    assert worst < 1e-3, f"qacc {worst:.2e} from MuJoCo's (relative to its largest entry)"
+    assert same_niter >= 0.9 * solved, f"MuJoCo's iteration count in {same_niter} of {solved} solves"
+
+
 @pytest.mark.parametrize("flag", [f for f in mujoco.mjtDisableBit.__members__ if f != "mjNDISABLE"])
 def test_disable_flags_step_as_mujoco(flag):
     """Every disable flag, set alone on the model above: 100 steps next to mj_step (the flags wmimic reads change

@@ -99,23 +99,27 @@ def _solver_search(m: Model, d: Data):
                     device=m.device)
 
 
-def _scale(m: Model) -> float:
-    """MuJoCo's scale of the solver's improvement and gradient: 1 / (meaninertia nv)."""
-    return 1.0 / (m.opt_meaninertia * max(1, m.nv))
+def _solver_check(m: Model, d: Data):
+    """MuJoCo's convergence test on the worlds not done, raising the loop's flag for those that go on."""
+    d.solver_continue.zero_()
+    wp.launch_tiled(_sol.solver_check, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
+                    inputs=[m.nv, m.opt_iterations, m.opt_tolerance, d.qM, d.solver_grad, d.solver_search,
+                            d.solver_niter, d.solver_improvement],
+                    outputs=[d.solver_done, d.solver_continue], device=m.device)
 
 
 def _newton_iteration(m: Model, d: Data):
-    """One iteration in MuJoCo's order: line search and move, the new point's gradient and the convergence test,
-    then the next direction for the worlds that go on."""
-    d.solver_continue.zero_()
+    """One iteration in MuJoCo's order: line search and move, the new point's gradient, the next direction and the
+    convergence test."""
     wp.launch_tiled(_sol.solver_update, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
-                    inputs=[m.nv, m.opt_iterations, m.opt_tolerance, _scale(m), d.efc_rows, d.nefc, d.qfrc_smooth,
-                            d.qacc_smooth, d.efc_J, d.efc_D, m.efc_frictionloss, d.efc_Jp, d.solver_Mp,
+                    inputs=[m.nv, m.opt_tolerance, m.opt_ls_iterations, m.opt_ls_tolerance, d.qM, d.efc_rows, d.nefc,
+                            d.qfrc_smooth, d.qacc_smooth, d.efc_J, d.efc_D, m.efc_frictionloss, d.efc_Jp, d.solver_Mp,
                             d.solver_search, d.efc_Jaref, d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter,
                             d.solver_done],
-                    outputs=[d.efc_state, d.solver_active, d.solver_nactive, d.solver_grad, d.solver_continue],
+                    outputs=[d.efc_state, d.solver_active, d.solver_nactive, d.solver_grad, d.solver_improvement],
                     device=m.device)
     _solver_search(m, d)
+    _solver_check(m, d)
 
 
 def fwd_constraint(m: Model, d: Data):
@@ -133,7 +137,7 @@ def fwd_constraint(m: Model, d: Data):
                              d.efc_state, d.solver_active, d.solver_nactive, d.solver_Ma, d.solver_grad],
                     device=m.device)
     _solver_search(m, d)
-    d.solver_continue.fill_(int(m.opt_iterations > 0))
+    _solver_check(m, d)
     wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
     wp.launch_tiled(_sol.solver_finish, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, m.njmax, m.efc_frictionloss, d.efc_D, d.efc_J, d.solver_active, d.solver_nactive,

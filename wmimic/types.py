@@ -178,8 +178,10 @@ class Model:
     """Newton solver iterations at most (opt.iterations)."""
     opt_tolerance: float
     """Newton solver tolerance on the scaled improvement and gradient (opt.tolerance)."""
-    opt_meaninertia: float
-    """stat.meaninertia: scales the solver's convergence test, as MuJoCo's."""
+    opt_ls_iterations: int
+    """Line-search points per Newton iteration at most (opt.ls_iterations)."""
+    opt_ls_tolerance: float
+    """Line-search tolerance, a factor on tolerance (opt.ls_tolerance)."""
     disable_warmstart: bool
     """mjDSBL_WARMSTART is set."""
     jnt_range: wp.array
@@ -506,6 +508,8 @@ class Data:
     """Primal cost at qacc (nworld,)."""
     solver_niter: wp.array
     """Newton iterations taken this step (nworld,)."""
+    solver_improvement: wp.array
+    """The last iteration's cost decrease over trace(M), for the convergence test (nworld,) (solver scratch)."""
     solver_done: wp.array
     """1 where the solver has converged (nworld,)."""
     solver_continue: wp.array
@@ -588,6 +592,7 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "solver_H": ((nworld, m.nv, m.nv), wp.float64),
         "solver_cost": ((nworld,), wp.float64),
         "solver_niter": ((nworld,), int),
+        "solver_improvement": ((nworld,), wp.float64),
         "solver_done": ((nworld,), int),
         "solver_continue": ((1,), int),
     }
