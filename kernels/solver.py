@@ -1,5 +1,6 @@
-"""MuJoCo's soft-constraint problem solved by Newton's method with MuJoCo's line search and convergence test
-(MuJoCo 4.0's engine_solver, reimplemented); the problem and the row layout are in kernels/constraint.py.
+"""MuJoCo's soft-constraint problem solved by Newton's method with MuJoCo's line search and convergence test, on
+each island apart (MuJoCo 4.0's engine_solver and its islands, reimplemented); the problem and the row layout are in
+kernels/constraint.py.
 """
 
 from __future__ import annotations
@@ -121,15 +122,20 @@ def _active_list(
 
 @wp.func
 def _gradient(
-    worldid: int, lane: int, nthread: int, nv: int, nactive: int, qfrc_smooth: wp.array2d[float],
+    worldid: int, lane: int, nthread: int, nv: int, island: int, dof_island: wp.array2d[int], nactive: int,
+    qfrc_smooth: wp.array2d[float],
     solver_Ma: wp.array2d[f64], solver_active: wp.array2d[int], efc_J: wp.array3d[float], efc_D: wp.array2d[float],
     efc_frictionloss: wp.array[float], efc_state: wp.array2d[int], efc_Jaref: wp.array2d[f64],
     solver_grad: wp.array2d[f64],
 ) -> f64:
     """The cost gradient Ma - qfrc_smooth - J' force over the active rows (:func:`_row_force`; D Jaref on a
-    quadratic row) on this thread's dofs; returns the block's squared norm of it."""
+    quadratic row) on this thread's dofs of ``island`` (0 on the other dofs, so that the Newton direction stays in
+    the island); returns the block's squared norm of it."""
     g2 = f64(0.0)
     for i in range(lane, nv, nthread):
+        if dof_island[worldid, i] != island:
+            solver_grad[worldid, i] = f64(0.0)
+            continue
         g = solver_Ma[worldid, i] - f64(qfrc_smooth[worldid, i])
         for k in range(nactive):
             r = solver_active[worldid, k]
@@ -140,52 +146,120 @@ def _gradient(
     return _block_sum(g2)
 
 
+@wp.func
+def _tree_root(worldid: int, t: int, tree_parent: wp.array2d[int]) -> int:
+    """The root of tree t's set in the union-find links (a link points to a lower tree; a root links to itself or,
+    once marked as holding rows, holds -1)."""
+    r = t
+    while tree_parent[worldid, r] >= 0 and tree_parent[worldid, r] != r:
+        r = tree_parent[worldid, r]
+    return r
+
+
 @wp.kernel
-def solver_init(
+def solver_islands(
     # Model:
     nv: int,
-    warmstart: int,
-    iterations: int,
-    efc_dofadr: wp.array[int],
-    efc_dofnum: wp.array[int],
-    efc_dof: wp.array[int],
+    ntree: int,
+    disable_island: int,
+    dof_treeid: wp.array[int],
+    efc_treeadr: wp.array[int],
+    efc_treenum: wp.array[int],
+    efc_tree: wp.array[int],
     # Data in:
-    qM: wp.array3d[float],
-    qfrc_smooth: wp.array2d[float],
     qacc_smooth: wp.array2d[float],
-    qacc_warmstart: wp.array2d[float],
     efc_rows: wp.array2d[int],
     nefc: wp.array[int],
-    efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float],
-    efc_frictionloss: wp.array[float],
-    efc_aref: wp.array2d[float],
     # Data out:
+    tree_parent: wp.array2d[int],
+    tree_island: wp.array2d[int],
+    dof_island: wp.array2d[int],
+    efc_island: wp.array2d[int],
+    nisland: wp.array[int],
+    efc_state: wp.array2d[int],
     solver_qacc: wp.array2d[f64],
-    solver_cost: wp.array[f64],
+    solver_island: wp.array[int],
+    solver_start: wp.array[int],
     solver_niter: wp.array[int],
     solver_done: wp.array[int],
-    efc_Jaref: wp.array2d[f64],
-    efc_Jp: wp.array2d[f64],
-    efc_state: wp.array2d[int],
-    solver_active: wp.array2d[int],
     solver_nactive: wp.array[int],
-    solver_Ma: wp.array2d[f64],
-    solver_grad: wp.array2d[f64],
 ):
-    """The solver's starting point: the warm start (the previous step's qacc) when its cost is lower than
-    qacc_smooth's, as MuJoCo does (done at once when ``iterations`` is 0). The costs: the rows' (:func:`_row_cost`)
-    at both points, and the Gauss term 1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) at the warm start (0 at
-    qacc_smooth). Then, at the start: Jaref = J qacc - aref (``efc_Jp`` holds the warm start's meanwhile), the row
-    states (:func:`_row_state`), the list of the active rows (state not 0), Ma = M qacc and the gradient. One block per
-    world, its threads sharing rows and dofs. Launch: ``wp.launch_tiled``, dim nworld."""
-    worldid, lane = wp.tid()
-    nthread = wp.block_dim()
+    """MuJoCo's islands (mj_island): the trees that the world's instantiated rows join, directly or through other
+    rows (a row joins the trees of its dofs, ``efc_tree``), numbered by their first tree; a tree without rows is in
+    none. Where islands are disabled, one island of every tree (none without rows). Then the solver's start: qacc =
+    qacc_smooth (what an unconstrained dof keeps), the rows satisfied until their island starts, the first island to
+    start, no iterations, no active rows. One thread per world. Launch dim: nworld."""
+    worldid = wp.tid()
+    nrow = nefc[worldid]
+    n = int(0)
+    if disable_island != 0 or ntree == 1:
+        label = wp.where(nrow > 0, 0, -1)
+        for t in range(ntree):
+            tree_island[worldid, t] = label
+        n = wp.where(nrow > 0, 1, 0)
+    else:
+        for t in range(ntree):
+            tree_parent[worldid, t] = t
+        for k in range(nrow):  # union: the higher root links to the lower
+            r = efc_rows[worldid, k]
+            adr = efc_treeadr[r]
+            for c in range(1, efc_treenum[r]):
+                a = _tree_root(worldid, efc_tree[adr], tree_parent)
+                b = _tree_root(worldid, efc_tree[adr + c], tree_parent)
+                if a != b:
+                    tree_parent[worldid, wp.max(a, b)] = wp.min(a, b)
+        for k in range(nrow):  # mark the roots of the sets that hold rows
+            r = efc_rows[worldid, k]
+            if efc_treenum[r] > 0:
+                tree_parent[worldid, _tree_root(worldid, efc_tree[efc_treeadr[r]], tree_parent)] = -1
+        for t in range(ntree):  # number the marked roots in tree order; a linked tree takes its lower link's island
+            p = tree_parent[worldid, t]
+            if p == -1:
+                tree_island[worldid, t] = n
+                n += 1
+            elif p == t:
+                tree_island[worldid, t] = -1
+            else:
+                tree_island[worldid, t] = tree_island[worldid, p]
+    for i in range(nv):
+        dof_island[worldid, i] = tree_island[worldid, dof_treeid[i]]
+        solver_qacc[worldid, i] = f64(qacc_smooth[worldid, i])
+    for k in range(nrow):
+        r = efc_rows[worldid, k]
+        efc_island[worldid, r] = wp.where(efc_treenum[r] > 0, tree_island[worldid, efc_tree[efc_treeadr[r]]], -1)
+        efc_state[worldid, r] = 0
+    nisland[worldid] = n
+    solver_island[worldid] = 0
+    solver_start[worldid] = wp.where(n > 0, 1, 0)
+    solver_niter[worldid] = 0
+    solver_done[worldid] = wp.where(n > 0, 0, 1)
+    solver_nactive[worldid] = 0
+
+
+@wp.func
+def _island_start(
+    worldid: int, lane: int, nthread: int, island: int, nv: int, warmstart: int, efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int], efc_dof: wp.array[int], qM: wp.array3d[float], qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float], qacc_warmstart: wp.array2d[float], efc_rows: wp.array2d[int],
+    nefc: wp.array[int], efc_J: wp.array3d[float], efc_D: wp.array2d[float], efc_frictionloss: wp.array[float],
+    efc_aref: wp.array2d[float], dof_island: wp.array2d[int], efc_island: wp.array2d[int],
+    solver_qacc: wp.array2d[f64], efc_Jaref: wp.array2d[f64], efc_Jp: wp.array2d[f64],
+    efc_state: wp.array2d[int], solver_active: wp.array2d[int], solver_nactive: wp.array[int],
+    solver_Ma: wp.array2d[f64], solver_grad: wp.array2d[f64],
+) -> f64:
+    """An island's starting point, as MuJoCo's solver takes it: the warm start (the previous step's qacc) when its
+    cost over the island is lower than qacc_smooth's. The costs: the island's rows' (:func:`_row_cost`) at both
+    points, and the Gauss term 1/2 (M qacc - qfrc_smooth)' (qacc - qacc_smooth) over its dofs at the warm start (0
+    at qacc_smooth; M couples only dofs of one tree). Then on the island: Jaref = J qacc - aref (``efc_Jp`` holds
+    the warm start's meanwhile), the row states (:func:`_row_state`), Ma = M qacc; the list of the active rows and
+    the gradient. Returns the starting cost. The block's threads share rows and dofs."""
     nrow = nefc[worldid]
     cost = f64(0.0)
     warm = f64(0.0)
     for k in range(lane, nrow, nthread):
         row = efc_rows[worldid, k]
+        if efc_island[worldid, row] != island:
+            continue
         dr = f64(efc_D[worldid, row])
         xs = -f64(efc_aref[worldid, row])
         xw = xs
@@ -201,6 +275,8 @@ def solver_init(
         cost += _row_cost(dr, f, xs)
         warm += _row_cost(dr, f, xw)
     for i in range(lane, nv, nthread):
+        if dof_island[worldid, i] != island:
+            continue
         ma = _m_row_dot(worldid, i, nv, qM, qacc_warmstart)
         solver_Ma[worldid, i] = ma
         warm += _gauss_cost(ma, qfrc_smooth[worldid, i], f64(qacc_warmstart[worldid, i]), qacc_smooth[worldid, i])
@@ -209,20 +285,21 @@ def solver_init(
     use_warm = warmstart != 0 and warm < cost
     for k in range(lane, nrow, nthread):
         row = efc_rows[worldid, k]
+        if efc_island[worldid, row] != island:
+            continue
         x = wp.where(use_warm, efc_Jp[worldid, row], efc_Jaref[worldid, row])
         efc_Jaref[worldid, row] = x
         efc_state[worldid, row] = _row_state(f64(efc_D[worldid, row]), efc_frictionloss[row], x)
     for i in range(lane, nv, nthread):
+        if dof_island[worldid, i] != island:
+            continue
         solver_qacc[worldid, i] = f64(wp.where(use_warm, qacc_warmstart[worldid, i], qacc_smooth[worldid, i]))
         if not use_warm:
             solver_Ma[worldid, i] = _m_row_dot(worldid, i, nv, qM, qacc_smooth)
     nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
-    _gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J, efc_D,
-              efc_frictionloss, efc_state, efc_Jaref, solver_grad)
-    if lane == 0:
-        solver_cost[worldid] = wp.where(use_warm, warm, cost)
-        solver_niter[worldid] = 0
-        solver_done[worldid] = wp.where(iterations > 0, 0, 1)
+    _gradient(worldid, lane, nthread, nv, island, dof_island, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J,
+              efc_D, efc_frictionloss, efc_state, efc_Jaref, solver_grad)
+    return wp.where(use_warm, warm, cost)
 
 
 @wp.kernel
@@ -263,7 +340,8 @@ def solver_hessian(
 def newton_kernel(nv: int) -> wp.Kernel:
     """The Newton direction for ``nv`` dofs (the tile shape is a compile-time constant, hence a kernel per ``nv``):
     search = H^-1 grad by a tiled float64 Cholesky of H's lower triangle (cuSolverDx on CUDA), then, with
-    p = -search, M p and J p of the instantiated rows, for the worlds not done. One block per world.
+    p = -search, M p and J p of the instantiated rows, for the worlds not done; the direction is 0 off the island
+    being solved. One block per world.
     Launch: ``wp.launch_tiled``, dim nworld."""
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -280,6 +358,8 @@ def newton_kernel(nv: int) -> wp.Kernel:
         solver_grad: wp.array2d[f64],
         solver_done: wp.array[int],
         solver_H: wp.array3d[f64],
+        dof_island: wp.array2d[int],
+        solver_island: wp.array[int],
         # Data out:
         solver_search: wp.array2d[f64],
         solver_Mp: wp.array2d[f64],
@@ -293,6 +373,11 @@ def newton_kernel(nv: int) -> wp.Kernel:
         wp.tile_cholesky_inplace(h)
         wp.tile_store(solver_search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(solver_grad[worldid], shape=nv)))
         _block_sync()
+        island = solver_island[worldid]
+        for i in range(lane, nv, nthread):  # the direction stays in the island (H is block diagonal over islands)
+            if dof_island[worldid, i] != island:
+                solver_search[worldid, i] = f64(0.0)
+        _block_sync()
         for i in range(lane, nv, nthread):
             solver_Mp[worldid, i] = -_m_row_dot(worldid, i, nv, qM, solver_search)
         for k in range(lane, nefc[worldid], nthread):
@@ -304,19 +389,23 @@ def newton_kernel(nv: int) -> wp.Kernel:
 
 
 @wp.func
-def _inertia_scale(worldid: int, lane: int, nthread: int, nv: int, qM: wp.array3d[float]) -> f64:
-    """MuJoCo's scale of the solver's improvement, gradient and line-search tolerance: 1 / trace(M)."""
+def _inertia_scale(
+    worldid: int, lane: int, nthread: int, nv: int, island: int, dof_island: wp.array2d[int], qM: wp.array3d[float],
+) -> f64:
+    """MuJoCo's scale of the solver's improvement, gradient and line-search tolerance: 1 / trace(M) over the
+    island's dofs."""
     t = f64(0.0)
     for i in range(lane, nv, nthread):
-        t += f64(qM[worldid, i, i])
+        if dof_island[worldid, i] == island:
+            t += f64(qM[worldid, i, i])
     return f64(1.0) / _block_sum(t)
 
 
 @wp.func
 def _ls_eval(
-    worldid: int, lane: int, nthread: int, nrow: int, efc_rows: wp.array2d[int], efc_D: wp.array2d[float],
-    efc_frictionloss: wp.array[float], efc_Jp: wp.array2d[f64], efc_Jaref: wp.array2d[f64], c1: f64, c2: f64,
-    alpha: f64, cost0: f64,
+    worldid: int, lane: int, nthread: int, nrow: int, efc_rows: wp.array2d[int], island: int,
+    efc_island: wp.array2d[int], efc_D: wp.array2d[float], efc_frictionloss: wp.array[float],
+    efc_Jp: wp.array2d[f64], efc_Jaref: wp.array2d[f64], c1: f64, c2: f64, alpha: f64, cost0: f64,
 ) -> wp.vec4d:
     """A line-search point as MuJoCo's: (alpha, cost(alpha) - cost0, d cost / d alpha, d2 cost / d alpha2) at
     qacc + alpha p, where the Gauss term grows by c1 alpha + c2 alpha^2 / 2 from alpha = 0 and the rows' costs are
@@ -326,6 +415,8 @@ def _ls_eval(
     h = f64(0.0)
     for k in range(lane, nrow, nthread):
         r = efc_rows[worldid, k]
+        if efc_island[worldid, r] != island:
+            continue
         dr = f64(efc_D[worldid, r])
         f = efc_frictionloss[r]
         jp = efc_Jp[worldid, r]
@@ -355,56 +446,22 @@ def _ls_closer(p: wp.vec4d, q: wp.vec4d) -> bool:
     return (p[2] < zero and q[2] < zero and p[2] < q[2]) or (p[2] > zero and q[2] > zero and p[2] > q[2])
 
 
-@wp.kernel
-def solver_update(
-    # Model:
-    nv: int,
-    tolerance: float,
-    ls_iterations: int,
-    ls_tolerance: float,
-    # Data in:
-    qM: wp.array3d[float],
-    efc_rows: wp.array2d[int],
-    nefc: wp.array[int],
-    qfrc_smooth: wp.array2d[float],
-    qacc_smooth: wp.array2d[float],
-    efc_J: wp.array3d[float],
-    efc_D: wp.array2d[float],
-    efc_frictionloss: wp.array[float],
-    efc_Jp: wp.array2d[f64],
-    solver_Mp: wp.array2d[f64],
-    solver_search: wp.array2d[f64],
-    # Data in/out:
-    efc_Jaref: wp.array2d[f64],
-    solver_Ma: wp.array2d[f64],
-    solver_qacc: wp.array2d[f64],
-    solver_cost: wp.array[f64],
-    solver_niter: wp.array[int],
-    solver_done: wp.array[int],
-    # Data out:
-    efc_state: wp.array2d[int],
-    solver_active: wp.array2d[int],
-    solver_nactive: wp.array[int],
-    solver_grad: wp.array2d[f64],
+@wp.func
+def _iterate(
+    worldid: int, lane: int, nthread: int, island: int, nv: int, tolerance: float, ls_iterations: int,
+    ls_tolerance: float, efc_frictionloss: wp.array[float], qM: wp.array3d[float], efc_rows: wp.array2d[int],
+    nefc: wp.array[int], qfrc_smooth: wp.array2d[float], qacc_smooth: wp.array2d[float], efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float], solver_Mp: wp.array2d[f64], solver_search: wp.array2d[f64],
+    dof_island: wp.array2d[int], efc_island: wp.array2d[int], efc_Jp: wp.array2d[f64], efc_Jaref: wp.array2d[f64],
+    solver_Ma: wp.array2d[f64], solver_qacc: wp.array2d[f64], solver_cost: wp.array[f64],
+    solver_niter: wp.array[int], solver_island_niter: wp.array[int], efc_state: wp.array2d[int],
+    solver_active: wp.array2d[int], solver_nactive: wp.array[int], solver_grad: wp.array2d[f64],
     solver_improvement: wp.array[f64],
-):
-    """One iteration's move, as MuJoCo 4.0's Newton solver makes it. First MuJoCo's line search along
-    p = -search, on the cost relative to alpha = 0 (a convex piecewise quadratic in the step alpha): one Newton step
-    from 0; then Newton steps on while the derivative keeps its sign; then a bracket between the last two points,
-    shrunk by its ends' Newton points and its midpoint; it stops at a point whose derivative is below gtol =
-    tolerance ls_tolerance |p| trace(M) and (outside the bracket) whose cost is lower, or after ``ls_iterations``
-    points (then the last point, or the bracket's lower end if lower than 0, else 0). A step of 0 ends the solve
-    without counting an iteration. Then qacc += alpha p, Ma += alpha M p and Jaref += alpha J p (updated, not
-    recomputed, as MuJoCo does), the row states and the active rows' list, the cost and the gradient, and the
-    improvement (the line search's cost decrease over trace(M)) for :func:`solver_check`. The rows visited are the
-    instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads share the dofs and rows,
-    sums are block reductions, so every thread takes the same branches. Launch: ``wp.launch_tiled``, dim nworld."""
-    worldid, lane = wp.tid()
-    if solver_done[worldid] != 0:
-        return
-    nthread = wp.block_dim()
+) -> int:
+    """One Newton iteration on ``island`` (see :func:`solver_update`); returns 1 where the line search finds no
+    step (the island's solve ends), else 0."""
     zero = f64(0.0)
-    scale = _inertia_scale(worldid, lane, nthread, nv, qM)
+    scale = _inertia_scale(worldid, lane, nthread, nv, island, dof_island, qM)
     c1 = zero
     c2 = zero
     s2 = zero
@@ -421,12 +478,12 @@ def solver_update(
     decrease = zero
     if snorm >= f64(MINVAL):
         gtol = f64(tolerance) * f64(ls_tolerance) * snorm / scale
-        p0 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp, efc_Jaref, c1, c2,
-                      zero, zero)
+        p0 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, island, efc_island, efc_D, efc_frictionloss, efc_Jp,
+                      efc_Jaref, c1, c2, zero, zero)
         cost0 = p0[1]
         p0 = wp.vec4d(zero, zero, p0[2], p0[3])
-        p1 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp, efc_Jaref, c1, c2,
-                      _ls_next(p0), cost0)
+        p1 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, island, efc_island, efc_D, efc_frictionloss, efc_Jp,
+                      efc_Jaref, c1, c2, _ls_next(p0), cost0)
         neval = int(2)
         best = p1  # the point taken
         found = int(0)
@@ -437,8 +494,8 @@ def solver_update(
             p2 = p0
             while p1[2] * direction <= -gtol and neval < ls_iterations:
                 p2 = p1
-                p1 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp, efc_Jaref,
-                              c1, c2, _ls_next(p1), cost0)
+                p1 = _ls_eval(worldid, lane, nthread, nrow, efc_rows, island, efc_island, efc_D, efc_frictionloss,
+                              efc_Jp, efc_Jaref, c1, c2, _ls_next(p1), cost0)
                 neval += 1
                 if wp.abs(p1[2]) < gtol and p1[1] < zero:
                     found = 1
@@ -448,12 +505,12 @@ def solver_update(
                 found = 1
             if found == 0:  # the bracket [p1, p2]
                 p2next = p1
-                p1next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp,
-                                  efc_Jaref, c1, c2, _ls_next(p1), cost0)
+                p1next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, island, efc_island, efc_D, efc_frictionloss,
+                                  efc_Jp, efc_Jaref, c1, c2, _ls_next(p1), cost0)
                 neval += 1
                 while neval < ls_iterations:
-                    pmid = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp,
-                                    efc_Jaref, c1, c2, f64(0.5) * (p1[0] + p2[0]), cost0)
+                    pmid = _ls_eval(worldid, lane, nthread, nrow, efc_rows, island, efc_island, efc_D,
+                                    efc_frictionloss, efc_Jp, efc_Jaref, c1, c2, f64(0.5) * (p1[0] + p2[0]), cost0)
                     neval += 1
                     for c in range(3):  # the lowest candidate whose derivative is below tolerance
                         q = wp.where(c == 0, p1next, wp.where(c == 1, p2next, pmid))
@@ -477,12 +534,12 @@ def solver_update(
                             p2 = q
                             moved2 = 1
                     if moved1 != 0:
-                        p1next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp,
-                                          efc_Jaref, c1, c2, _ls_next(p1), cost0)
+                        p1next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, island, efc_island, efc_D,
+                                          efc_frictionloss, efc_Jp, efc_Jaref, c1, c2, _ls_next(p1), cost0)
                         neval += 1
                     if moved2 != 0:
-                        p2next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, efc_D, efc_frictionloss, efc_Jp,
-                                          efc_Jaref, c1, c2, _ls_next(p2), cost0)
+                        p2next = _ls_eval(worldid, lane, nthread, nrow, efc_rows, island, efc_island, efc_D,
+                                          efc_frictionloss, efc_Jp, efc_Jaref, c1, c2, _ls_next(p2), cost0)
                         neval += 1
                     if moved1 == 0 and moved2 == 0:  # no bracket end moved: the midpoint
                         best = pmid
@@ -496,12 +553,12 @@ def solver_update(
                         best = p2
         alpha = best[0]
         decrease = -best[1]
-    if alpha == zero:  # no step: done, as MuJoCo, without counting the iteration
-        if lane == 0:
-            solver_done[worldid] = 1
-        return
+    if alpha == zero:  # no step: the island is done, as MuJoCo's, without counting the iteration
+        return 1
     cost = zero
     for i in range(lane, nv, nthread):
+        if dof_island[worldid, i] != island:
+            continue
         a = solver_qacc[worldid, i] - alpha * solver_search[worldid, i]
         ma = solver_Ma[worldid, i] + alpha * solver_Mp[worldid, i]
         solver_qacc[worldid, i] = a
@@ -509,18 +566,110 @@ def solver_update(
         cost += _gauss_cost(ma, qfrc_smooth[worldid, i], a, qacc_smooth[worldid, i])
     for k in range(lane, nrow, nthread):
         r = efc_rows[worldid, k]
+        if efc_island[worldid, r] != island:
+            continue
         x = efc_Jaref[worldid, r] + alpha * efc_Jp[worldid, r]
         efc_Jaref[worldid, r] = x
         efc_state[worldid, r] = _row_state(f64(efc_D[worldid, r]), efc_frictionloss[r], x)
         cost += _row_cost(f64(efc_D[worldid, r]), efc_frictionloss[r], x)
     cost = _block_sum(cost)
     nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive)
-    _gradient(worldid, lane, nthread, nv, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J, efc_D,
-              efc_frictionloss, efc_state, efc_Jaref, solver_grad)
+    _gradient(worldid, lane, nthread, nv, island, dof_island, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J,
+              efc_D, efc_frictionloss, efc_state, efc_Jaref, solver_grad)
     if lane == 0:
         solver_cost[worldid] = cost
         solver_niter[worldid] = solver_niter[worldid] + 1
+        solver_island_niter[worldid] = solver_island_niter[worldid] + 1
         solver_improvement[worldid] = scale * decrease
+    return 0
+
+
+@wp.kernel
+def solver_update(
+    # Model:
+    nv: int,
+    warmstart: int,
+    tolerance: float,
+    ls_iterations: int,
+    ls_tolerance: float,
+    efc_dofadr: wp.array[int],
+    efc_dofnum: wp.array[int],
+    efc_dof: wp.array[int],
+    efc_frictionloss: wp.array[float],
+    # Data in:
+    qM: wp.array3d[float],
+    efc_rows: wp.array2d[int],
+    nefc: wp.array[int],
+    qfrc_smooth: wp.array2d[float],
+    qacc_smooth: wp.array2d[float],
+    qacc_warmstart: wp.array2d[float],
+    efc_J: wp.array3d[float],
+    efc_D: wp.array2d[float],
+    efc_aref: wp.array2d[float],
+    solver_Mp: wp.array2d[f64],
+    solver_search: wp.array2d[f64],
+    nisland: wp.array[int],
+    dof_island: wp.array2d[int],
+    efc_island: wp.array2d[int],
+    # Data in/out:
+    efc_Jp: wp.array2d[f64],
+    efc_Jaref: wp.array2d[f64],
+    solver_Ma: wp.array2d[f64],
+    solver_qacc: wp.array2d[f64],
+    solver_cost: wp.array[f64],
+    solver_niter: wp.array[int],
+    solver_island: wp.array[int],
+    solver_start: wp.array[int],
+    solver_island_niter: wp.array[int],
+    solver_done: wp.array[int],
+    # Data out:
+    efc_state: wp.array2d[int],
+    solver_active: wp.array2d[int],
+    solver_nactive: wp.array[int],
+    solver_grad: wp.array2d[f64],
+    solver_improvement: wp.array[f64],
+):
+    """One pass of the solver on the world's current island, as MuJoCo 4.0's Newton solver runs it on each island
+    apart: where the island starts (``solver_start``), its starting point (:func:`_island_start`); otherwise one
+    iteration's move. First MuJoCo's line search along p = -search (0 off the island), on the cost relative to
+    alpha = 0 (a convex piecewise quadratic in the step alpha): one Newton step from 0; then Newton steps on while
+    the derivative keeps its sign; then a bracket between the last two points, shrunk by its ends' Newton points and
+    its midpoint; it stops at a point whose derivative is below gtol = tolerance ls_tolerance |p| trace(M) (over the
+    island) and (outside the bracket) whose cost is lower, or after ``ls_iterations`` points (then the last point,
+    or the bracket's lower end if lower than 0, else 0). A step of 0 ends the island's solve without counting an
+    iteration (the next island starts at once). Then qacc += alpha p, Ma += alpha M p and Jaref += alpha J p
+    (updated, not recomputed, as MuJoCo does), the row states and the active rows' list, the cost and the gradient,
+    and the improvement (the line search's cost decrease over trace(M)) for :func:`solver_check`. The rows visited
+    are the island's instantiated ones (``efc_rows``), whose D is positive. One block per world: the threads share
+    the dofs and rows, sums are block reductions, so every thread takes the same branches.
+    Launch: ``wp.launch_tiled``, dim nworld."""
+    worldid, lane = wp.tid()
+    if solver_done[worldid] != 0:
+        return
+    nthread = wp.block_dim()
+    island = solver_island[worldid]
+    if solver_start[worldid] == 0:
+        ended = _iterate(worldid, lane, nthread, island, nv, tolerance, ls_iterations, ls_tolerance,
+                         efc_frictionloss, qM, efc_rows, nefc, qfrc_smooth, qacc_smooth, efc_J, efc_D, solver_Mp,
+                         solver_search, dof_island, efc_island, efc_Jp, efc_Jaref, solver_Ma, solver_qacc,
+                         solver_cost, solver_niter, solver_island_niter, efc_state, solver_active, solver_nactive,
+                         solver_grad, solver_improvement)
+        if ended == 0:
+            return
+        if island + 1 >= nisland[worldid]:
+            if lane == 0:
+                solver_done[worldid] = 1
+            return
+        island += 1  # the next island starts at once
+    cost = _island_start(worldid, lane, nthread, island, nv, warmstart, efc_dofadr, efc_dofnum, efc_dof, qM,
+                         qfrc_smooth, qacc_smooth, qacc_warmstart, efc_rows, nefc, efc_J, efc_D, efc_frictionloss,
+                         efc_aref, dof_island, efc_island, solver_qacc, efc_Jaref, efc_Jp, efc_state, solver_active,
+                         solver_nactive, solver_Ma, solver_grad)
+    if lane == 0:
+        solver_cost[worldid] = cost
+        solver_island[worldid] = island
+        solver_start[worldid] = 0
+        solver_island_niter[worldid] = 0
 
 
 @wp.kernel
@@ -533,23 +682,29 @@ def solver_check(
     qM: wp.array3d[float],
     solver_grad: wp.array2d[f64],
     solver_search: wp.array2d[f64],
-    solver_niter: wp.array[int],
+    solver_island_niter: wp.array[int],
     solver_improvement: wp.array[f64],
+    nisland: wp.array[int],
+    dof_island: wp.array2d[int],
     # Data in/out:
+    solver_island: wp.array[int],
+    solver_start: wp.array[int],
     solver_done: wp.array[int],
     # Data out:
     solver_continue: wp.array[int],
 ):
-    """MuJoCo 4.0's convergence test, once the next Newton direction (search = H^-1 grad) is known, with the
-    gradient norm and the Newton decrement 1/2 grad' H^-1 grad over trace(M): before the first iteration, done when
-    both are below tolerance; after an iteration, when either is, or the improvement is (and positive), or at the
-    iteration limit. Otherwise the loop's flag is raised. One block per world. Launch: ``wp.launch_tiled``, dim
-    nworld."""
+    """MuJoCo 4.0's convergence test on the current island, once the next Newton direction (search = H^-1 grad)
+    is known, with the gradient norm and the Newton decrement 1/2 grad' H^-1 grad over trace(M) (the island's):
+    before the island's first iteration, done when both are below tolerance; after an iteration, when either is,
+    or the improvement is (and positive), or at the iteration limit (``iterations`` per island, as MuJoCo's). A
+    done island passes the solve to the next one (``solver_start``), the last ends the world's. While any world
+    goes on, the loop's flag is raised. One block per world. Launch: ``wp.launch_tiled``, dim nworld."""
     worldid, lane = wp.tid()
     if solver_done[worldid] != 0:
         return
     nthread = wp.block_dim()
-    scale = _inertia_scale(worldid, lane, nthread, nv, qM)
+    island = solver_island[worldid]
+    scale = _inertia_scale(worldid, lane, nthread, nv, island, dof_island, qM)
     g2 = f64(0.0)
     gs = f64(0.0)
     for i in range(lane, nv, nthread):
@@ -559,18 +714,22 @@ def solver_check(
     gradient = scale * wp.sqrt(_block_sum(g2))
     decrement = wp.max(f64(0.0), f64(0.5) * scale * _block_sum(gs))
     tol = f64(tolerance)
-    niter = solver_niter[worldid]
+    niter = solver_island_niter[worldid]
     if niter == 0:
-        done = gradient < tol and decrement < tol
+        done = (gradient < tol and decrement < tol) or iterations == 0
     else:
         improvement = solver_improvement[worldid]
         done = (improvement > f64(0.0) and improvement < tol) or gradient < tol or decrement < tol or (
             niter >= iterations)
     if lane == 0:
-        if done:
-            solver_done[worldid] = 1
-        else:
+        if not done:
             solver_continue[0] = 1
+        elif island + 1 < nisland[worldid]:
+            solver_island[worldid] = island + 1
+            solver_start[worldid] = 1
+            solver_continue[0] = 1
+        else:
+            solver_done[worldid] = 1
 
 
 @wp.kernel

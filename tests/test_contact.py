@@ -236,7 +236,7 @@ def test_forward_with_constraints_matches_mujoco(case):
             assert err < bound, f"{case} world {w}: friction-loss efc_force relative error {err:.2e}"
     assert np.all(d.solver_niter.numpy() < m.opt_iterations), "the solver should converge"
     # same convergence test as MuJoCo's Newton solver, so about as many iterations from the same warm start
-    ours, ref = d.solver_niter.numpy().mean(), np.mean([x.solver_niter[0] for x in mjds])
+    ours, ref = d.solver_niter.numpy().mean(), np.mean([x.solver_niter[:max(1, x.nisland)].sum() for x in mjds])
     print(f"{case}: mean Newton iterations {ours:.2f}, MuJoCo {ref:.2f}")
     assert ours <= ref + 0.5, f"{case}: {ours:.2f} Newton iterations per world on average, MuJoCo {ref:.2f}"
 

@@ -186,19 +186,31 @@ TRUNCATED_XML = """<mujoco><option timestep="0.002" {option}/>
 
 
 @pytest.mark.parametrize("case", ["one tree, iterations 1", "one tree, 3 iterations of 2 points",
-                                  "three trees as one island, iterations 1"])
+                                  "three trees as one island, iterations 1", "three trees in islands, iterations 1",
+                                  "a pile of boxes in islands, 2 iterations of 3 points"])
 def test_truncated_newton_solves_as_mujoco(case):
     """A solve cut short by the model's ``iterations`` or ``ls_iterations`` (as fast RL settings do) ends where
     MuJoCo's does: MuJoCo's line search (its Newton steps, bracket and tolerance), its convergence test (the
-    Newton decrement over trace(M)) and its rule that a step of 0 ends the solve. A one-tree character falls onto
-    the floor and onto itself, or SOLVER_XML's arm, box and ball move with MuJoCo's islands off (MuJoCo solves
-    islands apart, wmimic a world at once: with islands on, that case ends 0.23 off); at each of 300 steps both
-    solve from MuJoCo's state (rounded to float32), and qacc and the iteration count are compared (equal in every
-    solve here). wmimic's former exact line search ended 0.03 and 0.54 off on the first two in qacc relative to
-    its largest entry."""
-    if case.startswith("three trees"):
+    Newton decrement over trace(M)) and its rule that a step of 0 ends the solve, on each island apart. A one-tree
+    character falls onto the floor and onto itself, or SOLVER_XML's arm, box and ball move with MuJoCo's islands
+    off or on (the arm's limits, the box's and the ball's contacts make up to three islands; a tree without rows
+    keeps qacc_smooth); at each of 300 steps both solve from MuJoCo's state (rounded to float32), and qacc, the
+    iteration count (summed over islands) and the islands (each dof's, and the rows') are compared. wmimic's former
+    exact line search ended 0.03 and 0.54 off on the first two in qacc relative to its largest entry; its former
+    solve of a world at once 0.23 off on the fourth. On tests/models/blocks.xml, boxes, a capsule and balls whose
+    contacts with each other join their trees into islands (several in most steps), that solve was 0.27 off and
+    had MuJoCo's iteration count in 58 of 300 steps."""
+    islands = "in islands" in case
+    if case.startswith("a pile"):
+        from conftest import TESTS
+        xml = (TESTS / "models" / "blocks.xml").read_text().replace(
+            '<option timestep="0.002"/>', '<option timestep="0.002" iterations="2" ls_iterations="3"/>')
+        mjm = mujoco.MjModel.from_xml_string(xml)
+        m, d, x = _side_by_side(mjm, 3, 0.3, np.zeros(0))
+    elif case.startswith("three trees"):
         xml = SOLVER_XML.format(solver="Newton").replace(
-            "/>", ' iterations="1" ls_iterations="4"><flag island="disable"/></option>', 1)
+            "/>", ' iterations="1" ls_iterations="4">' + ("" if islands else '<flag island="disable"/>')
+            + "</option>", 1)
         mjm = mujoco.MjModel.from_xml_string(xml)
         m, d, x = _side_by_side(mjm, 0, 0.5, np.float32([0.8, -1.0, 0.5]))
     else:
@@ -206,7 +218,7 @@ def test_truncated_newton_solves_as_mujoco(case):
             'tolerance="1e-12" iterations="3" ls_iterations="2"')
         mjm = mujoco.MjModel.from_xml_string(TRUNCATED_XML.format(option=option))
         m, d, x = _side_by_side(mjm, 1, 0.3, np.float32([2.3, -1.7]))
-    worst, same_niter, solved, truncated = 0.0, 0, 0, 0
+    worst, same_niter, solved, truncated, several = 0.0, 0, 0, 0, 0
     for _ in range(300):
         for f in (x.qpos, x.qvel, x.qacc_warmstart):
             f[:] = f.astype(np.float32)
@@ -218,10 +230,20 @@ def test_truncated_newton_solves_as_mujoco(case):
         if x.nefc:
             solved += 1
             worst = max(worst, float(np.abs(d.qacc.numpy()[0] - x.qacc).max() / (np.abs(x.qacc).max() + 1.0)))
-            same_niter += int(d.solver_niter.numpy()[0] == x.solver_niter[0])
-            truncated += int(x.solver_niter[0] == mjm.opt.iterations or x.solver[0].neval == mjm.opt.ls_iterations)
+            nisland = max(1, x.nisland) if islands else 1
+            same_niter += int(d.solver_niter.numpy()[0] == x.solver_niter[:nisland].sum())
+            truncated += int(any(x.solver_niter[i] == mjm.opt.iterations
+                                 or x.solver[i * mujoco.mjNSOLVER].neval == mjm.opt.ls_iterations
+                                 for i in range(nisland)))
+            if islands:
+                several += int(x.nisland > 1)
+                assert d.nisland.numpy()[0] == x.nisland
+                np.testing.assert_array_equal(d.dof_island.numpy()[0], x.dof_island)
+                rows = d.efc_rows.numpy()[0, :x.nefc]
+                np.testing.assert_array_equal(np.sort(d.efc_island.numpy()[0, rows]), np.sort(x.efc_island[:x.nefc]))
         mujoco.mj_step(mjm, x)
     assert solved > 200 and truncated > 50, "the solve should be cut short in many steps"
+    assert not islands or several > 100, "several islands should be solved apart in many steps"
     assert worst < 1e-3, f"qacc {worst:.2e} from MuJoCo's (relative to its largest entry)"
     assert same_niter >= 0.9 * solved, f"MuJoCo's iteration count in {same_niter} of {solved} solves"
 

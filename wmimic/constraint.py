@@ -94,28 +94,31 @@ def _solver_search(m: Model, d: Data):
               outputs=[d.solver_H], device=m.device)
     wp.launch_tiled(_sol.newton_kernel(m.nv), dim=d.nworld,
                     inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qM, d.efc_rows, d.nefc, d.efc_J, d.solver_grad,
-                            d.solver_done, d.solver_H],
+                            d.solver_done, d.solver_H, d.dof_island, d.solver_island],
                     outputs=[d.solver_search, d.solver_Mp, d.efc_Jp], block_dim=_dyn.TILE_BLOCK_DIM,
                     device=m.device)
 
 
 def _solver_check(m: Model, d: Data):
-    """MuJoCo's convergence test on the worlds not done, raising the loop's flag for those that go on."""
+    """MuJoCo's convergence test on the worlds not done, passing a converged island's world to its next island,
+    raising the loop's flag for those that go on."""
     d.solver_continue.zero_()
     wp.launch_tiled(_sol.solver_check, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, m.opt_iterations, m.opt_tolerance, d.qM, d.solver_grad, d.solver_search,
-                            d.solver_niter, d.solver_improvement],
-                    outputs=[d.solver_done, d.solver_continue], device=m.device)
+                            d.solver_island_niter, d.solver_improvement, d.nisland, d.dof_island],
+                    outputs=[d.solver_island, d.solver_start, d.solver_done, d.solver_continue], device=m.device)
 
 
-def _newton_iteration(m: Model, d: Data):
-    """One iteration in MuJoCo's order: line search and move, the new point's gradient, the next direction and the
-    convergence test."""
+def _solver_pass(m: Model, d: Data):
+    """One pass in MuJoCo's order: an island's start or an iteration's line search and move, with the new point's
+    gradient; the next direction; the convergence test."""
     wp.launch_tiled(_sol.solver_update, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
-                    inputs=[m.nv, m.opt_tolerance, m.opt_ls_iterations, m.opt_ls_tolerance, d.qM, d.efc_rows, d.nefc,
-                            d.qfrc_smooth, d.qacc_smooth, d.efc_J, d.efc_D, m.efc_frictionloss, d.efc_Jp, d.solver_Mp,
-                            d.solver_search, d.efc_Jaref, d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter,
-                            d.solver_done],
+                    inputs=[m.nv, int(not m.disable_warmstart), m.opt_tolerance, m.opt_ls_iterations,
+                            m.opt_ls_tolerance, m.efc_dofadr, m.efc_dofnum, m.efc_dof, m.efc_frictionloss, d.qM,
+                            d.efc_rows, d.nefc, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart, d.efc_J, d.efc_D,
+                            d.efc_aref, d.solver_Mp, d.solver_search, d.nisland, d.dof_island, d.efc_island,
+                            d.efc_Jp, d.efc_Jaref, d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter,
+                            d.solver_island, d.solver_start, d.solver_island_niter, d.solver_done],
                     outputs=[d.efc_state, d.solver_active, d.solver_nactive, d.solver_grad, d.solver_improvement],
                     device=m.device)
     _solver_search(m, d)
@@ -123,22 +126,21 @@ def _newton_iteration(m: Model, d: Data):
 
 
 def fwd_constraint(m: Model, d: Data):
-    """As mj_fwdConstraint: ``qacc`` from ``qacc_smooth`` by Newton's method on the primal problem, then
+    """As mj_fwdConstraint: ``qacc`` from ``qacc_smooth`` by Newton's method on the primal problem, island by
+    island as MuJoCo (one problem where islands are disabled; qacc_smooth on the dofs no row constrains), then
     ``efc_force``, ``efc_state`` and ``qfrc_constraint``; needs :func:`make_constraint` and fwd_acceleration.
     The solver iterates in float64 on the float32 problem data (the Hessian of a stiff contact problem is too
     ill-conditioned for a float32 solve to reach the problem's own precision)."""
     if m.njmax == 0:
         return
-    wp.launch_tiled(_sol.solver_init, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
-                    inputs=[m.nv, int(not m.disable_warmstart), m.opt_iterations, m.efc_dofadr, m.efc_dofnum,
-                            m.efc_dof, d.qM, d.qfrc_smooth, d.qacc_smooth, d.qacc_warmstart, d.efc_rows, d.nefc,
-                            d.efc_J, d.efc_D, m.efc_frictionloss, d.efc_aref],
-                    outputs=[d.solver_qacc, d.solver_cost, d.solver_niter, d.solver_done, d.efc_Jaref, d.efc_Jp,
-                             d.efc_state, d.solver_active, d.solver_nactive, d.solver_Ma, d.solver_grad],
-                    device=m.device)
-    _solver_search(m, d)
-    _solver_check(m, d)
-    wp.capture_while(d.solver_continue, _newton_iteration, m=m, d=d)
+    wp.launch(_sol.solver_islands, dim=d.nworld,
+              inputs=[m.nv, m.ntree, int(m.disable_island), m.dof_treeid, m.efc_treeadr, m.efc_treenum, m.efc_tree,
+                      d.qacc_smooth, d.efc_rows, d.nefc],
+              outputs=[d.tree_parent, d.tree_island, d.dof_island, d.efc_island, d.nisland, d.efc_state,
+                       d.solver_qacc, d.solver_island, d.solver_start, d.solver_niter, d.solver_done, d.solver_nactive],
+              device=m.device)
+    _solver_pass(m, d)
+    wp.capture_while(d.solver_continue, _solver_pass, m=m, d=d)
     wp.launch_tiled(_sol.solver_finish, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
                     inputs=[m.nv, m.njmax, m.efc_frictionloss, d.efc_D, d.efc_J, d.solver_active, d.solver_nactive,
                             d.solver_qacc],

@@ -695,6 +695,10 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     efc_dofnum = np.array([len(x) for x in row_dofs], dtype=np.int32)
     efc_dofadr = np.cumsum(efc_dofnum) - efc_dofnum
     efc_dof = np.array([i for x in row_dofs for i in x], dtype=np.int32)
+    row_trees = [sorted({int(mjm.dof_treeid[i]) for i in x}) for x in row_dofs]
+    efc_treenum = np.array([len(x) for x in row_trees], dtype=np.int32)
+    efc_treeadr = np.cumsum(efc_treenum) - efc_treenum
+    efc_tree = np.array([t for x in row_trees for t in x], dtype=np.int32)
     pair_body, pair_anc = [], []
     for b in range(1, mjm.nbody):
         a = b
@@ -859,6 +863,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         opt_ls_iterations=int(mjm.opt.ls_iterations),
         opt_ls_tolerance=float(mjm.opt.ls_tolerance),
         disable_warmstart=bool(flags & dsbl.mjDSBL_WARMSTART),
+        disable_island=bool(flags & dsbl.mjDSBL_ISLAND),
+        ntree=int(mjm.ntree),
+        dof_treeid=iarr(np.asarray(mjm.dof_treeid) if mjm.nv else np.zeros(1)),
         jnt_range=arr(mjm.jnt_range, wp.vec2),
         jnt_margin=arr(mjm.jnt_margin),
         body_dofmask=wp.array(cl["dofmask"], dtype=int, device=device),
@@ -916,6 +923,9 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         efc_dofadr=iarr(efc_dofadr),
         efc_dofnum=iarr(efc_dofnum),
         efc_dof=iarr(efc_dof if len(efc_dof) else np.zeros(1, dtype=np.int32)),
+        efc_treeadr=iarr(efc_treeadr),
+        efc_treenum=iarr(efc_treenum),
+        efc_tree=iarr(efc_tree if len(efc_tree) else np.zeros(1, dtype=np.int32)),
         efc_solimp=arr(np.asarray(rows["solimp"], dtype=np.float64).reshape(-1, 5), vec5),
         efc_k=arr(np.asarray(rows["k"], dtype=np.float64)),
         efc_b=arr(np.asarray(rows["b"], dtype=np.float64)),

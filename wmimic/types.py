@@ -184,6 +184,12 @@ class Model:
     """Line-search tolerance, a factor on tolerance (opt.ls_tolerance)."""
     disable_warmstart: bool
     """mjDSBL_WARMSTART is set."""
+    disable_island: bool
+    """mjDSBL_ISLAND is set: the solver takes a world's constraints as one problem, else island by island."""
+    ntree: int
+    """Kinematic trees (mjModel's ntree): the bodies under one child of the world."""
+    dof_treeid: wp.array
+    """Tree of each dof (nv,)."""
     jnt_range: wp.array
     """Joint ranges (njnt,) vec2."""
     jnt_margin: wp.array
@@ -302,6 +308,14 @@ class Model:
     efc_dof: wp.array
     """The dofs of each efc row, row after row, ascending (sum of efc_dofnum,); the row's Jacobian is zero on
     every other dof."""
+    efc_treeadr: wp.array
+    """First entry in ``efc_tree`` of each efc row (njmax,)."""
+    efc_treenum: wp.array
+    """Number of trees each efc row's dofs belong to (njmax,): 1, or 2 for a contact or equality between two
+    trees, or a tendon's trees."""
+    efc_tree: wp.array
+    """The trees of each efc row, row after row, ascending (sum of efc_treenum,): a row joins them into one
+    island."""
     efc_solimp: wp.array
     """solimp of each efc row, clamped as MuJoCo does (njmax,) 5-vector."""
     efc_k: wp.array
@@ -507,13 +521,32 @@ class Data:
     solver_cost: wp.array
     """Primal cost at qacc (nworld,)."""
     solver_niter: wp.array
-    """Newton iterations taken this step (nworld,)."""
+    """Newton iterations taken this step, summed over the islands (nworld,) (MuJoCo's solver_niter, summed)."""
     solver_improvement: wp.array
-    """The last iteration's cost decrease over trace(M), for the convergence test (nworld,) (solver scratch)."""
+    """The last iteration's cost decrease over trace(M) (the island's), for the convergence test (nworld,) (solver
+    scratch)."""
     solver_done: wp.array
-    """1 where the solver has converged (nworld,)."""
+    """1 where the solver has converged on every island (nworld,)."""
     solver_continue: wp.array
     """1 while some world's solver runs: the condition of the solver loop (1,)."""
+    nisland: wp.array
+    """Islands of each world (nworld,) (mjData's nisland): the groups of trees that constraint rows join, each
+    solved on its own as MuJoCo does; one holding every dof where islands are disabled; 0 without rows."""
+    tree_island: wp.array
+    """Island of each tree, -1 for a tree without constraint rows (nworld, ntree); islands are numbered by their
+    first tree, as MuJoCo's."""
+    dof_island: wp.array
+    """Island of each dof, -1 for an unconstrained dof, whose qacc is qacc_smooth (nworld, nv)."""
+    efc_island: wp.array
+    """Island of each instantiated row (nworld, njmax)."""
+    tree_parent: wp.array
+    """Union-find links between trees while islands are found (nworld, ntree) (scratch)."""
+    solver_island: wp.array
+    """The island the solver is on (nworld,)."""
+    solver_start: wp.array
+    """1 where the solver's next pass starts ``solver_island`` (its starting point and gradient) (nworld,)."""
+    solver_island_niter: wp.array
+    """Iterations on the current island, for its iteration limit (nworld,)."""
 
 
 def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]]:
@@ -595,4 +628,12 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "solver_improvement": ((nworld,), wp.float64),
         "solver_done": ((nworld,), int),
         "solver_continue": ((1,), int),
+        "nisland": ((nworld,), int),
+        "tree_island": ((nworld, max(1, m.ntree)), int),
+        "dof_island": ((nworld, m.nv), int),
+        "efc_island": ((nworld, m.njmax), int),
+        "tree_parent": ((nworld, max(1, m.ntree)), int),
+        "solver_island": ((nworld,), int),
+        "solver_start": ((nworld,), int),
+        "solver_island_niter": ((nworld,), int),
     }
