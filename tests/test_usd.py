@@ -340,6 +340,17 @@ def test_cylinders_and_ellipsoids_are_written(tmp_path):
     np.testing.assert_allclose(scale[0].Get(), [0.1, 0.2, 0.3], rtol=1e-6)
 
 
+def test_a_geom_usd_cannot_draw_is_named(tmp_path):
+    """A mesh geom (no USD shape for it here) is refused with the geom named, by its index where it has no name."""
+    mjm = mujoco.MjModel.from_xml_string("""<mujoco><asset><mesh name="tet" vertex="0 0 0 1 0 0 0 1 0 0 0 1"/>
+      </asset><worldbody><geom type="plane" size="0 0 1"/>
+      <body pos="0 0 1"><freejoint/><geom type="mesh" mesh="tet"/></body></worldbody></mujoco>""")
+    xpos = np.zeros((1, 1, mjm.nbody, 3))
+    xquat = np.tile([1.0, 0, 0, 0], (1, 1, mjm.nbody, 1))
+    with pytest.raises(ValueError, match=r"geom '#1': type mesh is not written to USD"):
+        write_usd(tmp_path / "mesh.usda", mjm, 30.0, xpos, xquat)
+
+
 def test_the_stage_records_its_character(tmp_path):
     """A stage of the hinge character records it, and reading it back (what wmimic render does) takes that
     character's geoms (two capsules per foot), not the humanoid's; a stage without the entry is the humanoid's."""
