@@ -305,6 +305,7 @@ def _island_start(
 @wp.kernel
 def solver_hessian(
     # Model:
+    cg: int,
     h_pair_i: wp.array[int],
     h_pair_j: wp.array[int],
     # Data in:
@@ -321,14 +322,17 @@ def solver_hessian(
     """H = M + J' diag(D over the quadratic rows) J on the lower triangle's pairs (i, j) that can be nonzero
     (``h_pair``: the mass matrix's (dof, ancestor dof), the dof pairs of the two bodies of a contact between two
     moving bodies, of an equality constraint and of a tendon with limit or friction-loss rows), the rows those of
-    ``solver_active`` whose state is quadratic; the other entries stay 0 from allocation. Launch dim:
-    (nworld, nhpair)."""
+    ``solver_active`` whose state is quadratic; the other entries stay 0 from allocation. For CG (``cg``), H = M.
+    Launch dim: (nworld, nhpair)."""
     worldid, pairid = wp.tid()
     if solver_done[worldid] != 0:
         return
     i = h_pair_i[pairid]
     j = h_pair_j[pairid]
     h = f64(qM[worldid, i, j])
+    if cg != 0:  # CG preconditions with M alone
+        solver_H[worldid, i, j] = h
+        return
     for k in range(solver_nactive[worldid]):
         r = solver_active[worldid, k]
         if efc_state[worldid, r] == 1:
@@ -338,15 +342,17 @@ def solver_hessian(
 
 @functools.cache
 def newton_kernel(nv: int) -> wp.Kernel:
-    """The Newton direction for ``nv`` dofs (the tile shape is a compile-time constant, hence a kernel per ``nv``):
-    search = H^-1 grad by a tiled float64 Cholesky of H's lower triangle (cuSolverDx on CUDA), then, with
-    p = -search, M p and J p of the instantiated rows, for the worlds not done; the direction is 0 off the island
-    being solved. One block per world.
-    Launch: ``wp.launch_tiled``, dim nworld."""
+    """The next search direction for ``nv`` dofs (the tile shape is a compile-time constant, hence a kernel per
+    ``nv``): Mgrad = H^-1 grad by a tiled float64 Cholesky of H's lower triangle (cuSolverDx on CUDA; H = M for
+    CG), 0 off the island being solved; then search = Mgrad (Newton's method, ``cg`` 0), or for CG MuJoCo's
+    Polak-Ribiere direction search = Mgrad + beta search with beta = max(0, grad' (Mgrad - Mgradold) /
+    max(MINVAL, gradold' Mgradold)), 0 on an island's first; then, with p = -search, M p and J p of the
+    instantiated rows, for the worlds not done. One block per world. Launch: ``wp.launch_tiled``, dim nworld."""
 
     @wp.kernel(enable_backward=False, module="unique")
     def solver_newton(
         # Model:
+        cg: int,
         efc_dofadr: wp.array[int],
         efc_dofnum: wp.array[int],
         efc_dof: wp.array[int],
@@ -360,7 +366,12 @@ def newton_kernel(nv: int) -> wp.Kernel:
         solver_H: wp.array3d[f64],
         dof_island: wp.array2d[int],
         solver_island: wp.array[int],
+        solver_island_niter: wp.array[int],
+        # Data in/out:
+        solver_gradold: wp.array2d[f64],
+        solver_Mgradold: wp.array2d[f64],
         # Data out:
+        solver_Mgrad: wp.array2d[f64],
         solver_search: wp.array2d[f64],
         solver_Mp: wp.array2d[f64],
         efc_Jp: wp.array2d[f64],
@@ -371,12 +382,30 @@ def newton_kernel(nv: int) -> wp.Kernel:
         nthread = wp.block_dim()
         h = wp.tile_load(solver_H[worldid], shape=(nv, nv))
         wp.tile_cholesky_inplace(h)
-        wp.tile_store(solver_search[worldid], wp.tile_cholesky_solve(h, wp.tile_load(solver_grad[worldid], shape=nv)))
+        wp.tile_store(solver_Mgrad[worldid], wp.tile_cholesky_solve(h, wp.tile_load(solver_grad[worldid], shape=nv)))
         _block_sync()
         island = solver_island[worldid]
+        num = f64(0.0)
+        den = f64(0.0)
         for i in range(lane, nv, nthread):  # the direction stays in the island (H is block diagonal over islands)
             if dof_island[worldid, i] != island:
-                solver_search[worldid, i] = f64(0.0)
+                solver_Mgrad[worldid, i] = f64(0.0)
+            if cg != 0:
+                num += solver_grad[worldid, i] * (solver_Mgrad[worldid, i] - solver_Mgradold[worldid, i])
+                den += solver_gradold[worldid, i] * solver_Mgradold[worldid, i]
+        beta = f64(0.0)
+        if cg != 0 and solver_island_niter[worldid] > 0:
+            beta = wp.max(f64(0.0), _block_sum(num) / wp.max(f64(MINVAL), _block_sum(den)))
+        for i in range(lane, nv, nthread):
+            mg = solver_Mgrad[worldid, i]
+            if cg != 0:
+                if beta != f64(0.0):
+                    mg += beta * solver_search[worldid, i]
+                solver_search[worldid, i] = mg
+                solver_gradold[worldid, i] = solver_grad[worldid, i]
+                solver_Mgradold[worldid, i] = solver_Mgrad[worldid, i]
+            else:
+                solver_search[worldid, i] = mg
         _block_sync()
         for i in range(lane, nv, nthread):
             solver_Mp[worldid, i] = -_m_row_dot(worldid, i, nv, qM, solver_search)
@@ -675,13 +704,14 @@ def solver_update(
 @wp.kernel
 def solver_check(
     # Model:
+    cg: int,
     nv: int,
     iterations: int,
     tolerance: float,
     # Data in:
     qM: wp.array3d[float],
     solver_grad: wp.array2d[f64],
-    solver_search: wp.array2d[f64],
+    solver_Mgrad: wp.array2d[f64],
     solver_island_niter: wp.array[int],
     solver_improvement: wp.array[f64],
     nisland: wp.array[int],
@@ -693,8 +723,8 @@ def solver_check(
     # Data out:
     solver_continue: wp.array[int],
 ):
-    """MuJoCo 4.0's convergence test on the current island, once the next Newton direction (search = H^-1 grad)
-    is known, with the gradient norm and the Newton decrement 1/2 grad' H^-1 grad over trace(M) (the island's):
+    """MuJoCo 4.0's convergence test on the current island, once the next direction is known, with the gradient
+    norm and Newton's decrement 1/2 grad' H^-1 grad (none for CG, ``cg``) over trace(M) (the island's):
     before the island's first iteration, done when both are below tolerance; after an iteration, when either is,
     or the improvement is (and positive), or at the iteration limit (``iterations`` per island, as MuJoCo's). A
     done island passes the solve to the next one (``solver_start``), the last ends the world's. While any world
@@ -710,11 +740,13 @@ def solver_check(
     for i in range(lane, nv, nthread):
         g = solver_grad[worldid, i]
         g2 += g * g
-        gs += g * solver_search[worldid, i]
+        gs += g * solver_Mgrad[worldid, i]
     gradient = scale * wp.sqrt(_block_sum(g2))
     decrement = wp.max(f64(0.0), f64(0.5) * scale * _block_sum(gs))
     tol = f64(tolerance)
     niter = solver_island_niter[worldid]
+    if cg != 0:  # CG has no Newton decrement
+        decrement = wp.where(niter == 0, f64(0.0), tol)
     if niter == 0:
         done = (gradient < tol and decrement < tol) or iterations == 0
     else:

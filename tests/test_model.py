@@ -187,7 +187,8 @@ TRUNCATED_XML = """<mujoco><option timestep="0.002" {option}/>
 
 @pytest.mark.parametrize("case", ["one tree, iterations 1", "one tree, 3 iterations of 2 points",
                                   "three trees as one island, iterations 1", "three trees in islands, iterations 1",
-                                  "a pile of boxes in islands, 2 iterations of 3 points"])
+                                  "a pile of boxes in islands, 2 iterations of 3 points",
+                                  "three trees in islands, CG, iterations 10"])
 def test_truncated_newton_solves_as_mujoco(case):
     """A solve cut short by the model's ``iterations`` or ``ls_iterations`` (as fast RL settings do) ends where
     MuJoCo's does: MuJoCo's line search (its Newton steps, bracket and tolerance), its convergence test (the
@@ -199,7 +200,8 @@ def test_truncated_newton_solves_as_mujoco(case):
     exact line search ended 0.03 and 0.54 off on the first two in qacc relative to its largest entry; its former
     solve of a world at once 0.23 off on the fourth. On tests/models/blocks.xml, boxes, a capsule and balls whose
     contacts with each other join their trees into islands (several in most steps), that solve was 0.27 off and
-    had MuJoCo's iteration count in 58 of 300 steps."""
+    had MuJoCo's iteration count in 58 of 300 steps. With solver="CG", MuJoCo's conjugate gradient (M-preconditioned,
+    Polak-Ribiere), where wmimic's Newton solve of a CG model was 1.4e-2 off at 10 iterations."""
     islands = "in islands" in case
     if case.startswith("a pile"):
         from conftest import TESTS
@@ -208,8 +210,9 @@ def test_truncated_newton_solves_as_mujoco(case):
         mjm = mujoco.MjModel.from_xml_string(xml)
         m, d, x = _side_by_side(mjm, 3, 0.3, np.zeros(0))
     elif case.startswith("three trees"):
-        xml = SOLVER_XML.format(solver="Newton").replace(
-            "/>", ' iterations="1" ls_iterations="4">' + ("" if islands else '<flag island="disable"/>')
+        xml = SOLVER_XML.format(solver="CG" if "CG" in case else "Newton").replace(
+            "/>", (' iterations="10">' if "CG" in case else ' iterations="1" ls_iterations="4">')
+            + ("" if islands else '<flag island="disable"/>')
             + "</option>", 1)
         mjm = mujoco.MjModel.from_xml_string(xml)
         m, d, x = _side_by_side(mjm, 0, 0.5, np.float32([0.8, -1.0, 0.5]))
@@ -242,10 +245,13 @@ def test_truncated_newton_solves_as_mujoco(case):
                 rows = d.efc_rows.numpy()[0, :x.nefc]
                 np.testing.assert_array_equal(np.sort(d.efc_island.numpy()[0, rows]), np.sort(x.efc_island[:x.nefc]))
         mujoco.mj_step(mjm, x)
-    assert solved > 200 and truncated > 50, "the solve should be cut short in many steps"
+    assert solved > 200 and truncated > (20 if "CG" in case else 50), "the solve should be cut short in many steps"
     assert not islands or several > 100, "several islands should be solved apart in many steps"
     assert worst < 1e-3, f"qacc {worst:.2e} from MuJoCo's (relative to its largest entry)"
-    assert same_niter >= 0.9 * solved, f"MuJoCo's iteration count in {same_niter} of {solved} solves"
+    # CG's gradient falls to 1e-14 (below tolerance) at MuJoCo's exact termination, to float32's floor in wmimic
+    # (above it), which then stops an iteration later, on the improvement
+    enough = 0.6 if "CG" in case else 0.9
+    assert same_niter >= enough * solved, f"MuJoCo's iteration count in {same_niter} of {solved} solves"
 
 
 @pytest.mark.parametrize("flag", [f for f in mujoco.mjtDisableBit.__members__ if f != "mjNDISABLE"])

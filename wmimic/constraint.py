@@ -87,15 +87,17 @@ def make_constraint(m: Model, d: Data):
 
 
 def _solver_search(m: Model, d: Data):
-    """The Newton direction of the worlds still running: the Hessian, then its Cholesky solve with M p and J p."""
+    """The next direction of the worlds still running: the Hessian (M for CG), then its Cholesky solve (and CG's
+    Polak-Ribiere step) with M p and J p."""
     wp.launch(_sol.solver_hessian, dim=(d.nworld, m.h_pair_i.shape[0]),
-              inputs=[m.h_pair_i, m.h_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J, d.efc_D,
-                      d.efc_state, d.solver_done],
+              inputs=[int(m.solver_cg), m.h_pair_i, m.h_pair_j, d.qM, d.solver_active, d.solver_nactive, d.efc_J,
+                      d.efc_D, d.efc_state, d.solver_done],
               outputs=[d.solver_H], device=m.device)
     wp.launch_tiled(_sol.newton_kernel(m.nv), dim=d.nworld,
-                    inputs=[m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qM, d.efc_rows, d.nefc, d.efc_J, d.solver_grad,
-                            d.solver_done, d.solver_H, d.dof_island, d.solver_island],
-                    outputs=[d.solver_search, d.solver_Mp, d.efc_Jp], block_dim=_dyn.TILE_BLOCK_DIM,
+                    inputs=[int(m.solver_cg), m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qM, d.efc_rows, d.nefc,
+                            d.efc_J, d.solver_grad, d.solver_done, d.solver_H, d.dof_island, d.solver_island,
+                            d.solver_island_niter, d.solver_gradold, d.solver_Mgradold],
+                    outputs=[d.solver_Mgrad, d.solver_search, d.solver_Mp, d.efc_Jp], block_dim=_dyn.TILE_BLOCK_DIM,
                     device=m.device)
 
 
@@ -104,8 +106,8 @@ def _solver_check(m: Model, d: Data):
     raising the loop's flag for those that go on."""
     d.solver_continue.zero_()
     wp.launch_tiled(_sol.solver_check, dim=d.nworld, block_dim=_sol.SOLVER_BLOCK_DIM,
-                    inputs=[m.nv, m.opt_iterations, m.opt_tolerance, d.qM, d.solver_grad, d.solver_search,
-                            d.solver_island_niter, d.solver_improvement, d.nisland, d.dof_island],
+                    inputs=[int(m.solver_cg), m.nv, m.opt_iterations, m.opt_tolerance, d.qM, d.solver_grad,
+                            d.solver_Mgrad, d.solver_island_niter, d.solver_improvement, d.nisland, d.dof_island],
                     outputs=[d.solver_island, d.solver_start, d.solver_done, d.solver_continue], device=m.device)
 
 

@@ -863,6 +863,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         opt_ls_iterations=int(mjm.opt.ls_iterations),
         opt_ls_tolerance=float(mjm.opt.ls_tolerance),
         disable_warmstart=bool(flags & dsbl.mjDSBL_WARMSTART),
+        solver_cg=mjm.opt.solver == int(mujoco.mjtSolver.mjSOL_CG),
         disable_island=bool(flags & dsbl.mjDSBL_ISLAND),
         ntree=int(mjm.ntree),
         dof_treeid=iarr(np.asarray(mjm.dof_treeid) if mjm.nv else np.zeros(1)),

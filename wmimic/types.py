@@ -184,6 +184,9 @@ class Model:
     """Line-search tolerance, a factor on tolerance (opt.ls_tolerance)."""
     disable_warmstart: bool
     """mjDSBL_WARMSTART is set."""
+    solver_cg: bool
+    """opt.solver is CG: MuJoCo's conjugate gradient (M-preconditioned, Polak-Ribiere), else Newton's method (also
+    for PGS, which agrees with MuJoCo's only where its solve converges)."""
     disable_island: bool
     """mjDSBL_ISLAND is set: the solver takes a world's constraints as one problem, else island by island."""
     ntree: int
@@ -512,7 +515,14 @@ class Data:
     solver_grad: wp.array
     """Cost gradient (nworld, nv) (solver scratch)."""
     solver_search: wp.array
-    """H^-1 grad, the negative Newton direction (nworld, nv) (solver scratch)."""
+    """The negative search direction (nworld, nv) (solver scratch): H^-1 grad for Newton's method; for CG,
+    M^-1 grad plus beta times the previous one (Polak-Ribiere)."""
+    solver_Mgrad: wp.array
+    """H^-1 grad (Newton) or M^-1 grad (CG) at the iterate (nworld, nv) (solver scratch)."""
+    solver_gradold: wp.array
+    """The previous iterate's gradient, for CG's beta (nworld, nv) (solver scratch)."""
+    solver_Mgradold: wp.array
+    """The previous iterate's M^-1 grad, for CG's beta (nworld, nv) (solver scratch)."""
     solver_H: wp.array
     """Newton Hessian M + J' D J over active rows, on the pairs ``h_pair_*`` (zeros elsewhere), float64
     (nworld, nv, nv)."""
@@ -621,6 +631,9 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "solver_Mp": ((nworld, m.nv), wp.float64),
         "solver_grad": ((nworld, m.nv), wp.float64),
         "solver_search": ((nworld, m.nv), wp.float64),
+        "solver_Mgrad": ((nworld, m.nv), wp.float64),
+        "solver_gradold": ((nworld, m.nv), wp.float64),
+        "solver_Mgradold": ((nworld, m.nv), wp.float64),
         "solver_qacc": ((nworld, m.nv), wp.float64),
         "solver_H": ((nworld, m.nv, m.nv), wp.float64),
         "solver_cost": ((nworld,), wp.float64),
