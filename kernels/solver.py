@@ -345,8 +345,9 @@ def newton_kernel(nv: int) -> wp.Kernel:
     """The next search direction for ``nv`` dofs (the tile shape is a compile-time constant, hence a kernel per
     ``nv``): Mgrad = H^-1 grad by a tiled float64 Cholesky of H's lower triangle (cuSolverDx on CUDA; H = M for
     CG), 0 off the island being solved; then search = Mgrad (Newton's method, ``cg`` 0), or for CG MuJoCo's
-    Polak-Ribiere direction search = Mgrad + beta search with beta = max(0, grad' (Mgrad - Mgradold) /
-    max(MINVAL, gradold' Mgradold)), 0 on an island's first; then, with p = -search, M p and J p of the
+    Polak-Ribiere direction search = Mgrad + beta search with beta = grad' (Mgrad - Mgradold) /
+    max(MINVAL, gradold' Mgradold), not clamped at 0 (a numpy CG matched MuJoCo 4.0.1's to 2e-13 so, and 4e-2 off
+    with the clamp), 0 on an island's first; then, with p = -search, M p and J p of the
     instantiated rows, for the worlds not done. One block per world. Launch: ``wp.launch_tiled``, dim nworld."""
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -395,7 +396,7 @@ def newton_kernel(nv: int) -> wp.Kernel:
                 den += solver_gradold[worldid, i] * solver_Mgradold[worldid, i]
         beta = f64(0.0)
         if cg != 0 and solver_island_niter[worldid] > 0:
-            beta = wp.max(f64(0.0), _block_sum(num) / wp.max(f64(MINVAL), _block_sum(den)))
+            beta = _block_sum(num) / wp.max(f64(MINVAL), _block_sum(den))
         for i in range(lane, nv, nthread):
             mg = solver_Mgrad[worldid, i]
             if cg != 0:
