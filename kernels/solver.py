@@ -746,13 +746,14 @@ def solver_check(
     decrement = wp.max(f64(0.0), f64(0.5) * scale * _block_sum(gs))
     tol = f64(tolerance)
     niter = solver_island_niter[worldid]
-    if cg != 0:  # CG has no Newton decrement
-        decrement = wp.where(niter == 0, f64(0.0), tol)
+    small_decrement = decrement < tol
+    if cg != 0:  # CG has no Newton decrement: the gradient alone decides before the first iteration
+        small_decrement = niter == 0
     if niter == 0:
-        done = (gradient < tol and decrement < tol) or iterations == 0
+        done = (gradient < tol and small_decrement) or iterations == 0
     else:
         improvement = solver_improvement[worldid]
-        done = (improvement > f64(0.0) and improvement < tol) or gradient < tol or decrement < tol or (
+        done = (improvement > f64(0.0) and improvement < tol) or gradient < tol or small_decrement or (
             niter >= iterations)
     if lane == 0:
         if not done:

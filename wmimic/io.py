@@ -595,6 +595,14 @@ def _constraint_layout(mjm: mujoco.MjModel) -> dict:
             "dofmask": mask}
 
 
+def _csr(lists: list[list[int]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-entry lists as (count, first index, the entries one list after another), int32; the entries hold one 0
+    where every list is empty (a kernel argument needs an element)."""
+    num = np.array([len(x) for x in lists], dtype=np.int32)
+    flat = np.array([i for x in lists for i in x] or [0], dtype=np.int32)
+    return num, np.cumsum(num, dtype=np.int32) - num, flat
+
+
 def _names(mjm: mujoco.MjModel, objtype: mujoco.mjtObj, n: int) -> list[str]:
     return [mujoco.mj_id2name(mjm, objtype, i) or "" for i in range(n)]
 
@@ -688,17 +696,10 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         dofs = np.flatnonzero(cl["dofmask"][mjm.geom_bodyid[g1]] | cl["dofmask"][mjm.geom_bodyid[g2]]).tolist()
         row_dofs += [dofs] * (1 if dim == 1 else 4)
     row_dofs += [[dof] if t < 0 else ten_dofs[t] for dof, t in zip(cl["fric_dof"], cl["fric_tendon"])]
-    ten_dofnum = np.array([len(x) for x in ten_dofs], dtype=np.int32)
-    ten_dofadr = np.cumsum(ten_dofnum) - ten_dofnum
-    ten_dof = np.array([i for x in ten_dofs for i in x], dtype=np.int32)
+    ten_dofnum, ten_dofadr, ten_dof = _csr(ten_dofs)
     assert len(row_dofs) == len(rows["type"])
-    efc_dofnum = np.array([len(x) for x in row_dofs], dtype=np.int32)
-    efc_dofadr = np.cumsum(efc_dofnum) - efc_dofnum
-    efc_dof = np.array([i for x in row_dofs for i in x], dtype=np.int32)
-    row_trees = [sorted({int(mjm.dof_treeid[i]) for i in x}) for x in row_dofs]
-    efc_treenum = np.array([len(x) for x in row_trees], dtype=np.int32)
-    efc_treeadr = np.cumsum(efc_treenum) - efc_treenum
-    efc_tree = np.array([t for x in row_trees for t in x], dtype=np.int32)
+    efc_dofnum, efc_dofadr, efc_dof = _csr(row_dofs)
+    efc_treenum, efc_treeadr, efc_tree = _csr([sorted({int(mjm.dof_treeid[i]) for i in x}) for x in row_dofs])
     pair_body, pair_anc = [], []
     for b in range(1, mjm.nbody):
         a = b
@@ -923,10 +924,10 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
         con_includemargin=arr(np.asarray(con["includemargin"], dtype=np.float64)),
         efc_dofadr=iarr(efc_dofadr),
         efc_dofnum=iarr(efc_dofnum),
-        efc_dof=iarr(efc_dof if len(efc_dof) else np.zeros(1, dtype=np.int32)),
+        efc_dof=iarr(efc_dof),
         efc_treeadr=iarr(efc_treeadr),
         efc_treenum=iarr(efc_treenum),
-        efc_tree=iarr(efc_tree if len(efc_tree) else np.zeros(1, dtype=np.int32)),
+        efc_tree=iarr(efc_tree),
         efc_solimp=arr(np.asarray(rows["solimp"], dtype=np.float64).reshape(-1, 5), vec5),
         efc_k=arr(np.asarray(rows["k"], dtype=np.float64)),
         efc_b=arr(np.asarray(rows["b"], dtype=np.float64)),
