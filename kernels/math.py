@@ -12,21 +12,42 @@ Spatial vectors follow MuJoCo: a 6-vector is ``(angular, linear)``; a composite 
 
 from __future__ import annotations
 
+import enum
+
 import warp as wp
 
-# Joint types, numbered as mjtJoint.
-JNT_FREE = wp.constant(0)
-JNT_BALL = wp.constant(1)
-JNT_SLIDE = wp.constant(2)
-JNT_HINGE = wp.constant(3)
 
-# Geom types, numbered as mjtGeom (those wmimic's kernels handle).
-GEOM_PLANE = wp.constant(0)
-GEOM_SPHERE = wp.constant(2)
-GEOM_CAPSULE = wp.constant(3)
-GEOM_ELLIPSOID = wp.constant(4)
-GEOM_CYLINDER = wp.constant(5)
-GEOM_BOX = wp.constant(6)
+class JointType(enum.IntEnum):
+    """The joint types wmimic simulates, numbered as mjtJoint: the allow-list ``put_model`` checks against."""
+
+    FREE = 0
+    BALL = 1
+    SLIDE = 2
+    HINGE = 3
+
+
+class GeomType(enum.IntEnum):
+    """The geom types wmimic's kernels handle, numbered as mjtGeom."""
+
+    PLANE = 0
+    SPHERE = 2
+    CAPSULE = 3
+    ELLIPSOID = 4
+    CYLINDER = 5
+    BOX = 6
+
+
+JNT_FREE = wp.constant(int(JointType.FREE))
+JNT_BALL = wp.constant(int(JointType.BALL))
+JNT_SLIDE = wp.constant(int(JointType.SLIDE))
+JNT_HINGE = wp.constant(int(JointType.HINGE))
+
+GEOM_PLANE = wp.constant(int(GeomType.PLANE))
+GEOM_SPHERE = wp.constant(int(GeomType.SPHERE))
+GEOM_CAPSULE = wp.constant(int(GeomType.CAPSULE))
+GEOM_ELLIPSOID = wp.constant(int(GeomType.ELLIPSOID))
+GEOM_CYLINDER = wp.constant(int(GeomType.CYLINDER))
+GEOM_BOX = wp.constant(int(GeomType.BOX))
 
 vec10 = wp.types.vector(length=10, dtype=wp.float32)
 """Composite inertia 10-vector (see the module docstring)."""
@@ -55,11 +76,13 @@ def store_qpos_quat(qpos: wp.array2d[float], worldid: int, adr: int, q: wp.quat)
 
 @wp.func
 def quat_to_wxyz(q: wp.quat) -> wp.vec4:
+    """``q`` as a ``w, x, y, z`` vec4 (the storage order of ``xquat``)."""
     return wp.vec4(q[3], q[0], q[1], q[2])
 
 
 @wp.func
 def quat_from_wxyz(v: wp.vec4) -> wp.quat:
+    """The ``w, x, y, z`` vec4 ``v`` (as ``xquat`` stores it) as a ``wp.quat``."""
     return wp.quat(v[1], v[2], v[3], v[0])
 
 

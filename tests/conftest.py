@@ -100,3 +100,39 @@ def assert_close(actual, expected, name: str, atol: float = 0.0, rtol: float = 0
     assert np.all(err <= bound), (
         f"{name}: max error {err.max():.3e} at {worst}: got {actual[worst]:.6g}, expected {expected[worst]:.6g}"
     )
+
+
+def reference_pd_ctrl(mjm: mujoco.MjModel, qpos: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """DeepMimic's PD control computed from MuJoCo's own model fields, independently of wmimic's layout: the
+    action holds a rotation vector per ball joint and a target per hinge or slide, joints in order, free joints
+    skipped. A motor (gain 1, no bias, unit gear along one dof) gets ``kp (target - q)`` with the body's kp
+    (``body_user[:, 0]``), the ball joint's error as MuJoCo's mju_subQuat, clamped to its ctrlrange; a position
+    actuator gets the target itself. Returns ctrl (nu,)."""
+    ctrl = np.zeros(mjm.nu)
+    adr = 0
+    for j in range(mjm.njnt):
+        jtype = mjm.jnt_type[j]
+        if jtype == mujoco.mjtJoint.mjJNT_FREE:
+            continue
+        qadr = mjm.jnt_qposadr[j]
+        n = 3 if jtype == mujoco.mjtJoint.mjJNT_BALL else 1
+        if n == 3:
+            q = qpos[qadr:qadr + 4] / np.linalg.norm(qpos[qadr:qadr + 4])
+            rotvec = np.asarray(action[adr:adr + 3], dtype=np.float64)
+            angle = np.linalg.norm(rotvec)
+            target, err = np.zeros(4), np.zeros(3)
+            mujoco.mju_axisAngle2Quat(target, rotvec / angle if angle > 0 else np.array([1.0, 0, 0]), angle)
+            mujoco.mju_subQuat(err, target, q)
+        else:
+            err = np.array([action[adr] - qpos[qadr]])
+        kp = mjm.body_user[mjm.jnt_bodyid[j], 0] if mjm.nuser_body else 0.0
+        for a in np.flatnonzero(mjm.actuator_trnid[:, 0] == j):
+            gear = mjm.actuator_gear[a, :n]
+            k = int(np.argmax(np.abs(gear)))
+            if mjm.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_AFFINE:
+                ctrl[a] = action[adr + k]
+            else:
+                lo, hi = mjm.actuator_ctrlrange[a]
+                ctrl[a] = np.clip(kp * err[k], lo, hi)
+        adr += n
+    return ctrl

@@ -52,7 +52,10 @@ def test_standing_pose_touches_floor(mjm):
 def test_character_data_readable(mjm):
     m = wmimic.put_model(mjm, device=DEVICE)
     kp = m.body_kp.numpy()
-    assert kp[_body(mjm, "chest")] == 1000 and m.body_kd.numpy()[_body(mjm, "chest")] == 100
+    chest = _body(mjm, "chest")
+    assert kp[chest] == 1000
+    # kd is the joint's MJCF damping, which the integrators treat implicitly
+    assert np.all(mjm.dof_damping[mjm.dof_bodyid == chest] == 100)
     assert set(np.flatnonzero(m.body_endeff.numpy())) == {
         _body(mjm, n) for n in ("right_ankle", "left_ankle", "right_wrist", "left_wrist")}
     assert m.body_diffweight.numpy()[1:].sum() == pytest.approx(4.8)
@@ -74,7 +77,9 @@ def test_matches_deepmimic_files(mjm):
         assert mjm.body_mass[b] == pytest.approx(body["Mass"]), joint["Name"]
         assert m.body_diffweight.numpy()[b] == pytest.approx(joint["DiffWeight"])
         assert m.body_endeff.numpy()[b] == joint["IsEndEffector"]
-        assert (m.body_kp.numpy()[b], m.body_kd.numpy()[b]) == gains[joint["Name"]]
+        kd = mjm.dof_damping[mjm.dof_bodyid == b]
+        assert m.body_kp.numpy()[b] == gains[joint["Name"]][0], joint["Name"]
+        assert np.all(kd == gains[joint["Name"]][1]), joint["Name"]
         jtype = {"none": mujoco.mjtJoint.mjJNT_FREE, "spherical": mujoco.mjtJoint.mjJNT_BALL,
                  "revolute": mujoco.mjtJoint.mjJNT_HINGE}.get(joint["Type"])
         if jtype is None:

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 import warp as wp
-from conftest import DEVICE, MODELS, TESTS, random_qpos
+from conftest import DEVICE, MODELS, TESTS, random_qpos, reference_pd_ctrl
 
 import wmimic
 
@@ -59,7 +59,7 @@ def _humanoid_states():
         states = []
         for t in times:
             while mjd.time < t - 1e-9:
-                mjd.ctrl[:] = wmimic.mujoco_pd_ctrl(m, mjd.qpos, action)
+                mjd.ctrl[:] = reference_pd_ctrl(mjm, mjd.qpos, action)
                 if push is not None:
                     mjd.xfrc_applied[:] = 0
                     if mjd.time < 0.2:
@@ -333,7 +333,7 @@ def _settle(mjm, m, steps, pd=True):
     for _ in range(steps):
         if pd:
             wmimic.pd_control(m, d, action)
-            x.ctrl[:] = wmimic.mujoco_pd_ctrl(m, x.qpos, np.zeros(m.nact))
+            x.ctrl[:] = reference_pd_ctrl(mjm, x.qpos, np.zeros(m.nact))
         wmimic.step(m, d)
         mujoco.mj_step(mjm, x)
     return d, x

@@ -1,5 +1,5 @@
-"""DeepMimic PD control: the kernel against a numpy/MuJoCo computation, a PD-controlled trajectory against a MuJoCo
-replay, and 10 s of free fall tracking a fixed pose."""
+"""DeepMimic PD control: the kernel against a computation from MuJoCo's own model fields, a PD-controlled trajectory
+against a MuJoCo replay, and 10 s of free fall tracking a fixed pose."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 import warp as wp
-from conftest import DEVICE, MODELS, random_qpos
+from conftest import DEVICE, MODELS, random_qpos, reference_pd_ctrl
 
 import wmimic
 
@@ -39,19 +39,21 @@ def test_action_layout():
     np.testing.assert_array_equal(m.host["dof_motor"], [-1] * 6 + list(range(28)))
 
 
-def test_pd_kernel_matches_mujoco_pd_ctrl():
+def test_pd_kernel_matches_reference():
     mjm, m, d, qpos, _, action = _humanoid(8, 1, scale=2.0)
     action[0] *= 50  # saturates: torques clamp at the limits
     wmimic.pd_control(m, d, wp.array(action, dtype=float, device=m.device))
     ours = d.ctrl.numpy()
-    ref = np.stack([wmimic.mujoco_pd_ctrl(m, qpos[i], action[i]) for i in range(len(qpos))])
+    ref = np.stack([reference_pd_ctrl(mjm, qpos[i], action[i]) for i in range(len(qpos))])
     np.testing.assert_allclose(ours, ref, atol=1e-3, rtol=1e-4)
+    replay = np.stack([wmimic.mujoco_pd_ctrl(m, qpos[i], action[i]) for i in range(len(qpos))])
+    np.testing.assert_allclose(replay, ref, atol=1e-3, rtol=1e-4)
     assert np.all(np.abs(ours[0]) <= mjm.actuator_ctrlrange[:, 1] + 1e-6)
     assert np.any(np.isclose(np.abs(ours[0]), mjm.actuator_ctrlrange[:, 1])), "the saturated world should clamp"
 
 
 def test_pd_trajectory_matches_mujoco_replay():
-    """60 substeps (0.1 s) under PD control: wmimic's kernel in the loop, MuJoCo with mujoco_pd_ctrl each step."""
+    """60 substeps (0.1 s) under PD control: wmimic's kernel in the loop, MuJoCo with the reference ctrl each step."""
     mjm, m, d, qpos, qvel, action = _humanoid(3, 2)
     act = wp.array(action, dtype=float, device=m.device)
     mjds = []
@@ -63,7 +65,7 @@ def test_pd_trajectory_matches_mujoco_replay():
         wmimic.control_step(m, d, act, nsubstep=20)
         for i, x in enumerate(mjds):
             for _ in range(20):
-                x.ctrl[:] = wmimic.mujoco_pd_ctrl(m, x.qpos, action[i])
+                x.ctrl[:] = reference_pd_ctrl(mjm, x.qpos, action[i])
                 mujoco.mj_step(mjm, x)
     err = np.abs(d.qpos.numpy() - np.stack([x.qpos for x in mjds])).max()
     assert err < 1e-3, f"qpos differs from the MuJoCo replay by {err:.2e}"
@@ -79,7 +81,7 @@ def test_free_fall_tracks_constant_pose_for_10_s():
     for k in range(steps // 20):
         wmimic.control_step(m, d, act, nsubstep=20)
         if k >= steps // 40:  # second half: after the transient
-            worst_late = max(worst_late, _tracking_error(m, d.qpos.numpy(), action))
+            worst_late = max(worst_late, _tracking_error(mjm, d.qpos.numpy(), action))
     qpos, qvel = d.qpos.numpy(), d.qvel.numpy()
     assert np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))
     np.testing.assert_allclose(d.time.numpy(), 10.0, rtol=1e-4)
@@ -87,17 +89,18 @@ def test_free_fall_tracks_constant_pose_for_10_s():
     assert np.abs(qvel[:, 6:]).max() < 0.01, "joints should be at rest on the target"
 
 
-def _tracking_error(m, qpos, action):
-    """Largest joint-space distance [rad] between each joint and its target, over worlds and joints."""
-    h = m.host
+def _tracking_error(mjm, qpos, action):
+    """Largest joint-space distance [rad] between each joint and its target, over worlds and joints (the action
+    layout: 3 numbers per ball joint, 1 per hinge, free joints skipped)."""
     worst = 0.0
     for w in range(len(qpos)):
-        for j in range(m.njnt):
-            adr = h["jnt_actadr"][j]
-            if adr < 0:
+        adr = 0
+        for j in range(mjm.njnt):
+            if mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
                 continue
-            qadr = h["jnt_qposadr"][j]
-            if h["jnt_type"][j] == int(mujoco.mjtJoint.mjJNT_BALL):
+            qadr = mjm.jnt_qposadr[j]
+            ball = mjm.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL
+            if ball:
                 target, err = np.zeros(4), np.zeros(3)
                 angle = np.linalg.norm(action[w, adr:adr + 3])
                 mujoco.mju_axisAngle2Quat(target, action[w, adr:adr + 3] / angle, angle)
@@ -105,6 +108,7 @@ def _tracking_error(m, qpos, action):
                 worst = max(worst, float(np.linalg.norm(err)))
             else:
                 worst = max(worst, abs(float(action[w, adr] - qpos[w, qadr])))
+            adr += 3 if ball else 1
     return worst
 
 

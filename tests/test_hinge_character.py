@@ -11,14 +11,16 @@ import mujoco
 import numpy as np
 import pytest
 import warp as wp
-from conftest import DEVICE, mujoco_kinematics
+from conftest import DEVICE, mujoco_kinematics, reference_pd_ctrl
 
 import wmimic
 from wmimic.bvh import read_bvh
 from wmimic.cli import main
-from wmimic.io import standing_bodies
+from wmimic.character import standing_bodies
 from wmimic.motion import MotionError
-from wmimic.retarget import _chain_rotation, _hinge_chain_angles, export_bvh, load_joint_map, retarget
+from wmimic.bvh import export_bvh
+from wmimic.jointmap import load_joint_map
+from wmimic.retarget import _chain_rotation, _hinge_chain_angles, retarget
 
 SERVO = """
 <mujoco model="servo">
@@ -71,9 +73,9 @@ def test_defaults_come_from_the_model(hinge):
 
 
 def test_servo_pd_matches_mujoco_with_self_collision(hinge):
-    """The PD kernel writes each hinge's target to its position actuator (mujoco_pd_ctrl does the same); under a
-    fixed random pose target the character falls from 5 cm up, its limbs and torso touching each other and the floor,
-    and stays within 1e-3 of mj_step over 0.5 s."""
+    """The PD kernel writes each hinge's target to its position actuator (as MuJoCo's own model fields say,
+    conftest.reference_pd_ctrl); under a fixed random pose target the character falls from 5 cm up, its limbs and torso
+    touching each other and the floor, and stays within 1e-3 of mj_step over 0.5 s."""
     m = wmimic.put_model(hinge, device=DEVICE)
     rng = np.random.default_rng(3)
     n = 3
@@ -85,7 +87,7 @@ def test_servo_pd_matches_mujoco_with_self_collision(hinge):
     act = wp.array(action, dtype=float, device=m.device)
     wmimic.pd_control(m, d, act)
     np.testing.assert_allclose(d.ctrl.numpy(), action, rtol=1e-6, atol=1e-7)
-    np.testing.assert_array_equal(wmimic.mujoco_pd_ctrl(m, qpos[0], action[0]), action[0])
+    np.testing.assert_array_equal(reference_pd_ctrl(hinge, qpos[0], action[0]), action[0])
     xs = []
     for i in range(n):
         x = mujoco.MjData(hinge)
@@ -96,7 +98,7 @@ def test_servo_pd_matches_mujoco_with_self_collision(hinge):
         wmimic.control_step(m, d, act, nsubstep=20)
         for i, x in enumerate(xs):
             for _ in range(20):
-                x.ctrl[:] = wmimic.mujoco_pd_ctrl(m, x.qpos, action[i])
+                x.ctrl[:] = reference_pd_ctrl(hinge, x.qpos, action[i])
                 mujoco.mj_step(hinge, x)
                 between += int(np.sum(hinge.geom_bodyid[x.contact.geom1] > 0))
     err = np.abs(d.qpos.numpy() - np.stack([x.qpos for x in xs])).max()

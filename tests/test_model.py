@@ -1,5 +1,5 @@
 """put_model refuses, naming the element and option, every model feature that wmimic would simulate differently
-from MuJoCo (wmimic.io._check_model); each accepted feature is matched against MuJoCo in its stage's tests."""
+from MuJoCo (wmimic.support.check_model); each accepted feature is matched against MuJoCo in its stage's tests."""
 
 from __future__ import annotations
 
@@ -461,7 +461,7 @@ def test_equality_constraints_step_as_mujoco():
     mjm = mujoco.MjModel.from_xml_path(str(TESTS / "models" / "equality.xml"))
     m = wmimic.put_model(mjm, device="cpu")
     assert m.neq == 4  # the inactive connect makes no rows
-    ours = np.flatnonzero(m.host["efc_type"] == wmimic.io.EFC_EQUALITY)
+    ours = np.flatnonzero(m.host["efc_type"] == wmimic.constraint.EfcType.EQUALITY)
     assert len(ours) == 3 + 6 + 1 + 1
     rng = np.random.default_rng(5)
     qvel = rng.normal(size=(4, mjm.nv)) * 0.5

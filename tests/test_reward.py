@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 import warp as wp
-from conftest import DEVICE, setup
+from conftest import setup
 
 import wmimic
 

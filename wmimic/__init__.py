@@ -6,7 +6,12 @@ and each pipeline stage is a function of ``(m, d)`` named as MuJoCo's.
 
 from __future__ import annotations
 
-from wmimic.constraint import collision, fwd_constraint, make_constraint, tendon
+from wmimic._warp_init import init_warp
+
+init_warp()
+
+from wmimic.collision import collision
+from wmimic.constraint import fwd_constraint, make_constraint, tendon
 from wmimic.control import control_step, mujoco_pd_ctrl, pd_control
 from wmimic.forward import (
     crb,
@@ -21,7 +26,9 @@ from wmimic.forward import (
     solve_m,
     step,
 )
-from wmimic.io import character_file, character_path, load_mjcf, make_data, put_model
+from wmimic.character import character_file, character_path
+from wmimic.io import make_data, put_model
+from wmimic.mjcf import load_mjcf
 from wmimic.motion import Motion, MotionError, load_motion, save_motion
 from wmimic.reference import reference_state
 from wmimic.reward import imitation_reward, pose_metrics, reward_buffers

@@ -15,7 +15,10 @@ import collections
 import mujoco
 import numpy as np
 
-from wmimic.io import EFC_KIND_NAMES, character_file, element_name, load_mjcf, model_name, put_model
+from wmimic.character import character_file
+from wmimic.constraint import EFC_TYPE_NAMES
+from wmimic.io import put_model
+from wmimic.mjcf import element_name, load_mjcf, model_name
 
 
 def _names(mjm: mujoco.MjModel, ids) -> list[str]:
@@ -23,14 +26,15 @@ def _names(mjm: mujoco.MjModel, ids) -> list[str]:
 
 
 def describe(mjm: mujoco.MjModel, m) -> dict:
-    """What ``put_model`` built from ``mjm``: sizes, collision pairs by geom types (with their contact slots),
-    constraint rows by kind, and the imitation parts (PD targets and what drives them, fall set, end effectors)."""
+    """Returns what ``put_model`` built from ``mjm``: sizes, contact slots by geom-type pair, constraint rows by
+    kind, and the imitation parts (PD targets and what drives them, why PD control cannot drive the model if it
+    cannot, the fall set)."""
     host = m.host
     pairs = collections.Counter()
     for g1, g2 in zip(host["con_geom1"], host["con_geom2"]):
         kind = " - ".join(mujoco.mjtGeom(mjm.geom_type[g]).name[7:].lower() for g in (g1, g2))
         pairs[kind] += 1
-    rows = collections.Counter(EFC_KIND_NAMES[int(k)] for k in host["efc_type"])
+    rows = collections.Counter(EFC_TYPE_NAMES[int(k)] for k in host["efc_type"])
     drives = collections.Counter()
     for a, servo in zip(host["dof_motor"], host["dof_servo"]):
         if a >= 0:
@@ -52,9 +56,9 @@ def describe(mjm: mujoco.MjModel, m) -> dict:
 
 
 def random_controls(mjm: mujoco.MjModel, worlds: int, rng: np.random.Generator) -> np.ndarray:
-    """A fixed control per world and actuator, uniform over the middle 20% of its ctrlrange (0 where the actuator
-    has no control limits): motors push, position actuators hold targets off zero, so that the actuators, their
-    gears and force limits take part in the comparison."""
+    """Returns a fixed control (worlds, nu) per world and actuator, uniform over the middle 20% of its ctrlrange (0
+    where the actuator has no control limits): motors push, position actuators hold targets off zero, so that the
+    actuators, their gears and force limits take part in the comparison."""
     lo, hi = np.asarray(mjm.actuator_ctrlrange).reshape(mjm.nu, 2).T
     mid, half = 0.5 * (lo + hi), 0.1 * (hi - lo)
     limited = np.asarray(mjm.actuator_ctrllimited, dtype=bool).reshape(mjm.nu)
@@ -103,13 +107,14 @@ def compare(mjm: mujoco.MjModel, m, worlds: int = 8, steps: int = 500, seed: int
 def check(model: str, worlds: int = 8, steps: int = 500, seed: int = 0, device: str | None = None) -> dict:
     """Loads ``model`` (a file or a shipped character's name), builds it with ``put_model`` and compares its steps
     with MuJoCo's (:func:`describe`, :func:`compare`). Raises ValueError, naming the element and option, for a
-    model wmimic refuses."""
+    model wmimic refuses. Returns the ``file``, :func:`describe`'s fields and ``mujoco``, :func:`compare`'s."""
     mjm = load_mjcf(character_file(model))
     m = put_model(mjm, device=device)
     return {"file": character_file(model), **describe(mjm, m), "mujoco": compare(mjm, m, worlds, steps, seed)}
 
 
 def print_report(res: dict):
+    """Prints a :func:`check` result as the few lines ``wmimic check`` shows."""
     print(f"{res['file']}: model {res['model']!r}, nq {res['nq']}, nv {res['nv']}, {res['nbody']} bodies, "
           f"{res['nu']} actuators, timestep {res['timestep']:g} s, {res['integrator']} integrator")
     slots = ", ".join(f"{k} {v}" for k, v in sorted(res["contact_slots"].items())) or "none"

@@ -1,47 +1,10 @@
 """The batched imitation environment: DeepMimic's motion imitation task for all worlds at once, on the device.
 
-Interface (``VecEnv`` style, torch tensors on the env's device, ``N = num_envs``):
-
-- ``reset() -> obs``: every world restarts (Reference State Initialization); ``obs`` is (N, obs_dim).
-- ``step(actions) -> obs, reward, done, info``: ``actions`` (N, action_dim) in normalized units (see below);
-  ``reward`` (N,) the imitation reward (with a task, DeepMimic's blend ``w_I r_imitation + w_G r_task``), 0 for a
-  world that fell this step; ``done`` (N,) bool. Finished worlds
-  restart at once, so ``obs`` is their new first observation; ``info["final_obs"]`` (N, obs_dim) holds the last
-  observation before any restart (to bootstrap timeouts), ``info["fall"]`` and ``info["timeout"]`` (N,) bool tell
-  why a world finished, ``info["episode_length"]`` (N,) its length in steps, ``info["terms"]`` the reward terms
-  (N,) each (pose, vel, end_eff, root, com; ``imitation``, their weighted total; ``task``, the task reward, with a
-  task); ``info["clip_done"]`` (N,) bool marks worlds that reached the end of a
-  clip that does not loop (a terminal state: no bootstrap, no fall).
-- ``state_dict()`` / ``load_state_dict(state)``: everything a run needs to continue exactly (physics state, episode
-  clocks, the random generator); ``obs`` the current observations.
-
-Observation (``EnvConfig.obs``). ``deepmimic`` (obs_dim = 2 + 15 (nbody - 1), 227 for the humanoid): the clip
-phase in [0, 1), the root height, then per body (in body order, world body excluded) its position relative to the
-root, its rotation as two axes (x and z of its frame) and its linear and angular velocities, all in the root's
-heading frame. ``tracking`` appends, for each of ``EnvConfig.target_steps`` (control steps ahead, 1 and 10 by
-default), the reference at that time as a target (9 nbody values, 144 for the humanoid): the reference root's
-position and rotation relative to the simulated root in its heading frame, which shows the policy how far the clip
-has drifted from it, and the reference pose relative to its own root (kernels/env.py). 515 values in all. A task
-appends its goal features (wmimic.tasks; 3 for heading).
-
-Action (action_dim = m.nact, 28 for the humanoid): PD targets (a rotation vector per ball joint, an angle per hinge,
-in joint order) in normalized units: by default (``residual``) the reference pose at the step's start plus
-``action_scale`` * action, ``action_scale`` = 1 rad; with ``residual=False`` DeepMimic's absolute targets,
-target = ``action_scale`` * action. PD control (wmimic.control) runs every physics substep of the control step.
-
-Physics (``EnvConfig.physics``): on CUDA wmimic's Warp kernels; on the CPU by default MuJoCo C itself (the
-reference wmimic's step matches, tests/test_contact.py), which steps all worlds on all cores while the PD control,
-reference motion, reward, observation and resets stay Warp kernels. Both run the same MJCF, PD torques and 600 Hz
-substeps; the ground-contact flag for termination comes from the state at the end of the control step.
-
-Episodes start at a clip time drawn uniformly (RSI; ``reset(start_times)`` gives fixed ones, for evaluation) and end
-on a fall, at the time limit, or at the end of a clip that does not loop. A fall is a ground contact of a body in
-the fall set, a root rotation more than 90 degrees from the reference root's (DeepMimic's root-rotation failure), or
-a non-finite state; the fall set and the root-rotation failure come from the clip (wmimic.motion.Termination:
-DeepMimic's per-skill settings) unless EnvConfig overrides them, and a clip that names no set uses the bodies the
-character flags with ``fall_contact`` (the humanoid's: every body but the feet). Falls and timeouts are told apart
-so that the learner bootstraps timeouts. On CUDA the substep loop is one
-captured graph and a step never synchronizes with the host.
+:class:`ImitationEnv` is a ``VecEnv``-style environment over torch tensors on its device (its docstring gives the
+interface, observation, action and termination); :class:`EnvConfig` holds its settings. Reference State
+Initialization draws each episode's start time from the clip; Early Termination ends it on a fall. On CUDA the
+substep loop is one captured graph and a step never synchronizes with the host; on the CPU MuJoCo C may step the
+physics while PD control, the reference, reward, observation and resets stay Warp kernels.
 """
 
 from __future__ import annotations
@@ -55,9 +18,11 @@ import torch
 import warp as wp
 from mujoco import rollout as _rollout
 
-from wmimic.constraint import collision
+from wmimic.collision import collision
 from wmimic.control import control_step, pd_control
-from wmimic.io import character_file, load_mjcf, make_data, put_model
+from wmimic.character import character_file
+from wmimic.io import make_data, put_model
+from wmimic.mjcf import load_mjcf
 from wmimic.kernels import env as _env
 from wmimic.motion import Termination, load_motion
 from wmimic.reference import reference_state
@@ -73,7 +38,7 @@ class EnvConfig:
     motion: str = "walk"
     """Clip: a shipped name or a path (.npz, or a DeepMimic .txt/.json)."""
     character: str = ""
-    """MJCF file of the character, or a shipped character's name (wmimic.io.character_file); the shipped humanoid
+    """MJCF file of the character, or a shipped character's name (wmimic.character.character_file); the shipped humanoid
     when empty."""
     num_envs: int = 16
     """Number of worlds."""
@@ -96,11 +61,11 @@ class EnvConfig:
     """PD target [rad] per unit of normalized action."""
     residual: bool = True
     """Targets relative to the reference pose of the step (target = reference + scale action); False gives
-    DeepMimic's absolute targets (target = scale action). Residual targets start from the reference's PD tracking
-    and learn faster early on (60 CPU iterations: +0.14 normalized return against +0.03; bench/env_cpu.py)."""
+    DeepMimic's absolute targets (target = scale action). Residual targets start from the reference's PD tracking,
+    so early learning starts from tracking the clip (bench/env_cpu.py compares the two)."""
     task: str = "none"
-    """Goal on top of imitation (wmimic.tasks): ``none`` (imitation alone) or ``heading`` (DeepMimic's
-    target-heading task)."""
+    """Goal on top of imitation, a name in ``wmimic.tasks.TASKS``: ``none`` (imitation alone), ``heading``
+    (DeepMimic's target-heading task) or ``strike`` (hit a target)."""
     task_options: dict = dataclasses.field(default_factory=dict)
     """Settings of the task (its ``OPTIONS``, e.g. ``{"speed": [1.0, 1.4]}`` for heading)."""
     imitation_weight: float = 0.7
@@ -110,12 +75,56 @@ class EnvConfig:
     physics: str = "auto"
     """Who integrates the substeps: "warp" (wmimic's kernels, any device), "mujoco" (MuJoCo C through
     mujoco.rollout on all CPU cores, CPU device only: the same MJCF, PD kernel and substeps, the simulator wmimic is
-    checked against, about 15 times faster than Warp's single-threaded CPU kernels, bench/env_cpu.py), or "auto":
-    warp on CUDA, mujoco on the CPU."""
+    checked against, faster on the CPU than Warp's single-threaded CPU kernels, bench/env_cpu.py), or "auto": warp
+    on CUDA, mujoco on the CPU."""
 
 
 class ImitationEnv:
-    """DeepMimic's imitation task over ``cfg.num_envs`` worlds on ``device`` (a Warp device name)."""
+    """DeepMimic's imitation task over ``cfg.num_envs`` worlds on ``device`` (a Warp device name).
+
+    Interface (``VecEnv`` style, torch tensors on the env's device, ``N = num_envs``):
+
+    - ``reset() -> obs``: every world restarts (Reference State Initialization); ``obs`` is (N, obs_dim).
+    - ``step(actions) -> obs, reward, done, info``: ``actions`` (N, action_dim) in normalized units (see below);
+      ``reward`` (N,) the imitation reward (with a task, DeepMimic's blend ``w_I r_imitation + w_G r_task``), 0 for a
+      world that fell this step; ``done`` (N,) bool. Finished worlds restart at once, so ``obs`` is their new first
+      observation; ``info["final_obs"]`` (N, obs_dim) holds the last observation before any restart (to bootstrap
+      timeouts), ``info["fall"]`` and ``info["timeout"]`` (N,) bool tell why a world finished,
+      ``info["episode_length"]`` (N,) its length in steps, ``info["terms"]`` the reward terms (N,) each (pose, vel,
+      end_eff, root, com; ``imitation``, their weighted total; ``task``, the task reward, with a task);
+      ``info["clip_done"]`` (N,) bool marks worlds that reached the end of a clip that does not loop (a terminal state:
+      no bootstrap, no fall).
+    - ``state_dict()`` / ``load_state_dict(state)``: everything a run needs to continue exactly (physics state, episode
+      clocks, the random generator); ``obs`` the current observations.
+
+    Observation (``EnvConfig.obs``). ``deepmimic`` (obs_dim = 2 + 15 (nbody - 1), 227 for the humanoid): the clip phase
+    in [0, 1), the root height, then per body (in body order, world body excluded) its position relative to the root,
+    its rotation as two axes (x and z of its frame) and its linear and angular velocities, all in the root's heading
+    frame. ``tracking`` appends, for each of ``EnvConfig.target_steps`` (control steps ahead, 1 and 10 by default), the
+    reference at that time as a target (9 nbody values, 144 for the humanoid): the reference root's position and
+    rotation relative to the simulated root in its heading frame, which shows the policy how far the clip has drifted
+    from it, and the reference pose relative to its own root (kernels/env.py). 515 values in all. A task appends its
+    goal features (wmimic.tasks; 3 for heading).
+
+    Action (action_dim = m.nact, 28 for the humanoid): PD targets (a rotation vector per ball joint, an angle per hinge,
+    in joint order) in normalized units: by default (``residual``) the reference pose at the step's start plus
+    ``action_scale`` * action, ``action_scale`` = 1 rad; with ``residual=False`` DeepMimic's absolute targets, target =
+    ``action_scale`` * action. PD control (wmimic.control) runs every physics substep of the control step.
+
+    Physics (``EnvConfig.physics``): on CUDA wmimic's Warp kernels; on the CPU by default MuJoCo C itself (the reference
+    wmimic's step matches, tests/test_contact.py), which steps all worlds on all cores while the PD control, reference
+    motion, reward, observation and resets stay Warp kernels. Both run the same MJCF, PD torques and 600 Hz substeps;
+    the ground-contact flag for termination comes from the state at the end of the control step.
+
+    Episodes start at a clip time drawn uniformly (RSI; ``reset(start_times)`` gives fixed ones, for evaluation) and end
+    on a fall, at the time limit, or at the end of a clip that does not loop. A fall is a ground contact of a body in
+    the fall set, a root rotation more than 90 degrees from the reference root's (DeepMimic's root-rotation failure), or
+    a non-finite state; the fall set and the root-rotation failure come from the clip (wmimic.motion.Termination:
+    DeepMimic's per-skill settings) unless EnvConfig overrides them, and a clip that names no set uses the bodies the
+    character flags with ``fall_contact`` (the humanoid's: every body but the feet). Falls and timeouts are told apart
+    so that the learner bootstraps timeouts. On CUDA the substep loop is one captured graph and a step never
+    synchronizes with the host.
+    """
 
     def __init__(self, cfg: EnvConfig, device: str | None = None, seed: int = 0):
         self.cfg = cfg

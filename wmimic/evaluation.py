@@ -28,6 +28,7 @@ import warp as wp
 from wmimic.checkpoint import KIND_POLICY, KIND_RUN, TrainingError, check_compatible, load_checkpoint
 from wmimic.config import TrainConfig
 from wmimic.env import ImitationEnv
+from wmimic.kernels.math import JointType
 from wmimic.ppo import ActorCritic
 from wmimic.reward import pose_metrics
 
@@ -38,8 +39,8 @@ POSE_FIELDS = {"body_pos_err": "body_pos_err_local", "body_pos_err_heading": "bo
 
 
 def start_times(env: ImitationEnv) -> torch.Tensor:
-    """The fixed start times [s] (num_envs,) of an evaluation: spread over a looping clip, 0 for one that does not
-    loop."""
+    """Returns the fixed start times [s] (num_envs,) of an evaluation: spread over a looping clip, 0 for one that
+    does not loop."""
     n, motion = env.num_envs, env.motion
     if motion.loop == "wrap":
         return torch.arange(n, dtype=torch.float32) * (float(motion.duration) / n)
@@ -47,7 +48,7 @@ def start_times(env: ImitationEnv) -> torch.Tensor:
 
 
 def episode_steps(env: ImitationEnv, t0: torch.Tensor) -> np.ndarray:
-    """The most control steps each world's episode can last from clip time ``t0`` (num_envs,)."""
+    """Returns the most control steps each world's episode can last from clip time ``t0`` (num_envs,)."""
     limit = int(round(env.cfg.time_limit / env.dt))
     if env.motion.loop == "wrap":
         return np.full(env.num_envs, limit)
@@ -64,7 +65,7 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
     obs = env.reset(t0)
     max_steps = episode_steps(env, t0)
     n = env.num_envs
-    joints = [j for j in range(env.m.njnt) if env.m.host["jnt_type"][j] != 0]  # all but the free root
+    joints = [j for j in range(env.m.njnt) if env.m.host["jnt_type"][j] != JointType.FREE]
     alive = np.ones(n, dtype=bool)
     ret = np.zeros(n)
     ret_imitation = np.zeros(n)
@@ -185,7 +186,12 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
     """Plays the checkpoint's policy deterministically (no resets: a world that falls stays down) and records the
     simulated and reference body poses at the control rate, for USD export, with the task's goals per frame
     (``goals``). The goals are the task's evaluation goals, or for the heading task ``heading_schedule``: (time
-    [s], heading [rad]) pairs, the first at time 0."""
+    [s], heading [rad]) pairs, the first at time 0.
+
+    Returns a dict: ``qpos``, ``xpos``, ``xquat`` and the reference's ``ref_qpos``, ``ref_xpos``, ``ref_xquat``
+    (frames, num_envs, ...), frames = the control steps in ``seconds`` plus the initial one (quaternions w, x, y,
+    z); ``goals`` (name -> (frames, num_envs, ...)); ``mjm``, ``character``, ``fps`` [1/s], ``ground`` (the ground
+    height [m]), ``falls`` (how many worlds fell) and ``target_radius`` [m] (the strike target's, 0 without)."""
     _, env, model = load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=1e9)
     if heading_schedule is not None:
         if env.task.name != "heading":

@@ -101,10 +101,6 @@ class Model:
     """Joint axis in the body frame (njnt,) vec3."""
     dof_bodyid: wp.array
     """Body of each dof (nv,)."""
-    dof_jntid: wp.array
-    """Joint of each dof (nv,)."""
-    dof_parentid: wp.array
-    """Parent dof of each dof, -1 for none (nv,)."""
     geom_type: wp.array
     """Geom type as mjtGeom (ngeom,)."""
     geom_bodyid: wp.array
@@ -159,7 +155,7 @@ class Model:
     """Address of each joint's PD targets in the action vector, -1 for free joints (njnt,)."""
     dof_motor: wp.array
     """The actuator that PD control drives for each dof, or -1 (nv,): a motor (unit gear along the dof, gain 1, no
-    bias) or a servo (a position actuator with unit gear; see wmimic.io._pd_layout)."""
+    bias) or a servo (a position actuator with unit gear; see wmimic.control.actuator_layout)."""
     dof_servo: wp.array
     """1 where ``dof_motor`` is a servo, whose ``ctrl`` is the target itself, 0 for a motor (nv,)."""
     pd_missing: str
@@ -277,6 +273,8 @@ class Model:
     """Friction-loss rows: one per dof with frictionloss > 0, the last efc rows (njmax - nfriction ..)."""
     fric_dof: wp.array
     """Dof of each friction-loss row, -1 for a tendon's (nfriction,): the dofs' rows first, then the tendons'."""
+    efc_type: wp.array
+    """Kind of each efc row, an :class:`wmimic.constraint.EfcType` (njmax,)."""
     efc_frictionloss: wp.array
     """frictionloss of each efc row, 0 but on friction-loss rows (njmax,)."""
     pair_geom1: wp.array
@@ -286,7 +284,7 @@ class Model:
     pair_slot: wp.array
     """First contact slot of each pair (npair,)."""
     pair_nslot: wp.array
-    """Contact slots of each pair (wmimic.io.PAIR_SLOTS) (npair,)."""
+    """Contact slots of each pair (``kernels/collision.PAIR_SLOTS``) (npair,)."""
     pair_margin: wp.array
     """Detection distance of each pair: margin + gap (the two geoms' summed, or the explicit pair's), as MuJoCo 4.0
     detects contacts (npair,)."""
@@ -351,15 +349,14 @@ class Model:
     """1 for an end effector, else 0 (nbody,)."""
     body_kp: wp.array
     """PD stiffness of the body's joint [N m/rad] (nbody,)."""
-    body_kd: wp.array
-    """PD damping of the body's joint [N m s/rad] (nbody,)."""
     body_fallcontact: wp.array
     """1 if ground contact of this body ends an episode (DeepMimic's EnableFallContact), else 0 (nbody,)."""
     ground_height: float
     """Height of the ground plane [m] used for heights above ground (0 for a plane through the origin)."""
 
     host: dict[str, np.ndarray] = dataclasses.field(default_factory=dict, repr=False)
-    """Host (numpy) copies of the integer layout arrays, for orchestration code that must not read the device."""
+    """Host (numpy) copies of the fields of ``wmimic.io.HOST_FIELDS`` and, in float64, ``qpos0``, ``body_mass`` and
+    ``body_diffweight``, for orchestration code that must not read the device."""
 
 
 @dataclasses.dataclass
@@ -650,3 +647,13 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "solver_start": ((nworld,), int),
         "solver_island_niter": ((nworld,), int),
     }
+
+
+def farray(x, device: str, dtype=float) -> wp.array:
+    """A Model constant on ``device``: ``x`` as a contiguous float array (or of ``dtype``, a Warp vector type)."""
+    return wp.array(np.ascontiguousarray(x), dtype=dtype, device=device)
+
+
+def iarray(x, device: str) -> wp.array:
+    """A Model constant on ``device``: ``x`` as a contiguous int32 array."""
+    return wp.array(np.ascontiguousarray(x, dtype=np.int32), dtype=int, device=device)

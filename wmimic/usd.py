@@ -1,23 +1,6 @@
 """USD export of rollouts and reference motions (usd-core's ``pxr``), openable in usdview, Blender or Omniverse.
 
-Layout of a written stage (``.usda`` text or ``.usdc`` binary, by the file's extension):
-
-    /World                      default prim, Xform
-      Ground                    Mesh, a square in the z = ground plane
-      env_0                     Xform translated by the world's display offset (a grid; poses are not changed)
-        sim/<body>              Xform per body: time-sampled translate and orient (the simulated xpos, xquat)
-          <geom>                Capsule (axis Z, height without the caps) / Sphere / Cube (size 2, scaled to the
-                                box's half sizes), placed by the geom's pose in the body
-        ref/<body>              the reference motion, translucent (displayOpacity), when a ghost is written
-        target                  the heading task's target direction, when written: an arrow (shaft Cube, head
-                                Cone) lying on the ground at the character's root, time-sampled translate and
-                                rotateZ (degrees from +x)
-        target_sphere           the strike task's target, when written: a Sphere of the target's radius with a
-                                time-sampled translate and displayColor (red until hit, then green)
-      env_1 ...
-
-Stage metadata: upAxis Z, metersPerUnit 1, timeCodesPerSecond = framesPerSecond = the export rate, start and end time
-codes 0 and nframe - 1. Every gprim has its extent authored.
+:func:`write_usd` writes a stage and describes its layout.
 """
 
 from __future__ import annotations
@@ -40,7 +23,7 @@ ARROW_LENGTH = 0.8
 
 
 def grid_offsets(nworld: int, spacing: float = 2.0) -> np.ndarray:
-    """Display offsets (nworld, 3) laying worlds out on a square grid in x and y."""
+    """Returns display offsets [m] (nworld, 3) laying worlds out on a square grid in x and y, ``spacing`` apart."""
     cols = max(1, math.ceil(math.sqrt(nworld)))
     return np.array([[(i % cols) * spacing, (i // cols) * spacing, 0.0] for i in range(nworld)])
 
@@ -83,7 +66,7 @@ def _add_geoms(stage, parent, mjm: mujoco.MjModel, body: int, color, opacity):
             prim.CreateRadiusAttr(1.0)
             extent = [(-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)]
         else:
-            from wmimic.io import element_name
+            from wmimic.mjcf import element_name
 
             name = element_name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g)
             raise ValueError(f"geom {name!r}: type {mujoco.mjtGeom(t).name[7:].lower()} is not written to USD "
@@ -170,7 +153,30 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
     at the root (body 1) and the strike task's ``target_sphere`` = (position (T, nworld, 3), hit (T, nworld),
     radius [m]). ``character`` (an MJCF file or a shipped character's name, "" for the humanoid) is recorded in the
     stage's ``customLayerData`` as ``wmimic:character``, so that ``wmimic render`` draws that character's geoms.
-    Returns what was written (path, frames, worlds, bodies, ghost, target)."""
+
+    Layout of the stage (``.usda`` text or ``.usdc`` binary, by the file's extension)::
+
+        /World                      default prim, Xform
+          Ground                    Mesh, a square in the z = ground plane
+          env_0                     Xform translated by the world's display offset (a grid; poses are not changed)
+            sim/<body>              Xform per body: time-sampled translate and orient (the simulated xpos, xquat)
+              <geom>                Capsule or Cylinder (axis Z, height without the caps) / Sphere / Cube (size 2)
+                                    / Sphere of radius 1 (an ellipsoid), the box and ellipsoid scaled by their
+                                    sizes, placed by the geom's pose in the body
+            ref/<body>              the reference motion, translucent (displayOpacity), when a ghost is written
+            target                  the heading task's target direction, when written: an arrow (shaft Cube, head
+                                    Cone) lying on the ground at the character's root, time-sampled translate and
+                                    rotateZ (degrees from +x)
+            target_sphere           the strike task's target, when written: a Sphere of the target's radius with a
+                                    time-sampled translate and displayColor (red until hit, then green)
+          env_1 ...
+
+    Stage metadata: upAxis Z, metersPerUnit 1, timeCodesPerSecond = framesPerSecond = ``fps``, start and end time
+    codes 0 and T - 1. Every gprim has its extent authored.
+
+    Returns what was written: ``path``, ``frames`` (T), ``worlds``, ``bodies`` (without the world body), ``ghost``
+    and ``target`` (whether a reference and a task target were written).
+    """
     from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
     path = os.fspath(path)
