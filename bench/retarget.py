@@ -3,7 +3,7 @@
     python bench/retarget.py ../shared/mocap/cmu/*.bvh --map cmu [--device cuda]
 
 For each file, the whole take (after the map's skipped frames) is retargeted twice, by the direct joint mapping
-alone and with the refinement through wmimic's kinematics, and both are measured by ``wmimic.retarget.report``.
+alone and with the refinement through wmimic's kinematics, and both are measured by ``wmimic.retarget_report.report``.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ wp.config.quiet = True
 
 import wmimic
 from wmimic.bvh import read_bvh
-from wmimic.retarget import load_joint_map, report, retarget
+from wmimic.jointmap import load_joint_map
+from wmimic.retarget import retarget
+from wmimic.retarget_report import report
 
 
 def main() -> int:

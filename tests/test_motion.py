@@ -10,8 +10,8 @@ import pytest
 from conftest import DEEPMIMIC, DEVICE, needs_deepmimic
 
 import wmimic
-from wmimic.retarget import lowest_point
 from wmimic.motion import MotionError, shipped_motions
+from wmimic.poses import lowest_point
 
 CLIPS = sorted(p.name for p in (DEEPMIMIC / "motions").glob("*.txt")) if (DEEPMIMIC / "motions").is_dir() else []
 # Clips that lie, roll or crawl on the floor: their mocap puts body origins a few centimetres into it.

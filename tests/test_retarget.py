@@ -1,4 +1,4 @@
-"""Retargeting BVH onto the humanoid (wmimic.retarget, wmimic.refine, kernels/retarget.py).
+"""Retargeting BVH onto the humanoid (wmimic.retarget, wmimic.retarget_report, wmimic.refine, kernels/retarget.py).
 
 The round trip: a clip of the humanoid itself is written as a BVH file with a Mixamo-style skeleton (extra spine,
 clavicle and toe joints, a T-pose rest, centimetres, y up, ZXY channels), then retargeted back with the shipped
@@ -14,13 +14,18 @@ import pathlib
 import mujoco
 import numpy as np
 import pytest
+import warp as wp
 from conftest import mujoco_kinematics
+from wmimic.kernels import retarget as kernels_retarget
 
 import wmimic
 from wmimic import quat
 from wmimic.bvh import read_bvh, write_bvh
 from wmimic.cli import main
-from wmimic.retarget import RetargetError, load_joint_map, report, retarget
+from wmimic.jointmap import RetargetError, load_joint_map
+from wmimic.poses import lowest_point
+from wmimic.retarget import retarget
+from wmimic.retarget_report import report
 
 SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared")
 CMU = os.path.join(SHARED, "mocap", "cmu")
@@ -93,6 +98,30 @@ def write_mixamo_bvh(path, mjm, qpos, frame_time):
     write_bvh(path, names, parents, offsets, root, local, frame_time, order="ZXY", units=0.01)
 
 
+def _mujoco_lowest_point(mjm, qpos):
+    """The lowest point [m] of the character's geoms over the frames ``qpos`` (nframe, nq), from MuJoCo's own
+    kinematics and each geom's support point along -z: a sphere's centre less its radius, a capsule's lower cap
+    centre (half its length along its axis) less its radius, a box's lowest corner (each half size along its axis's
+    vertical part)."""
+    d = mujoco.MjData(mjm)
+    low = np.inf
+    for q in qpos:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(mjm, d)
+        for g in np.flatnonzero(mjm.geom_bodyid > 0):
+            z, rot, size = d.geom_xpos[g, 2], d.geom_xmat[g].reshape(3, 3), mjm.geom_size[g]
+            if mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+                z = z - size[0]
+            elif mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                z = z - abs(rot[2, 2]) * size[1] - size[0]
+            elif mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+                z = z - np.abs(rot[2]) @ size
+            else:
+                raise AssertionError(f"geom {g}: type {mjm.geom_type[g]} has no lowest-point formula here")
+            low = min(low, z)
+    return low
+
+
 def _joint_errors(mjm, a, b):
     """Largest difference per joint between two qpos arrays: rotation angle for balls [rad], hinge angle."""
     out = {}
@@ -157,7 +186,90 @@ def test_round_trip_recovers_joint_angles(tmp_path, humanoid, clip, path):
     assert root_err.max() < 1e-4
     rep = report(res, mjm)
     assert rep["keypoint_err_max_m"] < 0.006 and rep["joint_limit_violations"] == 0
-    assert rep["lowest_point_m"] == pytest.approx(0.0, abs=1e-9)
+    # The retarget's promise: the clip's lowest geom point, over all frames, is on the floor.
+    low = _mujoco_lowest_point(mjm, got)
+    assert low == pytest.approx(0.0, abs=1e-9)
+    assert rep["lowest_point_m"] == pytest.approx(low, abs=1e-12)
+
+
+GEOM_TYPES = ("sphere", "capsule", "box", "cylinder", "ellipsoid")
+LOWEST_POINT_ATOL = 1e-6
+"""MuJoCo's plane contacts against the lowest points [m] (its plane-ellipsoid distance is iterative)."""
+
+
+def _geoms_over_floor(rng):
+    """A model with a floor and one free geom of each of :data:`GEOM_TYPES`, and a qpos that turns each at random
+    and holds it 0.2 to 0.4 m above the floor."""
+    bodies = "".join(f'<body pos="{i} 0 1"><freejoint/><geom type="{t}" size="{s}" margin="5"/></body>'
+                     for i, (t, s) in enumerate(zip(GEOM_TYPES, ("0.1", "0.05 0.2", "0.1 0.2 0.05", "0.08 0.15",
+                                                                  "0.05 0.1 0.2"))))
+    mjm = mujoco.MjModel.from_xml_string(f'<mujoco><worldbody><geom type="plane" size="0 0 1" margin="5"/>{bodies}'
+                                         "</worldbody></mujoco>")
+    qpos = mjm.qpos0.copy()
+    for i in range(len(GEOM_TYPES)):
+        q = rng.standard_normal(4)
+        qpos[7 * i + 2] = rng.uniform(0.2, 0.4)
+        qpos[7 * i + 3 : 7 * i + 7] = q / np.linalg.norm(q)
+    return mjm, qpos
+
+
+def test_lowest_point_matches_mujoco_plane_contacts():
+    """kernels/retarget.geom_lowest through wmimic.poses.lowest_point, for each geom type it covers, against the
+    distance of MuJoCo's contacts of the geom with the floor (a large margin makes contacts of separated geoms)."""
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        mjm, qpos = _geoms_over_floor(rng)
+        d = mujoco.MjData(mjm)
+        d.qpos[:] = qpos
+        mujoco.mj_forward(mjm, d)
+        g = np.arange(1, mjm.ngeom)
+        got = lowest_point(np.asarray(mjm.geom_type)[g], np.asarray(mjm.geom_size)[g], d.geom_xpos[g],
+                           d.geom_xmat.reshape(-1, 3, 3)[g])
+        want = np.full(len(g), np.inf)
+        for c in d.contact[: d.ncon]:
+            geom = max(c.geom1, c.geom2)
+            want[geom - 1] = min(want[geom - 1], c.dist)
+        for name, a, b in zip(GEOM_TYPES, got, want):
+            assert a == pytest.approx(b, abs=LOWEST_POINT_ATOL), name
+
+
+@wp.kernel
+def _lowest_sum(geom_type: wp.array[int], geom_size: wp.array[wp.vec3d], geom_xpos: wp.array[wp.vec3d],
+                geom_xmat: wp.array[wp.mat33d], total: wp.array[wp.float64]):
+    g = wp.tid()
+    wp.atomic_add(total, 0, kernels_retarget.geom_lowest(geom_type[g], geom_size[g], geom_xpos[g], geom_xmat[g]))
+
+
+def test_lowest_point_gradient():
+    """The derivatives of geom_lowest (which the refinement's floor term differentiates) by wp.Tape, in float64,
+    against central differences of wmimic.poses.lowest_point in each geom's position and rotation entries."""
+    mjm, qpos = _geoms_over_floor(np.random.default_rng(1))
+    d = mujoco.MjData(mjm)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(mjm, d)
+    g = np.arange(1, mjm.ngeom)
+    gtype, gsize = np.asarray(mjm.geom_type)[g], np.asarray(mjm.geom_size)[g]
+    pos, mat = d.geom_xpos[g].copy(), d.geom_xmat.reshape(-1, 3, 3)[g].copy()
+    xpos = wp.array(pos, dtype=wp.vec3d, device="cpu", requires_grad=True)
+    xmat = wp.array(mat, dtype=wp.mat33d, device="cpu", requires_grad=True)
+    total = wp.zeros(1, dtype=wp.float64, device="cpu", requires_grad=True)
+    tape = wp.Tape()
+    with tape:
+        wp.launch(_lowest_sum, dim=len(g), inputs=[wp.array(gtype, dtype=int, device="cpu"),
+                                                   wp.array(gsize, dtype=wp.vec3d, device="cpu"), xpos, xmat],
+                  outputs=[total], device="cpu")
+    tape.backward(total)
+    eps = 1e-6
+    for x, grad in ((pos, xpos.grad.numpy()), (mat, xmat.grad.numpy())):
+        fd = np.zeros_like(x)
+        for i in np.ndindex(x.shape):
+            x[i] += eps
+            hi = lowest_point(gtype, gsize, pos, mat).sum()
+            x[i] -= 2 * eps
+            lo = lowest_point(gtype, gsize, pos, mat).sum()
+            x[i] += eps
+            fd[i] = (hi - lo) / (2 * eps)
+        np.testing.assert_allclose(grad, fd, atol=1e-7)
 
 
 def test_floor_slope_taken_out(tmp_path, humanoid):

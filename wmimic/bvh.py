@@ -15,7 +15,8 @@ Semantics used here (those of the format's common readers):
   ``(1 / 0.45) * 2.54 / 100 = 0.056444`` m (ASF ``length 0.45``, inches): :data:`UNITS` ``"cmu"``.
 - End sites become joints without channels, named ``<parent>_End``.
 
-:func:`write_bvh` writes the same format (the tests build sources with a known answer with it).
+:func:`write_bvh` writes the same format (the tests build sources with a known answer with it); :func:`export_bvh`
+writes a character's clip with it (``wmimic export-bvh``).
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ from __future__ import annotations
 import dataclasses
 import os
 
+import mujoco
 import numpy as np
+
+from wmimic.poses import character_poses
 
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.0254 / 0.45}
 """Metres per file unit for the names accepted by ``--units`` (``cmu``: CMU's ASF unit, see the module doc)."""
@@ -345,3 +349,36 @@ def write_bvh(path: str | os.PathLike, names: list[str], parents, offsets, root_
         out.append(" ".join(f"{v:.6f}" for v in row))
     with open(path, "w") as fh:
         fh.write("\n".join(out) + "\n")
+
+
+def export_bvh(mjm: mujoco.MjModel, qpos: np.ndarray, frame_time: float, path: str | os.PathLike):
+    """Writes the frames ``qpos`` (nframe, nq) of a character as a BVH file (``wmimic export-bvh``), to look at in
+    animation tools or to retarget onto another character.
+
+    The BVH's joints are the character's bodies (world excluded), with their names; its rest pose (all rotations
+    zero) is the character's zero pose (``qpos0``), offsets are the zero pose's body positions relative to the
+    parent in world axes [m, z up, x forward], and each joint's rotation is its body's rotation from the zero pose.
+    A leaf body whose geoms are off its origin gets an End Site (``<body>_End``) at twice its geoms' mean centre,
+    so that the end segment has a direction (the head's top, the toe). Bodies whose joints sit at their origin (as
+    the humanoid's) are reproduced exactly: reading the file back gives the bodies' positions and rotations."""
+    n = qpos.shape[0]
+    zero = character_poses(mjm, np.asarray(mjm.qpos0, dtype=np.float64)[None])
+    xpos, xmat, _, _ = character_poses(mjm, qpos)
+    names = [mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(1, mjm.nbody)]
+    parent = [int(mjm.body_parentid[b]) - 1 for b in range(1, mjm.nbody)]
+    offsets = [zero[0][0, b] - (zero[0][0, p + 1] if p >= 0 else 0.0) for b, p in zip(range(1, mjm.nbody), parent)]
+    offsets[0] = np.zeros(3)
+    glob = np.einsum("nbij,bkj->nbik", xmat[:, 1:], zero[1][0, 1:])  # rotation from the zero pose, world axes
+    rot = [glob[:, i] if p < 0 else np.swapaxes(glob[:, p], -1, -2) @ glob[:, i] for i, p in enumerate(parent)]
+    has_child = set(parent)
+    geom_body = np.asarray(mjm.geom_bodyid)
+    for i in range(len(names)):
+        b = i + 1
+        centre = np.mean(mjm.geom_pos[geom_body == b], axis=0) if np.any(geom_body == b) else np.zeros(3)
+        if i in has_child or np.linalg.norm(centre) < 1e-6:
+            continue
+        names.append(f"{names[i]}_End")
+        parent.append(i)
+        offsets.append(zero[1][0, b] @ (2 * centre))
+        rot.append(np.broadcast_to(np.eye(3), (n, 3, 3)))
+    write_bvh(path, names, parent, np.array(offsets), xpos[:, 1], np.stack(rot, axis=1), frame_time, order="ZYX")

@@ -49,66 +49,38 @@ class _HelpFormatter(argparse.HelpFormatter):
 
 
 def play_motion(args: argparse.Namespace) -> int:
-    import mujoco
-    import numpy as np
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING
     import wmimic
-    from wmimic.io import lowest_point
     from wmimic.motion import default_motion
+    from wmimic.playback import play_motion as play
 
     mjm = wmimic.load_mjcf(wmimic.character_file(args.model or ""))
     m = wmimic.put_model(mjm, device=args.device)
     motion = wmimic.load_motion(args.motion or default_motion(m.model_name), m)
-    d = wmimic.make_data(m, args.num_envs)
-    offsets = np.arange(args.num_envs) * motion.duration / args.num_envs
-    nframe = int(round(args.seconds * args.fps)) + 1
-    floor = [g for g in range(m.ngeom) if mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
-    bodies = [g for g in range(m.ngeom) if g not in floor]
-    gtype = np.asarray(mjm.geom_type)[bodies]
-    gsize = np.asarray(mjm.geom_size)[bodies]
-    low = np.inf
-    root0 = None
-    frames_pos, frames_quat = [], []
-    for i in range(nframe):
-        d.time.assign(offsets + i / args.fps)
-        wmimic.reference_state(m, d, motion)
-        wmimic.kinematics(m, d)
-        z = lowest_point(gtype, gsize, d.geom_xpos.numpy()[:, bodies], d.geom_xmat.numpy()[:, bodies])
-        low = min(low, float(z.min()))
-        if root0 is None:
-            root0 = d.xpos.numpy()[:, 1].copy()
-        if args.usd:  # copies: on Warp's CPU device numpy() is a view that the next frame overwrites
-            frames_pos.append(d.xpos.numpy().copy())
-            frames_quat.append(d.xquat.numpy().copy())
-    travelled = np.linalg.norm((d.xpos.numpy()[:, 1] - root0)[:, :2], axis=1)
+    res = play(mjm, m, motion, args.num_envs, args.seconds, args.fps, record=bool(args.usd))
     print(f"motion {motion.name}: {motion.nframe} frames, {motion.duration:.3f} s per cycle, loop {motion.loop}")
     print(f"  source: {motion.source}")
-    print(f"played {nframe} frames at {args.fps:g} fps ({args.seconds:g} s) in {args.num_envs} worlds on "
+    print(f"played {res.nframe} frames at {args.fps:g} fps ({args.seconds:g} s) in {args.num_envs} worlds on "
           f"{m.device} through wmimic.kinematics ({m.nbody - 1} bodies, nq {m.nq}, nv {m.nv})")
-    print(f"  root travelled {travelled.mean():.3f} m (horizontal, mean over worlds)")
-    print(f"  lowest geom point {low:+.4f} m above the floor")
+    print(f"  root travelled {res.travelled.mean():.3f} m (horizontal, mean over worlds)")
+    print(f"  lowest geom point {res.lowest:+.4f} m above the floor")
     if args.usd:
         from wmimic.usd import write_usd
 
-        res = write_usd(args.usd, mjm, args.fps, np.stack(frames_pos), np.stack(frames_quat), ground=m.ground_height,
+        out = write_usd(args.usd, mjm, args.fps, res.xpos, res.xquat, ground=m.ground_height,
                         character=args.model or "")
-        print(f"wrote {res['path']}: {res['frames']} frames, {res['worlds']} worlds of {res['bodies']} bodies")
+        print(f"wrote {out['path']}: {out['frames']} frames, {out['worlds']} worlds of {out['bodies']} bodies")
     return 0
 
 
 def retarget_cmd(args: argparse.Namespace) -> int:
     import json
 
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING
-    wp.config.quiet = True
     import wmimic
     from wmimic.bvh import read_bvh
+    from wmimic.jointmap import RetargetError, load_joint_map
     from wmimic.motion import save_motion
-    from wmimic.retarget import CONTACT_HEIGHT, RetargetError, best_cycle, load_joint_map, report, retarget
+    from wmimic.retarget import cycle_range, retarget
+    from wmimic.retarget_report import format_report, report
 
     jmap = load_joint_map(args.map)
     bvh = read_bvh(args.bvh, args.units if args.units is not None else jmap.units)
@@ -117,9 +89,8 @@ def retarget_cmd(args: argparse.Namespace) -> int:
     start, end, loop = args.start, args.end, args.loop
     try:
         if args.cycle:
-            rough = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, refine=False)
-            first, last, mismatch = best_cycle(mjm, rough.motion.qpos, args.fps)
-            start, end, loop = start + first / args.fps, start + last / args.fps, True
+            start, end, mismatch = cycle_range(bvh, mjm, jmap, start=start, end=end, fps=args.fps)
+            loop = True
             print(f"cycle: {start:.4f} s to {end:.4f} s closes best (largest joint jump {mismatch:.3f} rad)")
         result = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, loop=loop, refine=not args.no_refine,
                           iterations=args.iterations, device=args.device)
@@ -133,32 +104,14 @@ def retarget_cmd(args: argparse.Namespace) -> int:
         json.dump(rep, f, indent=2)
     print(f"wrote {args.out}: {result.motion.nframe} frames at {args.fps:g} fps, {result.motion.duration:.3f} s, "
           f"loop {result.motion.loop}")
-    print(f"  {rep['source']}")
-    print(f"  keypoint error against the scaled source: mean {rep['keypoint_err_mean_m']:.3f} m, max "
-          f"{rep['keypoint_err_max_m']:.3f} m")
-    for name, e in rep["keypoints"].items():
-        print(f"    {name:<40} mean {e['mean_m']:.3f} m  max {e['max_m']:.3f} m")
-    for foot, v in rep["foot_skating_m_s"].items():
-        print(f"  {foot}: skating {v:.3f} m/s while within {100 * CONTACT_HEIGHT:g} cm of the floor "
-              f"({100 * rep['foot_contact_frac'][foot]:.0f} % of frames), within 3 cm "
-              f"{100 * rep['foot_within_3cm_frac'][foot]:.0f} % of frames")
-    print(f"  lowest point {rep['lowest_point_m']:+.4f} m; floor slope removed {rep['floor_tilt_deg']:.2f} deg")
-    print(f"  joint-limit violations {rep['joint_limit_violations']} (largest {rep['joint_limit_max_excess_rad']:.4f} "
-          f"rad)")
-    print(f"  root speed {rep['root_speed_m_s']:.3f} m/s, the scaled source's {rep['source_root_speed_m_s']:.3f} m/s")
-    if loop:
-        print(f"  loop: largest joint jump where the clip closes {rep['loop_mismatch_rad']:.3f} rad")
-    if rep["refine_loss"]:
-        print(f"  refinement objective {rep['refine_loss'][0]:.5f} -> {rep['refine_loss'][1]:.5f}")
+    print(format_report(rep))
     print(f"wrote {path}")
     return 0
 
 
 def play_cmd(args: argparse.Namespace) -> int:
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING
     from wmimic.evaluation import rollout
+    from wmimic.render import render_in_subprocess
     from wmimic.usd import write_usd
 
     if not (args.usd or args.mp4 or args.gif):
@@ -183,9 +136,9 @@ def play_cmd(args: argparse.Namespace) -> int:
                   f"{out['bodies']} bodies, with the reference as a translucent ghost{target}")
         for kind in ("mp4", "gif"):
             if getattr(args, kind):
-                rc = _render(usd, kind, getattr(args, kind), world="all" if args.num_envs > 1 else 0,
-                             camera="fixed" if args.num_envs > 1 else "follow", width=args.width,
-                             height=args.height, progress=not args.no_progress)
+                rc = render_in_subprocess(usd, kind, getattr(args, kind), world="all" if args.num_envs > 1 else 0,
+                                          camera="fixed" if args.num_envs > 1 else "follow", width=args.width,
+                                          height=args.height, progress=not args.no_progress)
                 if rc:
                     return rc
     return 0
@@ -253,9 +206,6 @@ def train_cmd(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING
     from wmimic import distributed as dist_mod
     from wmimic.checkpoint import load_checkpoint
     from wmimic.config import TrainConfig
@@ -265,16 +215,17 @@ def train_cmd(args: argparse.Namespace) -> int:
     from wmimic.train import Runner
 
     if args.nproc and args.nproc > 1 and not dist_mod.launched():
-        return _torchrun(args.nproc, args.argv)
+        return dist_mod.launch_torchrun(args.nproc, args.argv)
     device = args.device or _default_device()
     device_check(device)
     cuda = device.startswith("cuda")
     motion = args.motion
     if motion is None:
-        from wmimic.io import character_file, load_mjcf, model_name
+        import wmimic
+        from wmimic.mjcf import model_name
         from wmimic.motion import default_motion
 
-        motion = default_motion(model_name(load_mjcf(character_file(args.model or ""))))
+        motion = default_motion(model_name(wmimic.load_mjcf(wmimic.character_file(args.model or ""))))
     stem = pathlib.Path(str(motion)).stem
     out = args.out or (f"runs/{stem}" if args.task == "none" else f"runs/{stem}_{args.task}")
     if args.resume:
@@ -323,60 +274,12 @@ def train_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
-def _torchrun(nproc: int, argv: list[str]) -> int:
-    """Re-runs this ``wmimic train`` command under torchrun with ``nproc`` processes (NVLink multicast off)."""
-    import subprocess
-
-    from wmimic.distributed import NCCL_ENV
-
-    rest = []
-    skip = False
-    for i, a in enumerate(argv):
-        if skip:
-            skip = False
-            continue
-        if a == "--nproc":
-            skip = True
-            continue
-        if a.startswith("--nproc="):
-            continue
-        rest.append(a)
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}", "-m", "wmimic",
-           *rest]
-    print("wmimic train: " + " ".join(cmd))
-    return subprocess.call(cmd, env={**os.environ, **NCCL_ENV})
-
-
-def _render(usd: str, kind: str, out: str, frame: int = 0, world=0, camera: str = "follow", width: int = 640,
-            height: int = 480, progress: bool = True) -> int:
-    """Renders a written USD file (wmimic.render) in a fresh process, with the offscreen OpenGL that works here."""
-    import json
-    import subprocess
-
-    from wmimic.render import offscreen_platform
-
-    if not pathlib.Path(usd).is_file():
-        raise FileNotFoundError(f"{usd}: no such USD file")
-    platform = offscreen_platform()
-    print(f"wmimic render: MuJoCo's offscreen renderer, OpenGL through MUJOCO_GL={platform}", file=sys.stderr)
-    kwargs = {"usd_path": str(usd), "out": str(out), "kind": kind, "frame": frame,
-              "world": None if world == "all" else int(world), "camera": camera, "width": width, "height": height,
-              "progress": kind != "png" and progress}
-    # MuJoCo picks its OpenGL platform when first imported, and this process may have imported it: a fresh one
-    r = subprocess.run([sys.executable, "-m", "wmimic.render", json.dumps(kwargs)], stdout=subprocess.PIPE, text=True,
-                       check=False, env={**os.environ, "MUJOCO_GL": platform, "PYOPENGL_PLATFORM": platform})
-    if r.returncode != 0:
-        return r.returncode
-    res = json.loads(r.stdout.strip().splitlines()[-1])
-    what = f"frame {frame}" if kind == "png" else f"{res['frames']} frames at {res['fps']:g} fps"
-    print(f"wrote {res['path']}: {what}, {res['size'][0]}x{res['size'][1]}")
-    return 0
-
-
 def render_cmd(args: argparse.Namespace) -> int:
+    from wmimic.render import render_in_subprocess
+
     kind, out = next((k, getattr(args, k)) for k in ("png", "mp4", "gif") if getattr(args, k))
-    return _render(args.usd, kind, out, frame=args.frame, world=args.world, camera=args.camera, width=args.width,
-                   height=args.height, progress=not args.no_progress)
+    return render_in_subprocess(args.usd, kind, out, frame=args.frame, world=args.world, camera=args.camera,
+                                width=args.width, height=args.height, progress=not args.no_progress)
 
 
 def _world(text: str):
@@ -386,24 +289,17 @@ def _world(text: str):
 
 
 def export_bvh_cmd(args: argparse.Namespace) -> int:
-    import numpy as np
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING
     import wmimic
+    from wmimic.bvh import export_bvh
     from wmimic.motion import default_motion
-    from wmimic.retarget import export_bvh
+    from wmimic.playback import clip_qpos
 
     mjm = wmimic.load_mjcf(wmimic.character_file(args.model or ""))
     m = wmimic.put_model(mjm, device="cpu")
     motion = wmimic.load_motion(args.motion or default_motion(m.model_name), m)
-    frame_time = 1.0 / args.fps
-    times = np.arange(int(np.floor(motion.duration * args.fps + 1e-6)) + 1) * frame_time
-    d = wmimic.make_data(m, len(times))
-    d.time.assign(times)
-    wmimic.reference_state(m, d, motion)
-    export_bvh(mjm, d.qpos.numpy().astype(np.float64), frame_time, args.out)
-    print(f"wrote {args.out}: {len(times)} frames at {args.fps:g} fps ({motion.duration:.3f} s of {motion.name}), "
+    qpos = clip_qpos(m, motion, args.fps)
+    export_bvh(mjm, qpos, 1.0 / args.fps, args.out)
+    print(f"wrote {args.out}: {len(qpos)} frames at {args.fps:g} fps ({motion.duration:.3f} s of {motion.name}), "
           f"{m.nbody - 1} joints named as the bodies of {m.model_name!r}; metres, z up, x forward")
     return 0
 
@@ -438,9 +334,6 @@ def _version() -> str:
 def eval_cmd(args: argparse.Namespace) -> int:
     import json
 
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING
     from wmimic.evaluation import evaluate
 
     res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds,
@@ -457,9 +350,6 @@ def eval_cmd(args: argparse.Namespace) -> int:
 def check_cmd(args: argparse.Namespace) -> int:
     import json
 
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING
     from wmimic.check import check, print_report
 
     res = check(args.model, worlds=args.worlds, steps=args.steps, seed=args.seed, device=args.device)

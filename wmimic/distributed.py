@@ -10,6 +10,8 @@ logs and checkpoints; each rank saves its environment state beside them for ``--
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 
 import torch
 import torch.distributed as dist
@@ -21,6 +23,31 @@ NCCL_ENV = {"NCCL_NVLS_ENABLE": "0", "TORCH_SYMM_MEM_DISABLE_MULTICAST": "1"}
 def launched() -> bool:
     """True inside a torchrun launch with more than one process."""
     return int(os.environ.get("WORLD_SIZE", "1")) > 1
+
+
+def launch_torchrun(nproc: int, argv: list[str]) -> int:
+    """Re-runs the ``wmimic`` command line ``argv`` (a ``train`` command, ``--nproc`` dropped) under torchrun with
+    ``nproc`` processes, NVLink multicast off (:data:`NCCL_ENV`), and waits for it.
+
+    Returns:
+      torchrun's exit status.
+    """
+    rest = []
+    skip = False
+    for a in argv:
+        if skip:
+            skip = False
+            continue
+        if a == "--nproc":
+            skip = True
+            continue
+        if a.startswith("--nproc="):
+            continue
+        rest.append(a)
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}", "-m", "wmimic",
+           *rest]
+    print("wmimic train: " + " ".join(cmd))
+    return subprocess.call(cmd, env={**os.environ, **NCCL_ENV})
 
 
 class Distributed:

@@ -1,4 +1,4 @@
-"""Reference motions: the wmimic clip format, DeepMimic's motion files, and loop semantics.
+"""Reference motions: the wmimic clip format, DeepMimic's motion files, loop semantics and the search for a loop.
 
 wmimic clip format, version 1 (``.npz``, written by :func:`save_motion`):
 
@@ -40,11 +40,12 @@ import json
 import os
 import tempfile
 
+import mujoco
 import numpy as np
 import warp as wp
 
 from wmimic import quat
-from wmimic.kernels.math import JNT_BALL, JNT_FREE
+from wmimic.kernels.math import JNT_BALL, JNT_FREE, JNT_HINGE
 from wmimic.types import Model
 
 FORMAT = "wmimic.motion"
@@ -469,3 +470,57 @@ def save_motion(motion: Motion, path: str | os.PathLike):
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+
+
+def loop_mismatch(mjm: mujoco.MjModel, qpos: np.ndarray) -> float:
+    """The largest joint rotation [rad] between the first and last frame (hinges, ball joints; the root's tilt):
+    how far a ``wrap`` clip jumps where it closes."""
+    worst = 0.0
+    for j in range(mjm.njnt):
+        jtype, adr = mjm.jnt_type[j], int(mjm.jnt_qposadr[j])
+        if jtype == JNT_FREE:
+            # The root's heading may change over a cycle; compare its tilt (the rotated +z axis).
+            z0, z1 = (quat.rotate(qpos[f, 3:7], np.array([0.0, 0, 1])) for f in (0, -1))
+            worst = max(worst, float(np.arccos(np.clip(z0 @ z1, -1, 1))))
+        elif jtype == JNT_BALL:
+            dq = quat.mul(quat.conj(qpos[0, adr : adr + 4]), qpos[-1, adr : adr + 4])
+            worst = max(worst, float(np.linalg.norm(quat.log(dq))))
+        elif jtype == JNT_HINGE:
+            worst = max(worst, abs(float(qpos[-1, adr] - qpos[0, adr])))
+    return worst
+
+
+def best_cycle(mjm: mujoco.MjModel, qpos: np.ndarray, fps: float, min_seconds: float = 0.6) -> tuple[int, int, float]:
+    """The segment of a clip that closes best as a loop: frames ``(first, last)``, at least ``min_seconds`` apart,
+    whose poses differ least (mean joint rotation [rad] plus the root's height difference [m]); among segments
+    within 20 % of the best score the longest is taken.
+
+    Returns:
+      first, last and the segment's :func:`loop_mismatch`.
+    """
+    n = qpos.shape[0]
+    gap = int(np.ceil(min_seconds * fps))
+    if n <= gap:
+        raise MotionError(f"the clip has {n} frames at {fps:g} fps; a cycle needs more than {min_seconds:g} s")
+    angles = []
+    for j in range(mjm.njnt):
+        jtype, adr = mjm.jnt_type[j], int(mjm.jnt_qposadr[j])
+        if jtype == JNT_BALL:
+            angles.append(("ball", adr))
+        elif jtype == JNT_HINGE:
+            angles.append(("hinge", adr))
+    score = np.full((n, n), np.inf)
+    for i in range(n - gap):
+        js = np.arange(i + gap, n)
+        diff = np.abs(qpos[js, 2] - qpos[i, 2])
+        for kind, adr in angles:
+            if kind == "ball":
+                dq = quat.mul(quat.conj(qpos[i, adr : adr + 4])[None], qpos[js, adr : adr + 4])
+                diff = diff + np.linalg.norm(quat.log(dq), axis=-1) / len(angles)
+            else:
+                diff = diff + np.abs(qpos[js, adr] - qpos[i, adr]) / len(angles)
+        score[i, js] = diff
+    best = score.min()
+    ok = np.argwhere(score <= 1.2 * best)
+    first, last = max(ok, key=lambda ij: ij[1] - ij[0])
+    return int(first), int(last), loop_mismatch(mjm, qpos[[first, last]])

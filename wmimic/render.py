@@ -238,7 +238,7 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(frames), unit="frame", dynamic_ncols=True, desc="render")
+        bar = tqdm(total=len(frames), unit="frame", dynamic_ncols=True, desc="render", disable=None)
     with mujoco.Renderer(scene_model, height, width, max_geom=ngeom) as renderer:
         for k in frames:
             cam.lookat[:] = (center[0], center[1], 0.9) if camera == "fixed" else (track[k, 0], track[k, 1], 0.9)
@@ -296,6 +296,32 @@ def render(usd_path, out, kind: str, frame: int = 0, world: int | None = 0, came
             writer.append_data(img)
             n += 1
     return {"path": os.fspath(out), "frames": n, "size": [width, height], "fps": fps}
+
+
+def render_in_subprocess(usd: str, kind: str, out: str, frame: int = 0, world: int | str = 0, camera: str = "follow",
+                         width: int = 640, height: int = 480, progress: bool = True) -> int:
+    """Renders a written USD file as :func:`render` does, in a fresh process (``python -m wmimic.render``) with
+    ``MUJOCO_GL`` set to :func:`offscreen_platform`'s: MuJoCo picks its OpenGL platform when first imported, and
+    the calling process may have imported it. ``world``: a world index or ``"all"``. Prints what was written.
+
+    Returns:
+      the render process's exit status (0 when written).
+    """
+    if not os.path.isfile(usd):
+        raise FileNotFoundError(f"{usd}: no such USD file")
+    platform = offscreen_platform()
+    print(f"wmimic render: MuJoCo's offscreen renderer, OpenGL through MUJOCO_GL={platform}", file=sys.stderr)
+    kwargs = {"usd_path": str(usd), "out": str(out), "kind": kind, "frame": frame,
+              "world": None if world == "all" else int(world), "camera": camera, "width": width, "height": height,
+              "progress": kind != "png" and progress}
+    r = subprocess.run([sys.executable, "-m", "wmimic.render", json.dumps(kwargs)], stdout=subprocess.PIPE, text=True,
+                       check=False, env={**os.environ, "MUJOCO_GL": platform, "PYOPENGL_PLATFORM": platform})
+    if r.returncode != 0:
+        return r.returncode
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    what = f"frame {frame}" if kind == "png" else f"{res['frames']} frames at {res['fps']:g} fps"
+    print(f"wrote {res['path']}: {what}, {res['size'][0]}x{res['size'][1]}")
+    return 0
 
 
 def main(argv: list[str]) -> int:

@@ -1,0 +1,62 @@
+"""A character's poses over a clip's frames, by MuJoCo's kinematics, and the lowest point of its geoms (the host
+side of ``kernels/retarget.geom_lowest``, which the retargeting refinement differentiates)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import warp as wp
+
+from wmimic.kernels import retarget as _k
+
+
+def character_poses(mjm: mujoco.MjModel, qpos: np.ndarray):
+    """MuJoCo's forward kinematics of each frame of ``qpos`` (nframe, nq).
+
+    Returns:
+      body positions [m] (nframe, nbody, 3), body rotation matrices (nframe, nbody, 3, 3), geom positions [m]
+      (nframe, ngeom, 3) and geom rotation matrices (nframe, ngeom, 3, 3).
+    """
+    d = mujoco.MjData(mjm)
+    n = qpos.shape[0]
+    xpos, xmat = np.zeros((n, mjm.nbody, 3)), np.zeros((n, mjm.nbody, 3, 3))
+    gpos, gmat = np.zeros((n, mjm.ngeom, 3)), np.zeros((n, mjm.ngeom, 3, 3))
+    for f in range(n):
+        d.qpos[:] = qpos[f]
+        mujoco.mj_kinematics(mjm, d)
+        xpos[f], xmat[f] = d.xpos, d.xmat.reshape(-1, 3, 3)
+        gpos[f], gmat[f] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
+    return xpos, xmat, gpos, gmat
+
+
+def body_geoms(mjm: mujoco.MjModel) -> np.ndarray:
+    """The geoms (indices) of the character's bodies: every geom but the world body's (the floor)."""
+    return np.flatnonzero(np.asarray(mjm.geom_bodyid) > 0)
+
+
+def lowest_point(geom_type: np.ndarray, geom_size: np.ndarray, geom_xpos: np.ndarray,
+                 geom_xmat: np.ndarray) -> np.ndarray:
+    """Height of the lowest point of each geom [m], as ``kernels/retarget.geom_lowest`` computes it (spheres,
+    capsules, boxes, cylinders, ellipsoids; other types give their centre), in float64 on Warp's CPU device.
+
+    Args:
+      geom_type, geom_size: the geoms' MuJoCo types (ngeom,) and sizes [m] (ngeom, 3).
+      geom_xpos, geom_xmat: their positions [m] (..., ngeom, 3) and rotation matrices (..., ngeom, 3, 3), any
+        leading axes (frames, worlds).
+
+    Returns:
+      the heights [m] (..., ngeom), float64.
+    """
+    lead = geom_xpos.shape[:-2]
+    ngeom = len(geom_type)
+    nframe = int(np.prod(lead, dtype=np.int64))
+    out = wp.empty((nframe, ngeom), dtype=wp.float64, device="cpu")
+    wp.launch(_k.lowest_point, dim=(nframe, ngeom), device="cpu",
+              inputs=[wp.array(np.asarray(geom_type, dtype=np.int32), dtype=int, device="cpu"),
+                      wp.array(np.asarray(geom_size, dtype=np.float64), dtype=wp.vec3d, device="cpu"),
+                      wp.array(np.asarray(geom_xpos, dtype=np.float64).reshape(nframe, ngeom, 3), dtype=wp.vec3d,
+                               device="cpu"),
+                      wp.array(np.asarray(geom_xmat, dtype=np.float64).reshape(nframe, ngeom, 3, 3),
+                               dtype=wp.mat33d, device="cpu")],
+              outputs=[out])
+    return out.numpy().reshape(*lead, ngeom)
