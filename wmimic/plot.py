@@ -64,10 +64,13 @@ def plot_runs(run_dirs: list[str | os.PathLike], out: str | os.PathLike, smooth:
         for row, (key, ylabel) in enumerate(panels):
             if key not in cols:
                 continue
-            y = _moving_average(cols[key], smooth)
+            sparse = key.startswith("eval_")  # evaluations: their own rows only, each drawn as a point
+            y = cols[key] if sparse else _moving_average(cols[key], smooth)
+            keep = [i for i, v in enumerate(y) if math.isfinite(v)] if sparse else range(len(y))
             for col, x in enumerate((samples, minutes)):
                 ax = axes[row][col]
-                ax.plot(x, y, label=label, linewidth=1.2)
+                ax.plot([x[i] for i in keep], [y[i] for i in keep], label=label, linewidth=1.2,
+                        marker="o" if sparse else None, markersize=3)
                 ax.set_ylabel(ylabel)
                 ax.grid(alpha=0.3)
     axes[-1][0].set_xlabel("samples [millions]")

@@ -2,30 +2,9 @@
 evaluations and its checkpoints, with exact resumption.
 
 The pieces, as rsl_rl splits them: :class:`wmimic.storage.RolloutStorage` (one iteration's transitions and the
-GAE returns), :class:`wmimic.ppo.PPO` (the update and its adaptive learning rate), :class:`Runner` (the loop),
-:mod:`wmimic.checkpoint` (files) and :mod:`wmimic.evaluation` (the evaluations).
-
-Run directory: ``config.json`` (the resolved configuration), ``metrics.csv`` and TensorBoard event files (one row /
-scalar set per iteration), ``last.pt`` (every iteration) and ``best.pt`` (the best evaluation so far), both written
-atomically (a temporary file in the same folder, then ``os.replace``). ``--resume`` continues exactly where the run
-stopped. Ctrl-C lets the running iteration finish and its checkpoint be written; a second Ctrl-C stops at once and
-discards the unfinished iteration (``last.pt`` keeps the one before).
-
-Checkpoint selection. Every ``eval_every`` iterations, and after the run's last one, the policy's mean action runs
-``eval_envs`` episodes of ``eval_seconds`` from fixed start times on a separate batch of worlds
-(wmimic.evaluation); the one with the best normalized return is ``best.pt``. The evaluation draws nothing from
-training's random generators, so a run with evaluations trains exactly as one without, and resumes exactly.
-
-Columns of ``metrics.csv`` (and TensorBoard scalars), one row per iteration: ``env_steps`` (samples so far),
-``steps_per_s``, ``wall_s`` (training time so far [s], summed over resumes), ``reward`` and ``reward_<term>`` (mean
-per control step; 1 is the most; the imitation terms, ``reward_imitation`` their weighted total and, with a task,
-``reward_task``), ``episode_length`` [control steps] and ``episode_return`` of the episodes that
-ended in the iteration, ``fall_rate`` (the fraction of worlds that fell at least once during the iteration's
-rollout), ``episode_fall_fraction`` (of the episodes that ended, the fraction that ended in a fall rather than at
-the time limit), the PPO losses, ``kl`` (the analytic KL of the two Gaussians, which drives the adaptive learning
-rate) and ``approx_kl`` (the sampled estimate), both of the updated policy from the rollout's, ``clip_fraction``,
-``entropy``, ``action_std``, ``lr`` and ``explained_variance`` of the value function; in the rows of an evaluation,
-``eval_<metric>`` for the metrics of :data:`EVAL_COLUMNS` and the task's (wmimic.tasks; empty elsewhere).
+GAE returns), :class:`wmimic.ppo.PPO` (the update and its adaptive learning rate), :class:`Runner` (the loop, the
+run directory and the columns of ``metrics.csv``), :mod:`wmimic.checkpoint` (files) and :mod:`wmimic.evaluation`
+(the evaluations).
 """
 
 from __future__ import annotations
@@ -119,7 +98,31 @@ def _nan_check(iteration: int, name: str, x: torch.Tensor, world_axis: int | Non
 class Runner:
     """Owns a training run: the environment, the policy and its PPO algorithm, the rollout storage, the evaluation
     worlds, the logs and the checkpoints. ``distributed`` (wmimic.distributed) merges gradients and normalizer
-    statistics across ranks; only rank 0 writes files but each rank's worlds' state, which every rank writes."""
+    statistics across ranks; only rank 0 writes files but each rank's worlds' state, which every rank writes.
+
+    Run directory (``cfg.out``): ``config.json`` (the resolved configuration), ``metrics.csv`` and TensorBoard event
+    files (one row / scalar set per iteration), ``last.pt`` (every iteration) and ``best.pt`` (the best evaluation
+    so far), both written atomically (a temporary file in the same folder, then ``os.replace``). ``--resume``
+    continues exactly where the run stopped. Ctrl-C lets the running iteration finish and its checkpoint be
+    written; a second Ctrl-C stops at once and discards the unfinished iteration (``last.pt`` keeps the one before).
+
+    Checkpoint selection: every ``eval_every`` iterations, and after the run's last one, the policy's mean action
+    runs ``eval_envs`` episodes of ``eval_seconds`` from fixed start times on a separate batch of worlds
+    (wmimic.evaluation); the one with the best normalized return is ``best.pt``. The evaluation draws nothing from
+    training's random generators, so a run with evaluations trains exactly as one without, and resumes exactly.
+
+    Columns of ``metrics.csv`` (and TensorBoard scalars), one row per iteration: ``env_steps`` (samples so far),
+    ``steps_per_s``, ``wall_s`` (training time so far [s], summed over resumes), ``reward`` and ``reward_<term>``
+    (mean per control step; 1 is the most; the imitation terms, ``reward_imitation`` their weighted total and, with
+    a task, ``reward_task``), ``episode_length`` [control steps] and ``episode_return`` of the episodes that ended in
+    the iteration, ``fall_rate`` (the fraction of worlds that fell at least once during the iteration's rollout),
+    ``episode_fall_fraction`` (of the episodes that ended, the fraction that ended in a fall rather than at the time
+    limit), the PPO losses, ``kl`` (the analytic KL of the two Gaussians, which drives the adaptive learning rate)
+    and ``approx_kl`` (the sampled estimate), both of the updated policy from the rollout's, ``clip_fraction``,
+    ``entropy``, ``action_std``, ``lr`` and ``explained_variance`` of the value function; in the rows of an
+    evaluation, ``eval_<metric>`` for the metrics of :data:`EVAL_COLUMNS` and the task's (wmimic.tasks; empty
+    elsewhere).
+    """
 
     def __init__(self, cfg: TrainConfig, resume: bool = False, distributed=None):
         cfg.validate()
@@ -163,7 +166,7 @@ class Runner:
             self.save(out / "last.pt")  # the untrained policy: a checkpoint exists from the start
 
     def describe(self) -> str:
-        """What the run's environment does, in a few lines (the command line prints it)."""
+        """Returns what the run's environment does, in a few lines (the command line prints it)."""
         env = self.env
         term = env.termination
         names = env.m.body_names[1:]
@@ -247,7 +250,8 @@ class Runner:
         return {**losses, "explained_variance": value_ev}
 
     def evaluate(self) -> dict:
-        """The evaluation of the current policy on the evaluation worlds (wmimic.evaluation.run_episodes)."""
+        """Evaluates the current policy on the evaluation worlds; returns the metrics of
+        :func:`wmimic.evaluation.run_episodes`."""
         self.eval_env.seed(EVAL_SEED)
         return run_episodes(self.eval_env, self.model)
 
@@ -269,7 +273,8 @@ class Runner:
 
     def learn(self, progress: bool = True, max_iterations: int | None = None) -> dict:
         """Runs until ``cfg.iterations`` or ``cfg.minutes`` (or ``max_iterations`` more, or Ctrl-C); returns the
-        last iteration's metrics."""
+        last iteration's metrics (the columns of ``metrics.csv``) with ``run_dir``, ``iteration`` and, after a
+        Ctrl-C, ``stopped``."""
         cfg, dist = self.cfg, self.distributed
         logger = _Logger(self.out, self.iteration > 0, extra=tuple(f"eval_{k}" for k in self.eval_columns)) \
             if self.rank0 else None
@@ -278,7 +283,8 @@ class Runner:
         if progress and self.rank0:
             from tqdm import tqdm
 
-            bar = tqdm(total=cfg.iterations or None, initial=self.iteration, unit="it", dynamic_ncols=True)
+            bar = tqdm(total=cfg.iterations or None, initial=self.iteration, unit="it", dynamic_ncols=True,
+                       disable=None)  # None: a bar only on a terminal
         metrics: dict = {}
         ran = 0
         stop = _StopRequest(install=dist is None)
