@@ -1,6 +1,6 @@
 """Authoring of the clips that wmimic ships (``motions/``): a standing pose and a synthesized walking cycle.
 
-Run ``python -m wmimic.synth`` to regenerate them. The walk is built procedurally for the humanoid: the pelvis
+Run ``python tools/synth.py`` to regenerate them. The walk is built procedurally for the humanoid: the pelvis
 moves forward at constant speed with a small vertical bob, each foot follows a stance/swing trajectory that
 stays flat on the ground during stance, and two-link inverse kinematics in the sagittal plane gives hip pitch,
 knee and ankle angles; the arms swing against the legs.
@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from wmimic import quat
-from wmimic.io import character_path
+from wmimic.character import character_path
 from wmimic.motion import Motion, save_motion
 
 THIGH = 0.421546
@@ -59,7 +59,7 @@ def stand(mjm: mujoco.MjModel, seconds: float = 1.0, fps: float = 30.0) -> Motio
         qpos=np.tile(mjm.qpos0, (n, 1)),
         frame_times=np.arange(n) / fps,
         loop="wrap",
-        source="wmimic.synth.stand: the humanoid's MJCF pose held still",
+        source="tools/synth.py stand: the humanoid's MJCF pose held still",
         character="humanoid",
     )
 
@@ -98,7 +98,7 @@ def walk(mjm: mujoco.MjModel, speed: float = 0.8, period: float = 1.0, fps: floa
         qpos=qpos,
         frame_times=t,
         loop="wrap",
-        source=f"wmimic.synth.walk: procedural gait, {speed} m/s, {period} s cycle, leg inverse kinematics",
+        source=f"tools/synth.py walk: procedural gait, {speed} m/s, {period} s cycle, leg inverse kinematics",
         character="humanoid",
     )
 
