@@ -4,34 +4,14 @@
                                   [--variants default,high,envs8192] [--no-record]
 
 Part 1, the split. A Runner with the ``wmimic train`` defaults for the device (evaluations off) runs ``--warmup``
-iterations, then ``--iterations`` more with every stage of the loop wrapped: the device is synchronized before and
-after each stage, and the stage's time is split into *host* (from the call to its return: Python, launches, and any
-waits inside it) and *wait* (the synchronization after it: device work the host had queued and not waited for).
-Nested stages count in their own row only (a stage's time excludes the stages it calls). The stages:
+iterations, then ``--iterations`` more with every stage of the loop (:data:`STAGES`) wrapped: the device is
+synchronized before and after each stage, and the stage's time is split into *host* (from the call to its return)
+and *wait* (the synchronization after it: device work the host had queued and not waited for). The iteration's time
+without the wrappers, on the same Runner, is printed beside it: the gap is what asynchronous launches hide.
 
-- ``physics``: the substeps (PD control and wmimic.step, one CUDA graph per control step on CUDA);
-- ``reference``: the clip's reference states at the new clip times (reference motion, the task's adjustment and
-  forward kinematics of the reference and the target frames);
-- ``reward``: the imitation reward kernels (with forward kinematics, centre of mass and velocities of the state);
-- ``observation``: the observation kernels;
-- ``restart``: the resets of finished worlds (RSI), beside the reference they recompute;
-- ``env other``: the rest of the environment step (PD targets, termination, torch bookkeeping);
-- ``policy``: the policy and value networks in the rollout (the action and the values of obs and final obs);
-- ``storage``: recording each step and the GAE returns;
-- ``ppo update``: the clipped-surrogate epochs (its per-minibatch statistics are read back to the host);
-- ``normalizer``: the observation normalizer's update;
-- ``checkpoint``: writing ``last.pt`` (every iteration, atomically);
-- ``unaccounted``: the iteration's time not in any stage (the loop's own code and the wrappers).
-
-The iteration's time without the wrappers (the loop as ``wmimic train`` runs it) is measured on the same Runner
-before the profiled iterations and printed beside it: the gap between the two is what asynchronous launches hide.
-
-Part 2, the variants (``--variants``): each builds a fresh Runner with one change, runs ``--warmup`` iterations and
-then times ``--iterations`` unprofiled ones; environment steps per second (the median iteration's), relative to
-``default``. Samples per second alone: whether a change keeps learning per sample is a training run's question
-(bench/RESULTS.md). Known variants: ``default``; ``high`` (the networks' float32 matmuls on TF32 tensor cores,
-``--matmul-precision high``); ``envs8192`` (twice the worlds); ``epochs3`` (3 PPO epochs instead of 5);
-``minibatch2`` (2 minibatches per epoch instead of 4); ``steps16`` (16 control steps per iteration instead of 32).
+Part 2, the variants (``--variants``, :func:`_config`): each builds a fresh Runner with one change and times
+``--iterations`` unprofiled iterations after ``--warmup``; environment steps per second relative to ``default``.
+Samples per second alone: whether a change keeps learning per sample is a training run's question (bench/RESULTS.md).
 """
 
 from __future__ import annotations
@@ -57,9 +37,29 @@ from wmimic.train import Runner
 
 STAGES = ("physics", "reference", "reward", "observation", "restart", "env other", "policy", "storage", "ppo update",
           "normalizer", "checkpoint", "unaccounted")
+"""The rows of part 1. Nested stages count in their own row only (a stage's time excludes the stages it calls).
+
+- ``physics``: the substeps (PD control and wmimic.step, one CUDA graph per control step on CUDA);
+- ``reference``: the clip's reference states at the new clip times (reference motion, the task's adjustment and
+  forward kinematics of the reference and the target frames);
+- ``reward``: the imitation reward kernels (with forward kinematics, centre of mass and velocities of the state);
+- ``observation``: the observation kernels;
+- ``restart``: the resets of finished worlds (RSI), beside the reference they recompute;
+- ``env other``: the rest of the environment step (PD targets, termination, torch bookkeeping);
+- ``policy``: the policy and value networks in the rollout (the action and the values of obs and final obs);
+- ``storage``: recording each step and the GAE returns;
+- ``ppo update``: the clipped-surrogate epochs (its per-minibatch statistics are read back to the host);
+- ``normalizer``: the observation normalizer's update;
+- ``checkpoint``: writing ``last.pt`` (every iteration, atomically);
+- ``unaccounted``: the iteration's time not in any stage (the loop's own code and the wrappers).
+"""
 
 
 def _config(args, out: str, variant: str = "default") -> TrainConfig:
+    """Returns the run's configuration with ``variant``'s change: ``default`` (none); ``high`` (the networks' float32
+    matmuls on TF32 tensor cores, ``--matmul-precision high``); ``envs8192`` (twice the worlds); ``epochs3`` (3 PPO
+    epochs instead of 5); ``minibatch2`` (2 minibatches per epoch instead of 4); ``steps16`` (16 control steps per
+    iteration instead of 32)."""
     cuda = args.device.startswith("cuda")
     env = EnvConfig(motion=args.motion, num_envs=args.num_envs)
     ppo = PPOConfig() if cuda else PPOConfig.cpu()
@@ -93,6 +93,7 @@ class _Profiler:
             torch.cuda.synchronize()
 
     def wrap(self, stage: str, fn):
+        """Returns ``fn`` wrapped so that its calls count toward ``stage``."""
         def wrapped(*a, **k):
             self._sync()
             self._stack.append([0.0])

@@ -6,15 +6,9 @@ bench/RESULTS.md and the README.
     python bench/skills.py --clips DIR --out runs/heading walk:--task=heading run:--task=heading
     python bench/skills.py --clips DIR --out runs/heading --resume --budget-s 500 walk:--task=heading ...
 
-Each skill is ``NAME`` (the clip ``DIR/humanoid3d_NAME.txt``, or ``DIR/NAME.npz``, e.g. a retargeted CMU take) or ``NAME:ARG,ARG`` with extra ``wmimic train``
-arguments (its run is then ``NAME-ARG...``). The trainings run concurrently, one process each (the GPU's time per
-iteration is mostly outside the physics kernels, so several runs overlap), for the same wall-clock budget: what is
-left of ``--budget-s`` after a one-iteration warm-up run that fills Warp's kernel cache and ``--eval-reserve-s``.
-Then every run's ``best.pt`` (picked by its evaluations during training) and ``last.pt`` are evaluated
-deterministically (``wmimic eval``: 64 episodes of 20 s for a looping clip, the clip's length otherwise);
-``best.pt`` is the one reported and exported as ``OUT/NAME.pt`` (``last.pt``'s normalized return is shown beside
-it), and ``OUT/skills.json`` holds every figure. Runs of a task (``--task=heading``) get a second table of its
-metrics (``--episodes 128`` for the strike task: the paper counts hits over at least 100). ``--resume`` continues the runs already in ``OUT`` for the budget (no warm-up).
+Each skill is ``NAME`` (the clip ``DIR/humanoid3d_NAME.txt``, or ``DIR/NAME.npz``, e.g. a retargeted CMU take) or
+``NAME:ARG,ARG`` with extra ``wmimic train`` arguments (its run is then ``NAME-ARG...``). :func:`main` describes
+the budget, the evaluations and the outputs.
 """
 
 from __future__ import annotations
@@ -33,8 +27,8 @@ import torch
 
 PAPER = {"walk": (0.985, 61), "run": (0.951, 53), "backflip": (0.729, 72), "spinkick": (0.748, 67),
          "cartwheel": (0.804, 51)}
-"""DeepMimic's Table 2 (humanoid): normalized return and samples [millions], as the issue transcribes them from a
-secondary source."""
+"""DeepMimic's Table 2 (humanoid): normalized return and samples [millions], transcribed from a secondary
+source."""
 
 
 def _wmimic(*args: str) -> list[str]:
@@ -58,6 +52,15 @@ def _run_all(cmds: dict[str, list[str]], logs: pathlib.Path) -> dict[str, int]:
 
 
 def main() -> int:
+    """Trains the skills concurrently, one process each (the GPU's time per iteration is mostly outside the physics
+    kernels, so several runs overlap), for the same wall-clock budget: what is left of ``--budget-s`` after a
+    one-iteration warm-up run that fills Warp's kernel cache and ``--eval-reserve-s``. Then every run's ``best.pt``
+    (picked by its evaluations during training) and ``last.pt`` are evaluated deterministically (``wmimic eval``:
+    ``--episodes`` episodes of ``--seconds`` for a looping clip, the clip's length otherwise); ``best.pt`` is the
+    one reported and exported as ``OUT/NAME.pt`` (``last.pt``'s normalized return is shown beside it), and
+    ``OUT/skills.json`` holds every figure. Runs of a task get a second table of its metrics (``--episodes 128``
+    for the strike task: the paper counts hits over at least 100). ``--resume`` continues the runs already in
+    ``OUT`` for the budget (no warm-up). Returns the exit status, 0."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("skills", nargs="+")
     ap.add_argument("--clips", required=True, help="folder of DeepMimic humanoid3d_*.txt clips or wmimic .npz clips")

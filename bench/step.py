@@ -7,15 +7,11 @@ Columns: MuJoCo C on one thread (``mujoco.rollout`` with one MjData) and on ever
 MjData per core and a persistent pool), wmimic on Warp's CPU device and on CUDA, and MuJoCo Warp on CUDA (the
 ``mujoco-warp`` package, ``pip install -e ".[bench]"``; the column is left out where it is not installed). On CUDA
 the step loop of each is captured once as a CUDA graph and replayed. Every world starts from the humanoid's reference
-pose as the scenario says, with small random velocities, and holds a fixed random control (1% of the upper control
-limits: torques for the humanoid's motors, target angles for humanoid_hinge's position actuators);
+pose as the scenario says, with small random velocities, and holds a fixed random control (up to 1% of the upper
+control limits: torques for the humanoid's motors, target angles for humanoid_hinge's position actuators);
 open-loop controls, because MuJoCo's rollout is open-loop (wmimic's PD control adds one small kernel per step).
-
-Equal work: the timed CUDA steps start from the initial states (warm starts zeroed, as a fresh MjData's), and at
-their end the first ``--check-worlds`` worlds of each are compared with ``mujoco.mj_step`` run as many steps from the
-same states (largest qpos difference). MuJoCo Warp's contact and constraint buffers are twice wmimic's per-world
-slots; its overflow flags and largest contact and row counts are read after the timed steps, and an overflow stops
-the run. The run is appended to bench/RESULTS.md with the machine, card and versions.
+:func:`main` says how the work is kept equal. The run is appended to bench/RESULTS.md with the machine, card and
+versions.
 """
 
 from __future__ import annotations
@@ -222,6 +218,14 @@ def _err(final: np.ndarray | None, ref: np.ndarray) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Times every configuration and prints (and records) the table; returns the exit status, 0.
+
+    Equal work: the timed CUDA steps start from the initial states (warm starts zeroed, as a fresh MjData's), and at
+    their end the first ``--check-worlds`` worlds of each are compared with ``mujoco.mj_step`` run as many steps from
+    the same states (largest qpos difference). MuJoCo Warp's contact and constraint buffers are twice wmimic's
+    per-world slots; its overflow flags and largest contact and row counts are read after the timed steps, and an
+    overflow stops the run.
+    """
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="stand")
     p.add_argument("--model", default="humanoid", help="character: a shipped name (humanoid, humanoid_hinge, which "

@@ -1,32 +1,17 @@
 """Constraint rows: joint and tendon limits, equality constraints, contacts and friction loss, with their impedance
-and reference acceleration (MuJoCo's engine_core_constraint, reimplemented). Collision is kernels/collision.py, the
-solver kernels/solver.py.
-
-Layout. Every world has the same fixed rows, in this order:
-
-- one per joint-limit slot (two per limited hinge or slide, one per limited ball joint);
-- two per limited tendon (J = +-the tendon's length gradient: a fixed tendon's coefficients on its joints' dofs, a
-  spatial tendon's segment directions through its sites' point Jacobians);
-- the rows of each active equality constraint (connect 3, weld 6, joint 1; always instantiated and always
-  quadratic: frictionloss +inf in the cost below);
-- the rows of each contact slot (four for a pyramidal condim-3 contact, one for a frictionless condim-1 contact). A
-  contact slot is one of the contacts a geom pair can produce (``PAIR_SLOTS`` in wmimic/io.py: a plane with a
-  sphere 1, a capsule 2, a box 4; two boxes 8; ...), so the buffers hold every contact the model can make and
-  cannot overflow;
-- one friction-loss row per dof with ``frictionloss`` f > 0 (J = 1 on the dof, always instantiated, MuJoCo's
-  mjCNSTR_FRICTION_DOF), then one per tendon with frictionloss (J = the tendon's Jacobian).
+and reference acceleration (MuJoCo's engine_core_constraint). Collision is kernels/collision.py, the solver
+kernels/solver.py; the fixed row layout of every world is :func:`wmimic.constraint.constraint_layout`.
 
 A row that is not instantiated this step (limit not reached, contact slot empty) has ``efc_D = 0`` and adds nothing
 to the problem; its Jacobian row is not rewritten (stale), as MuJoCo's efc arrays past nefc. A row's Jacobian is
-zero outside the dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit the
-row's dofs only.
+zero outside the dofs it can touch (``efc_dof``): those entries are never written, and the row loops visit those
+dofs only.
 
 Problem (MuJoCo's primal, pyramidal cones): minimize over qacc
     1/2 (qacc - qacc_smooth)' M (qacc - qacc_smooth) + sum_r s_r(J_r qacc - aref_r),
 with s(x) = 1/2 D min(0, x)^2 for a limit or contact row and, for a friction-loss row, the Huber function
 1/2 D x^2 for |x| < R f, f |x| - 1/2 R f^2 beyond (its force -s'(x) saturates at +-f; an equality row is one with
-f = +inf, 1/2 D x^2 everywhere); strictly convex, so
-Newton's method reaches MuJoCo's solution (kernels/solver.py takes MuJoCo's steps on the way).
+f = +inf, 1/2 D x^2 everywhere); strictly convex, so Newton's method reaches MuJoCo's solution (kernels/solver.py).
 """
 
 from __future__ import annotations
@@ -38,11 +23,11 @@ from .math import JNT_BALL, MINVAL, qpos_quat, quat_from_wxyz, quat_log, quat_no
 WRAP_JOINT = wp.constant(1)
 WRAP_PULLEY = wp.constant(2)
 WRAP_SITE = wp.constant(3)
-"""Tendon wrap types, numbered as mjtWrap (those wmimic simulates: wmimic.io._check_model refuses the others)."""
+"""Tendon wrap types, numbered as mjtWrap (those wmimic simulates: wmimic.support.check_model refuses the others)."""
 EQ_CONNECT = wp.constant(0)
 EQ_WELD = wp.constant(1)
 EQ_JOINT = wp.constant(2)
-"""Equality types, numbered as mjtEq (those wmimic simulates; wmimic.io._EQ_SIMULATED)."""
+"""Equality types, numbered as mjtEq (those wmimic simulates; wmimic.support._EQ_SIMULATED)."""
 
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
 
@@ -65,10 +50,10 @@ def limit_rows(
     efc_margin: wp.array2d[float],
     efc_active: wp.array2d[int],
 ):
-    """Joint-limit rows as mj_instantiateLimit: a hinge or slide side has dist = side (range[side] - q) and
-    J = -side on its dof; a ball joint has dist = max(range) - angle and J = -axis on its three dofs. A row is
-    instantiated when dist < margin. Thread k writes the joint's k-th dof. Launch dim: (nworld, nlimit, 3);
-    row = limit slot."""
+    """Joint-limit rows as mj_instantiateLimit, the first rows of the layout: two per limited hinge or slide (a
+    side has dist = side (range[side] - q) and J = -side on its dof), one per limited ball joint (dist =
+    max(range) - angle and J = -axis on its three dofs). A row is instantiated when dist < margin. Thread k writes
+    the joint's k-th dof. Launch dim: (nworld, nlimit, 3); row = limit slot."""
     worldid, row, k = wp.tid()
     jid = lim_jnt[row]
     dadr = jnt_dofadr[jid]
@@ -222,9 +207,10 @@ def tendon_limit_rows(
     efc_margin: wp.array2d[float],
     efc_active: wp.array2d[int],
 ):
-    """Tendon-limit rows as mj_instantiateLimit (the length and Jacobian from :func:`tendon`): dist = L - range[0]
-    on the lower side and range[1] - L on the upper, J = -side ten_J, instantiated when dist < margin. Launch dim:
-    (nworld, ntendonlimit); slot k is efc row nlimit + k."""
+    """Tendon-limit rows as mj_instantiateLimit, two per limited tendon (the length and Jacobian from
+    :func:`tendon`: a fixed tendon's coefficients on its joints' dofs, a spatial tendon's segment directions through
+    its sites' point Jacobians): dist = L - range[0] on the lower side and range[1] - L on the upper, J = -side
+    ten_J, instantiated when dist < margin. Launch dim: (nworld, ntendonlimit); slot k is efc row nlimit + k."""
     worldid, k = wp.tid()
     t = tlim_tendon[k]
     side = tlim_side[k]
@@ -332,9 +318,8 @@ def equality_rows(
 
     For a connect or weld, ``efc_jdotv`` gets (dJ/dt) qvel of its rows, which MuJoCo 4.0 subtracts from aref
     (mj_Jdotv): the anchors' velocity-product accelerations, sum over the dofs of cdof_dot_lin + cdof_dot_ang x r
-    + cdof_ang x v_point, and for a weld's orientation rows the derivative of the error's Jacobian along qvel (the
-    orientations' derivatives 0.5 (0, w) q; MuJoCo 4.0.1's aref carries the exact derivative, measured against a
-    finite difference of its efc_J).
+    + cdof_ang x v_point, and for a weld's orientation rows the exact derivative of the error's Jacobian along qvel
+    (with the orientations' derivatives 0.5 (0, w) q), as MuJoCo's aref carries it.
 
     Launch dim: (nworld, neq)."""
     worldid, e = wp.tid()
@@ -446,8 +431,10 @@ def friction_rows(
     efc_margin: wp.array2d[float],
     efc_active: wp.array2d[int],
 ):
-    """Friction-loss rows as mj_instantiateFriction: J = 1 on a dof's, the tendon's Jacobian on a tendon's; pos and
-    margin 0, always instantiated. Launch dim: (nworld, nfriction); row k is efc row njmax - nfriction + k."""
+    """Friction-loss rows as mj_instantiateFriction, the last rows of the layout: one per dof with frictionloss
+    (J = 1 on the dof, MuJoCo's mjCNSTR_FRICTION_DOF), then one per tendon with frictionloss (J = the tendon's
+    Jacobian); pos and margin 0, always instantiated. Launch dim: (nworld, nfriction); row k is efc row
+    njmax - nfriction + k."""
     worldid, k = wp.tid()
     row = njmax - nfriction + k
     t = fric_tendon[k]
@@ -493,10 +480,12 @@ def contact_rows(
 ):
     """Contact rows as mj_instantiateContact: the difference of the two bodies' point Jacobians at the contact,
     for the contacts within ``includemargin`` (MuJoCo 4.0 detects contacts within margin + gap and excludes those
-    beyond margin from the constraints),
-    in the contact frame; pyramidal edges J_n +- mu_k J_tk, one pair per tangent. Writes the Jacobian of an
-    instantiated slot on the dofs its rows can touch (``efc_dof``, the dofs that move one of its bodies) only (see
-    the module's layout). Launch dim: (nworld, nconmax)."""
+    beyond margin from the constraints), in the contact frame; pyramidal edges J_n +- mu_k J_tk, one pair per
+    tangent (four rows a slot for condim 3, one for a frictionless condim-1 contact). A contact slot is one of the
+    contacts a geom pair can produce (``PAIR_SLOTS`` in kernels/collision.py: a plane with a sphere 1, a capsule 2,
+    a box 4; ...), so the buffers hold every contact the model can make and cannot overflow. Writes the Jacobian
+    of an instantiated slot on the dofs its rows can touch (``efc_dof``, the dofs that move one of its bodies) only.
+    Launch dim: (nworld, nconmax)."""
     worldid, slot = wp.tid()
     row = con_efcadr[slot]
     dim = con_dim[slot]

@@ -4,8 +4,8 @@ engine_passive, engine_forward).
 
 Subtree sums use host-built (body, ancestor) and (dof, ancestor dof) pair lists with atomic adds into zeroed
 outputs, so that the differentiable kernels carry no loop-carried locals. The factorization and solves are not
-differentiated kernel by kernel; wmimic.forward.solve_m records their adjoint (x = M^-1 b gives adj_b = M^-1 adj_x and
-adj_M = -adj_b x^T) on the tape instead.
+differentiated kernel by kernel; wmimic.forward.solve_m records their adjoint (x = M^-1 b gives adj_b = M^-1 adj_x
+and adj_M = -adj_b x^T) on the tape instead.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from .math import JNT_BALL, JNT_FREE, force_cross, inert_mul, qpos_quat, quat_di
     quat_normalize, store_qpos_quat, vec10
 
 MAX_BODY_DOF = 12
-"""The most dofs one body may carry (checked by ``wmimic.put_model``)."""
+"""The most dofs one body may carry (checked by ``wmimic.support.check_model``)."""
 
 
 @wp.kernel
@@ -394,9 +394,9 @@ def implicit_actuators(
     qH: wp.array3d[float],
 ):
     """implicitfast's matrix, actuator part, as mjd_actuator_vel (qH holds qM; the damping diagonal is added where
-    it is factored): qH += h kv gear gear^T for each actuator with a
-    velocity term (kv = -biasprm[2]: position and velocity actuators), except where its force is clamped at
-    forcerange or its joint's total at actuatorfrcrange (MuJoCo skips those). Launch dim: (nworld, nu)."""
+    it is factored): qH += h kv gear gear^T for each actuator with a velocity term (kv = -biasprm[2]: position and
+    velocity actuators), except where its force is clamped at forcerange or its joint's total at actuatorfrcrange
+    (MuJoCo skips those). Launch dim: (nworld, nu)."""
     worldid, actid = wp.tid()
     kv = -actuator_bias[actid][2]
     if kv == 0.0:

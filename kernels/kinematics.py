@@ -25,7 +25,7 @@ from .math import (
 )
 
 MAX_BODY_JNT = 4
-"""The most joints one body may carry (checked by ``wmimic.put_model``)."""
+"""The most joints one body may carry (checked by ``wmimic.support.check_model``)."""
 
 
 

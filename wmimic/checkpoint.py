@@ -42,12 +42,13 @@ def atomic_save(obj, path: pathlib.Path):
 
 
 def shipped_policies() -> list[str]:
-    """Names of the policies shipped in ``policies/``."""
+    """Returns the names of the policies shipped in ``policies/``, sorted."""
     return sorted(p.name[:-3] for p in importlib.resources.files("wmimic.policies").iterdir() if p.name.endswith(".pt"))
 
 
 def checkpoint_path(path_or_name: str | os.PathLike) -> pathlib.Path:
-    """A checkpoint file, or a shipped policy's name (``walk``) resolved to its file."""
+    """Returns the path of a checkpoint file, or of a shipped policy given by name (``walk``); raises
+    FileNotFoundError for neither."""
     s = os.fspath(path_or_name)
     if os.path.exists(s) or os.sep in s or s.endswith(".pt"):
         return pathlib.Path(s)
@@ -57,8 +58,8 @@ def checkpoint_path(path_or_name: str | os.PathLike) -> pathlib.Path:
 
 
 def load_checkpoint(path: str | os.PathLike, resumable: bool = False) -> dict:
-    """Reads a checkpoint (a file or a shipped policy's name), with errors that name the file and what was expected;
-    ``resumable`` refuses a policy export and a file of an earlier version."""
+    """Reads a checkpoint (a file or a shipped policy's name) and returns its dict, with errors that name the file
+    and what was expected; ``resumable`` refuses a policy export and a file of an earlier version."""
     path = checkpoint_path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path}: no such file")
@@ -81,7 +82,8 @@ def load_checkpoint(path: str | os.PathLike, resumable: bool = False) -> dict:
 
 def export_policy(checkpoint: str | os.PathLike, out: str | os.PathLike) -> dict:
     """Writes the policy of a run's checkpoint alone (actor, log-std and observation normalizer, on the CPU, with
-    the run's configuration), for ``play`` and ``eval``. Returns what was written."""
+    the run's configuration), for ``play`` and ``eval``. Returns what was written: ``path``, ``iteration``,
+    ``env_steps`` and the file's size in ``bytes``."""
     ckpt = load_checkpoint(checkpoint, resumable=True)
     keep = {k: v.cpu() for k, v in ckpt["model"].items() if not k.startswith("critic.")}
     doc = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": KIND_POLICY, "model": keep,

@@ -31,10 +31,11 @@ class TrainConfig:
     """Length of the evaluation episodes [s] (a clip that does not loop ends sooner, at its end)."""
     matmul_precision: str = "highest"
     """``torch.set_float32_matmul_precision`` for the networks: ``highest`` keeps full float32 (PyTorch's default),
-    ``high`` lets CUDA run float32 matrix products on TF32 tensor cores (``bench/profile_train.py`` times the
-    difference as its ``high`` variant; not yet measured, so not the default)."""
+    ``high`` lets CUDA run float32 matrix products on TF32 tensor cores (``bench/profile_train.py`` times it as its
+    ``high`` variant), ``medium`` allows bfloat16."""
 
     def to_dict(self) -> dict:
+        """Returns the configuration as nested plain dicts (what ``config.json`` and checkpoints hold)."""
         return dataclasses.asdict(self)
 
     def validate(self):
@@ -55,9 +56,10 @@ class TrainConfig:
 
     @staticmethod
     def from_dict(doc: dict) -> TrainConfig:
-        """The configuration of ``doc`` (a config.json or a checkpoint's ``config``), including those of earlier
-        wmimic versions: before the tracking observation existed, runs used DeepMimic's; ``allowed_contacts`` (the
-        bodies that may touch the ground) was always the feet, which is now the character's default."""
+        """Returns the configuration of ``doc`` (a config.json or a checkpoint's ``config``), also of earlier wmimic
+        versions: a document without ``env.obs`` gets DeepMimic's observation, which those runs used; their
+        ``env.allowed_contacts`` (the bodies that may touch the ground) is accepted when it is the feet, the
+        character's default, and refused otherwise."""
         env_doc = dict(doc["env"])
         env_doc.setdefault("obs", "deepmimic")
         allowed = env_doc.pop("allowed_contacts", None)

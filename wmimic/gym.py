@@ -39,11 +39,14 @@ class GymVectorEnv(VectorEnv):
         return x if self.as_torch else x.cpu().numpy()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Restarts every world (reseeded with ``seed``); returns (observations (num_envs, obs_dim), {})."""
         if seed is not None:
             self.env.seed(seed)
         return self._out(self.env.reset()), {}
 
     def step(self, actions):
+        """One control step of every world; returns (observations, rewards, terminated, truncated, info), each
+        (num_envs, ...), with ``info["final_obs"]``, ``episode_length`` and the ``reward_<term>`` arrays."""
         actions = torch.as_tensor(actions, dtype=torch.float32, device=self.env.torch_device)
         obs, reward, done, info = self.env.step(actions)
         out_info = {"final_obs": self._out(info["final_obs"]),

@@ -79,6 +79,7 @@ class Normalizer(nn.Module):
         self.count.copy_(total)
 
     def forward(self, x: torch.Tensor, clip: float) -> torch.Tensor:
+        """Returns ``x`` (..., dim) normalized by the running statistics and clipped to +-``clip``."""
         std = torch.sqrt(self.var + self.eps ** 2).to(x.dtype)
         return torch.clamp((x - self.mean.to(x.dtype)) / std, -clip, clip)
 
@@ -113,29 +114,33 @@ class ActorCritic(nn.Module):
         return self.normalizer(obs, self.cfg.obs_clip)
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
+        """Returns the policy's Gaussian over actions (N, action_dim) for raw observations ``obs`` (N, obs_dim)."""
         mean = self.actor(self._norm(obs))
         return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """Returns the value function's estimate (N,) for raw observations ``obs`` (N, obs_dim)."""
         return self.critic(self._norm(obs)).squeeze(-1)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False):
-        """Actions, their log-probabilities, the values of ``obs`` and the policy's means (the rollout keeps them
-        for the analytic KL of the update)."""
+        """Returns (actions (N, action_dim), their log-probabilities (N,), the values of ``obs`` (N,), the policy's
+        means (N, action_dim)); the rollout keeps the means for the analytic KL of the update. ``deterministic``
+        returns the means as the actions."""
         dist = self.distribution(obs)
         action = dist.mean if deterministic else dist.sample()
         return action, dist.log_prob(action).sum(-1), self.value(obs), dist.mean
 
 
 def gaussian_kl(mean0: torch.Tensor, std0: torch.Tensor, mean1: torch.Tensor, std1: torch.Tensor) -> torch.Tensor:
-    """KL(N0 || N1) of diagonal Gaussians, summed over the last axis:
+    """Returns KL(N0 || N1) of diagonal Gaussians, summed over the last axis:
     sum log(s1 / s0) + (s0^2 + (m0 - m1)^2) / (2 s1^2) - 1/2."""
     return (torch.log(std1 / std0) + (std0.square() + (mean0 - mean1).square()) / (2.0 * std1.square()) - 0.5).sum(-1)
 
 
 def explained_variance(values: torch.Tensor, returns: torch.Tensor) -> float:
-    """1 - Var(returns - values) / Var(returns): 1 for a perfect value function, 0 for a constant one."""
+    """Returns 1 - Var(returns - values) / Var(returns): 1 for a perfect value function, 0 for a constant one (NaN
+    when the returns do not vary)."""
     var = float(returns.var())
     return float("nan") if var == 0.0 else 1.0 - float((returns - values).var()) / var
 
@@ -153,9 +158,11 @@ class PPO:
         self.after_backward, self.reduce_mean = after_backward, reduce_mean
 
     def state_dict(self) -> dict:
+        """Returns the optimizer's state and the minibatch generator's, which resuming restores."""
         return {"optimizer": self.optimizer.state_dict(), "generator": self.generator.get_state()}
 
     def load_state_dict(self, state: dict):
+        """Restores a :meth:`state_dict`."""
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
 

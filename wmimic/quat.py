@@ -21,6 +21,7 @@ def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def conj(q: np.ndarray) -> np.ndarray:
+    """Conjugate of ``(..., 4)`` quaternions (the inverse of unit ones)."""
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
@@ -44,19 +45,19 @@ def log(q: np.ndarray) -> np.ndarray:
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotates vectors ``v`` by unit quaternions ``q``."""
+    """Vectors ``v`` (..., 3) rotated by unit quaternions ``q`` (..., 4)."""
     qv = np.concatenate([np.zeros(v.shape[:-1] + (1,)), v], axis=-1)
     return mul(mul(q, qv), conj(q))[..., 1:]
 
 
 def yaw(angle) -> np.ndarray:
-    """Rotation by ``angle`` [rad] about +z."""
+    """Quaternions (..., 4) of rotations by ``angle`` [rad] (...) about +z."""
     angle = np.asarray(angle, dtype=np.float64)
     return np.stack([np.cos(0.5 * angle), 0 * angle, 0 * angle, np.sin(0.5 * angle)], axis=-1)
 
 
 def heading(q: np.ndarray) -> np.ndarray:
-    """Yaw [rad] of the rotated +x axis about +z."""
+    """Heading (...) [rad]: the yaw about +z of the +x axis rotated by ``q`` (..., 4)."""
     x = rotate(q, np.broadcast_to(np.array([1.0, 0.0, 0.0]), q.shape[:-1] + (3,)))
     return np.arctan2(x[..., 1], x[..., 0])
 

@@ -15,11 +15,13 @@ PRESETS = {"deepmimic": _reward.PRESET_DEEPMIMIC, "paper": _reward.PRESET_PAPER}
 """Reward presets: ``deepmimic`` (DeepMimic's released code, the default) and ``paper`` (Peng et al. 2018)."""
 
 REWARD_TERMS = ("pose", "vel", "end_eff", "root", "com")
+"""The imitation reward's terms, DeepMimic's names."""
 ERROR_TERMS = ("pose_err", "vel_err", "end_eff_err", "root_err", "com_err")
+"""The errors that the terms exponentiate, in the same order."""
 
 
 def root_body(m: Model) -> int:
-    """The body of the model's first free joint (the character's root), else body 1."""
+    """Returns the body id of the model's first free joint (the character's root), else 1."""
     for j in range(m.njnt):
         if m.host["jnt_type"][j] == JNT_FREE:
             return int(m.host["jnt_bodyid"][j])
@@ -27,7 +29,8 @@ def root_body(m: Model) -> int:
 
 
 def reward_buffers(m: Model, nworld: int, requires_grad: bool = False) -> dict[str, wp.array]:
-    """Preallocated outputs of :func:`imitation_reward` for ``nworld`` worlds."""
+    """Returns preallocated outputs of :func:`imitation_reward` for ``nworld`` worlds: a zeroed (nworld,) array
+    per term, error and ``total``, and the (nworld,) vec3 ``com_delta``."""
     out = {k: wp.zeros(nworld, dtype=float, device=m.device, requires_grad=requires_grad)
            for k in REWARD_TERMS + ERROR_TERMS + ("total",)}
     out["com_delta"] = wp.zeros(nworld, dtype=wp.vec3, device=m.device, requires_grad=requires_grad)

@@ -67,19 +67,22 @@ class RolloutStorage:
         self.step += 1
 
     def compute_returns(self, last_value: torch.Tensor, gamma: float, lam: float):
-        """GAE advantages and returns of the stored steps, bootstrapped from ``last_value`` (N,)."""
+        """Sets ``advantages`` and ``returns`` (T, N) of the stored steps (GAE), bootstrapped from ``last_value``
+        (N,)."""
         self.advantages, self.returns = gae(self.rewards, self.values, self.dones, self.timeouts, self.final_values,
                                             last_value, gamma, lam)
 
     def batch(self, std: torch.Tensor) -> dict[str, torch.Tensor]:
-        """The rollout flattened over steps and worlds for the PPO update; ``std`` is the rollout policy's."""
+        """Returns the rollout flattened over steps and worlds (T N, ...) for :meth:`wmimic.ppo.PPO.update`;
+        ``std`` (action_dim,) is the rollout policy's."""
         T, N = self.num_steps, self.num_envs
         return {"obs": self.obs.reshape(T * N, -1), "actions": self.actions.reshape(T * N, -1),
                 "log_probs": self.log_probs.reshape(-1), "advantages": self.advantages.reshape(-1),
                 "returns": self.returns.reshape(-1), "means": self.means.reshape(T * N, -1), "std": std}
 
     def metrics(self) -> dict[str, float]:
-        """The iteration's rollout metrics (see wmimic.train for the columns)."""
+        """Returns the iteration's rollout metrics (columns of ``metrics.csv``, which :class:`wmimic.train.Runner`
+        describes)."""
         n_fin = float(self.finished)
         T = self.num_steps
         nan = float("nan")

@@ -19,8 +19,8 @@ TASKS: dict[str, type[Task]] = {"none": Task, "heading": HeadingTask, "strike": 
 
 
 def make_task(name: str, env, options: dict | None = None) -> Task:
-    """The task ``name`` of ``env`` (an ImitationEnv whose worlds and reference are allocated) with ``options``
-    (the task class's settings; see its ``OPTIONS``)."""
+    """Returns the task ``name`` of ``env`` (an ImitationEnv whose worlds and reference are allocated) with
+    ``options`` (the task class's settings; see its ``OPTIONS``); raises ValueError for an unknown name."""
     if name not in TASKS:
         raise ValueError(f"task: {name!r} is not a task; expected one of {sorted(TASKS)}")
     return TASKS[name](env, dict(options or {}))

@@ -44,11 +44,11 @@ class Task:
 
     @property
     def goal_dim(self) -> int:
-        """Goal features appended to the observation."""
+        """The number of goal features appended to the observation."""
         return 0
 
     def describe(self) -> str:
-        """One line on what the task asks (wmimic train prints it)."""
+        """Returns one line on what the task asks (wmimic train prints it)."""
         return "task none (imitation alone)"
 
     def reset(self, mask: torch.Tensor):
@@ -60,7 +60,7 @@ class Task:
         goal; ``current``: the reference at the episode's time (else a future target frame, computed after it)."""
 
     def reward(self) -> torch.Tensor | None:
-        """The task reward (N,) in [0, 1] of the state the step reached, or None (no task)."""
+        """Returns the task reward (N,) in [0, 1] of the state the step reached, or None (no task)."""
         return None
 
     def observe(self, obs: wp.array, col0: int):
@@ -70,15 +70,15 @@ class Task:
         """Advances the goals by one control step (after the step's reward and termination)."""
 
     def metrics(self) -> tuple[dict[str, torch.Tensor], torch.Tensor | None]:
-        """The task's metrics of the last step, per world (N,) each, and the worlds (N,) bool whose step counts
-        (None: all); wmimic eval averages them over the counted steps of the living worlds."""
+        """Returns the task's metrics of the last step, name -> (N,) per world, and the worlds (N,) bool whose step
+        counts (None: all); wmimic eval averages them over the counted steps of the living worlds."""
         return {}, None
 
     def seed(self, seed: int):
         """Reseeds the task's random goals (the environment's ``seed`` calls it)."""
 
     def start_limit(self) -> float | None:
-        """The latest clip time [s] a restart may draw (None: the environment's own limit)."""
+        """Returns the latest clip time [s] a restart may draw (None: the environment's own limit)."""
         return None
 
     def evaluation_goals(self, seconds: float):
@@ -86,11 +86,13 @@ class Task:
         evaluation, so that they compare)."""
 
     def goal_frames(self) -> dict[str, torch.Tensor]:
-        """What a viewer should see of the goals now, per world (wmimic play records it each frame)."""
+        """Returns what a viewer should see of the goals now: name -> (N, ...) tensor (wmimic play records it each
+        frame)."""
         return {}
 
     def state_dict(self) -> dict:
-        """Everything that continues the goals exactly (host copies)."""
+        """Returns everything that continues the goals exactly (host copies of :attr:`STATE`, and the generator's
+        state)."""
         state = {k: getattr(self, k).cpu().clone() for k in self.STATE}
         if self._gen is not None:
             state["generator"] = self._gen.get_state()

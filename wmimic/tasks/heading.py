@@ -1,33 +1,7 @@
 """DeepMimic's target-heading task: walk or run in a direction the user gives, at a target speed.
 
-Goal, per world: a target heading h (the direction d* = (cos h, sin h) in the ground plane, world frame) and a
-target speed v* [m/s]. Reward as the paper: ``r_G = exp(-2.5 max(0, v* - v_com . d*)^2)``, v_com the horizontal
-centre-of-mass velocity. Goal features (3, in the character's heading frame): cos and sin of h minus the root's
-heading, and v*.
-
-Goals in training: at each restart a heading drawn uniformly and a speed uniformly in ``speed`` (by default 0.8 to
-1 times the clip's own mean root speed, so the clip's motion meets it); then, after ``change_seconds`` (drawn
-uniformly in that range) and again after each change, a new goal: with probability ``sharp_prob`` a direction drawn
-uniformly on the circle (sharp turns and reversals), else the heading turned by at most ``max_change`` [rad]; the
-speed is drawn again. :meth:`HeadingTask.set_schedule` replaces the random goals by given headings at given
-episode times (``wmimic play --heading-schedule``), and :meth:`HeadingTask.evaluation_goals` by a fixed schedule
-with a turn every 4 s that includes a reversal (wmimic eval and training's evaluations).
-
-The reference is turned to face the target. Each world's reference is the clip turned by a yaw ``ref_yaw`` about
-+z and moved so that its root starts each control step at the simulated root: the clip's travel direction (its
-root's displacement over the clip, or its first heading if it does not move) plus ``ref_yaw`` turns toward the
-target heading by at most ``turn_per_step`` rad per control step (DeepMimic's heading scene turns at most 0.15 rad
-per step), and at every step the clip's root at the step's time is anchored on the simulated root. The imitation
-reward then compares the character with the clip's pose and velocities travelling toward the target from where
-the character is, so it does not pull the character back onto the clip's own path; a restart (RSI) turns the
-reference about its own root, so the character starts on it, already facing the target. DeepMimic's root-rotation
-failure is off for this task (a character turning behind the reference is not falling) unless
-``EnvConfig.root_rot_fail`` turns it on; contact falls are the clip's.
-
-Metrics (wmimic eval): ``goal_heading_err``, the angle between v_com and d* [rad], ``goal_within_1rad`` (the
-fraction of time it is within 1 rad), ``goal_speed`` (v_com . d*), ``goal_speed_err`` (|v_com . d* - v*|),
-``goal_speed_shortfall`` (what the reward penalizes, max(0, v* - v_com . d*)) and ``goal_target_speed`` (v*), all
-from ``settle_seconds`` after each change of goal (the turn itself is not counted).
+:class:`HeadingTask` describes the goal, its reward and features, how goals change, how the reference turns to face
+the target, and the task's metrics.
 """
 
 from __future__ import annotations
@@ -44,9 +18,9 @@ from wmimic.tasks.base import Task
 
 
 def clip_travel(motion) -> tuple[float, float]:
-    """The clip's travel heading [rad] (the direction of its root's displacement from the first frame to the
-    last, or its first frame's heading when it moves less than 0.1 m/s on average) and its mean horizontal root
-    speed [m/s]."""
+    """Returns (the clip's travel heading [rad], its mean horizontal root speed [m/s]): the heading is the direction
+    of its root's displacement from the first frame to the last, or its first frame's heading when it moves less
+    than 0.1 m/s on average."""
     disp = motion.qpos[-1, :2] - motion.qpos[0, :2]
     speed = float(np.linalg.norm(disp)) / max(float(motion.duration), 1e-9)
     if speed < 0.1:
@@ -59,7 +33,37 @@ def _wrap(a: torch.Tensor) -> torch.Tensor:
 
 
 class HeadingTask(Task):
-    """Walk or run in the target direction at the target speed (module docstring)."""
+    """Walk or run in the target direction at the target speed.
+
+    Goal, per world: a target heading h (the direction d* = (cos h, sin h) in the ground plane, world frame) and a
+    target speed v* [m/s]. Reward as the paper: ``r_G = exp(-2.5 max(0, v* - v_com . d*)^2)``, v_com the horizontal
+    centre-of-mass velocity. Goal features (3, in the character's heading frame): cos and sin of h minus the root's
+    heading, and v*.
+
+    Goals in training: at each restart a heading drawn uniformly and a speed uniformly in ``speed`` (by default 0.8
+    to 1 times the clip's own mean root speed, so the clip's motion meets it); then, after ``change_seconds`` (drawn
+    uniformly in that range) and again after each change, a new goal: with probability ``sharp_prob`` a direction
+    drawn uniformly on the circle (sharp turns and reversals), else the heading turned by at most ``max_change``
+    [rad]; the speed is drawn again. :meth:`set_schedule` replaces the random goals by given headings at given
+    episode times (``wmimic play --heading-schedule``), and :meth:`evaluation_goals` by a fixed schedule with a turn
+    every ``EVAL_CHANGE_S`` that includes a reversal (wmimic eval and training's evaluations).
+
+    The reference is turned to face the target. Each world's reference is the clip turned by a yaw ``ref_yaw`` about
+    +z and moved so that its root starts each control step at the simulated root: the clip's travel direction (its
+    root's displacement over the clip, or its first heading if it does not move) plus ``ref_yaw`` turns toward the
+    target heading by at most ``turn_per_step`` rad per control step (DeepMimic's heading scene turns at most 0.15
+    rad per step), and at every step the clip's root at the step's time is anchored on the simulated root. The
+    imitation reward then compares the character with the clip's pose and velocities travelling toward the target
+    from where the character is, so it does not pull the character back onto the clip's own path; a restart (RSI)
+    turns the reference about its own root, so the character starts on it, already facing the target. DeepMimic's
+    root-rotation failure is off for this task (a character turning behind the reference is not falling) unless
+    ``EnvConfig.root_rot_fail`` turns it on; contact falls are the clip's.
+
+    Metrics (wmimic eval): ``goal_heading_err``, the angle between v_com and d* [rad], ``goal_within_1rad`` (the
+    fraction of time it is within 1 rad), ``goal_speed`` (v_com . d* [m/s]), ``goal_speed_err`` (|v_com . d* - v*|),
+    ``goal_speed_shortfall`` (what the reward penalizes, max(0, v* - v_com . d*)) and ``goal_target_speed`` (v*), all
+    from ``settle_seconds`` after each change of goal (the turn itself is not counted).
+    """
 
     name = "heading"
     OPTIONS = {
@@ -77,6 +81,7 @@ class HeadingTask(Task):
     EVAL_TURNS = (math.pi, math.pi / 2, -3 * math.pi / 4, -math.pi / 2)
     """Turns of the evaluation schedule, one every EVAL_CHANGE_S, starting from a different one in each world."""
     EVAL_CHANGE_S = 4.0
+    """Seconds between the turns of the evaluation schedule."""
     STATE = ("heading", "speed", "timer", "since", "ref_yaw", "_clip_anchor", "_world_anchor", "_anchor_flag")
 
     def __init__(self, env, options: dict):

@@ -1,25 +1,7 @@
 """DeepMimic's strike task: hit a target sphere with a chosen hand or foot while imitating a punch or a kick.
 
-Goal, per world: a sphere of radius ``radius`` (0.2 m) and the striking body (``effector``; by default the end
-effector, a wrist or an ankle, that reaches farthest from the root in the clip: for DeepMimic's clips the right
-wrist for punch, the right ankle for kick and the left ankle for spinkick). Reward as the paper: 1 when the effector's geom touches the
-sphere, otherwise ``exp(-4 |p_target - p_effector|^2)`` with p_effector the geom's centre. ``after_hit``:
-``stay`` (DeepMimic's scene: the target stays hit, and the task reward is 1, for the rest of the episode) or
-``new`` (a new target appears at the next step). The touch is geometric (the distance from the sphere's centre to
-the effector's sphere, capsule or box), on the device; the target is not a physical obstacle. Goal features (4, in
-the character's heading frame): the target's position relative to the root and the hit flag.
-
-Where targets are. The clip's strike point is where the effector is when it reaches farthest from the root
-horizontally. For a restart at clip time t the next strike point (the clip's cycles included) is tabulated in the
-frame of the reference root at t (its position and heading); the target is that point moved by up to
-``distance_offset`` (0.2 m) toward or away from the root, turned about the root by up to ``bearing_offset``
-(0.3 rad) and raised or lowered by up to ``height_offset`` (0.15 m), drawn uniformly, so that the clip's own
-motion comes near it and the policy adapts the rest. A clip that does not loop restarts only before its strike,
-at a clip time drawn in [0, strike time - 0.2 s].
-
-Metrics (wmimic eval): ``goal_hit_rate``, the fraction of episodes with a hit; ``goal_hit_time_s``, the mean time of
-the first hit in those episodes; ``goal_distance``, the mean gap between the effector and the sphere over the steps
-before the first hit [m].
+:func:`strike_table` finds the clip's strike; :class:`StrikeTask` describes the goal, its reward and features,
+where targets are placed, and the task's metrics.
 """
 
 from __future__ import annotations
@@ -37,10 +19,11 @@ from wmimic.tasks.base import Task
 
 
 def strike_table(mjm: mujoco.MjModel, endeff: np.ndarray, motion, body: str | None) -> dict:
-    """The clip's strike: the effector body (``body``, or of the end effectors flagged in ``endeff`` (nbody,) the one
-    reaching farthest from the root), its
-    first geom, the strike frame and time, and for a restart at each frame the next strike point in that frame's
-    root heading frame (nframe, 3: forward, left, height above the ground plane z = 0)."""
+    """Returns the clip's strike as a dict: the effector body ``body`` and its ``name`` (``body``, or of the end
+    effectors flagged in ``endeff`` (nbody,) the one reaching farthest from the root), its first ``geom``, the strike
+    ``frame`` and ``time`` [s], its horizontal ``reach`` from the root [m], and ``rel`` (nframe, 3): for a restart
+    at each frame, the next strike point in that frame's root heading frame (forward, left [m], and height [m] above
+    the plane z = 0)."""
     mjd = mujoco.MjData(mjm)
     qpos = motion.qpos
     nframe = len(qpos)
@@ -83,7 +66,30 @@ def strike_table(mjm: mujoco.MjModel, endeff: np.ndarray, motion, body: str | No
 
 
 class StrikeTask(Task):
-    """Strike the target sphere with the effector (module docstring)."""
+    """Strike the target sphere with the effector.
+
+    Goal, per world: a sphere of radius ``radius`` (0.2 m) and the striking body (``effector``; by default the end
+    effector, a wrist or an ankle, that reaches farthest from the root in the clip: for DeepMimic's clips the right
+    wrist for punch, the right ankle for kick and the left ankle for spinkick). Reward as the paper: 1 when the
+    effector's geom touches the sphere, otherwise ``exp(-4 |p_target - p_effector|^2)`` with p_effector the geom's
+    centre. ``after_hit``: ``stay`` (DeepMimic's scene: the target stays hit, and the task reward is 1, for the rest
+    of the episode) or ``new`` (a new target appears at the next step). The touch is geometric (the distance from
+    the sphere's centre to the effector's sphere, capsule or box), on the device; the target is not a physical
+    obstacle. Goal features (4, in the character's heading frame): the target's position relative to the root and
+    the hit flag.
+
+    Where targets are. The clip's strike point is where the effector is when it reaches farthest from the root
+    horizontally. For a restart at clip time t the next strike point (the clip's cycles included) is tabulated in
+    the frame of the reference root at t (its position and heading); the target is that point moved by up to
+    ``distance_offset`` (0.2 m) toward or away from the root, turned about the root by up to ``bearing_offset``
+    (0.3 rad) and raised or lowered by up to ``height_offset`` (0.15 m), drawn uniformly, so that the clip's own
+    motion comes near it and the policy adapts the rest. A clip that does not loop restarts only before its strike,
+    at a clip time drawn in [0, strike time - 0.2 s].
+
+    Metrics (wmimic eval): ``goal_hit_rate``, the fraction of episodes with a hit; ``goal_hit_time_s``, the mean
+    time of the first hit in those episodes; ``goal_distance``, the mean gap between the effector and the sphere
+    over the steps before the first hit [m].
+    """
 
     name = "strike"
     OPTIONS = {
