@@ -1,1 +1,1 @@
-"""Shipped joint maps for ``wmimic retarget`` (package data of wmimic; the format is in wmimic/retarget.py)."""
+"""Shipped joint maps for ``wmimic retarget`` (package data of wmimic; the format is in wmimic/jointmap.py)."""

@@ -37,6 +37,7 @@ def test_play_deepmimic_clip():
     assert "motion humanoid3d_run" in r.stdout
 
 
+@pytest.mark.slow
 def test_bad_inputs_give_clear_errors(tmp_path):
     r = _run("play-motion", "--device", "cpu", "--motion", "sprint")
     assert r.returncode == 2 and "unknown motion 'sprint'" in r.stderr
@@ -75,6 +76,7 @@ def test_numeric_options_are_checked_at_parse_time(argv, message, capsys, tmp_pa
     assert list(tmp_path.iterdir()) == [], "a refused command wrote files"
 
 
+@pytest.mark.slow
 def test_version_and_defaults_in_help():
     r = _run("--version")
     assert r.returncode == 0 and r.stdout.startswith("wmimic ")
@@ -88,6 +90,7 @@ def test_version_and_defaults_in_help():
     assert "render" in _run("--help").stdout
 
 
+@pytest.mark.slow
 def test_failed_train_leaves_no_run_folder(tmp_path):
     r = _run("train", "--device", "cpu", "--motion", "sprint", "--out", str(tmp_path / "run"))
     assert r.returncode == 2 and "unknown motion 'sprint'" in r.stderr
@@ -97,6 +100,7 @@ def test_failed_train_leaves_no_run_folder(tmp_path):
     assert not (tmp_path / "none").exists()
 
 
+@pytest.mark.slow
 def test_bad_clip_messages(tmp_path):
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"hello")
@@ -111,6 +115,7 @@ def test_bad_clip_messages(tmp_path):
     assert "the clip was made for character 'humanoid'; this model is 'chain'" in r.stderr
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path, capsys):
     """SIGINT mid-run: no traceback, exit status 130, a last.pt of a whole iteration that matches metrics.csv, a
     message naming the resume command, and the resume goes on from there."""
@@ -144,6 +149,7 @@ def test_ctrl_c_stops_training_cleanly_and_resumes(tmp_path, capsys):
     assert f"is at iteration {saved + 1} already" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_plot_of_two_runs(tmp_path, capsys):
     """A 2-iteration training, resumed to 3, and a second run: one figure with both, whose run folder is read back.
     In one process (main), as the other training tests: the command line's own parsing is tested by _run above."""
@@ -170,6 +176,7 @@ def test_plot_of_two_runs(tmp_path, capsys):
     assert r.returncode == 2 and "metrics.csv: no such file" in r.stderr
 
 
+@pytest.mark.slow
 def test_train_options_of_termination_observation_and_evaluation(tmp_path):
     """The options reach the run's configuration, the environment that trains and the evaluation that writes
     best.pt; a body that is not the character's is refused, naming it."""
@@ -192,6 +199,7 @@ def test_train_options_of_termination_observation_and_evaluation(tmp_path):
     assert r.returncode == 2 and "expected on or off, got 'maybe'" in r.stderr
 
 
+@pytest.mark.slow
 def test_check_reports_a_model_and_its_steps_beside_mujoco(tmp_path):
     """wmimic check on the tendon test model: what put_model built (contact slots by geom types, rows by kind) and
     20 steps beside mj_step (qpos within 1e-4 of MuJoCo's); a model with the RK4 integrator is refused naming the

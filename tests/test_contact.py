@@ -397,6 +397,28 @@ def test_unsupported_contacts_are_named(xml, match):
         wmimic.put_model(mujoco.MjModel.from_xml_string(f"<mujoco>{xml}</mujoco>"), device=DEVICE)
 
 
+def test_capsule_box_is_refused_where_mujoco_changed_it(monkeypatch):
+    """MuJoCo 4.1 changed its capsule-box collider; wmimic's is MuJoCo 4.0's, so with a later MuJoCo installed a
+    capsule-box pair that may touch is refused by name, and other pairs still load."""
+    import wmimic.collision_driver
+
+    xml = """<mujoco><worldbody><geom name="floor" type="plane" size="1 1 1"/>
+      <body><freejoint/><geom name="rod" type="capsule" size="0.05 0.2"/></body>
+      <body pos="1 0 0"><freejoint/><geom name="crate" type="box" size="0.1 0.1 0.1"/></body></worldbody></mujoco>"""
+    mjm = mujoco.MjModel.from_xml_string(xml)
+    monkeypatch.setattr(wmimic.collision_driver, "MUJOCO_VERSION", (4, 0))
+    assert wmimic.put_model(mjm, device=DEVICE).npair == 3
+    monkeypatch.setattr(wmimic.collision_driver, "MUJOCO_VERSION", (4, 2))
+    with pytest.raises(ValueError, match=r"geoms 'rod' and 'crate' \(capsule and box\) may collide, but MuJoCo .*"
+                                         r"capsule and box collider differs from MuJoCo 4.0's"):
+        wmimic.put_model(mjm, device=DEVICE)
+    mjm.geom_contype[mjm.geom("crate").id] = 0  # the crate touches the floor only
+    mjm.geom_conaffinity[mjm.geom("crate").id] = 0
+    mjm.geom_conaffinity[mjm.geom("floor").id] = 1
+    mjm.geom_contype[mjm.geom("floor").id] = 1
+    assert wmimic.put_model(mjm, device=DEVICE).npair >= 1
+
+
 _BLOCKS_CHILD = """
 import sys
 import mujoco, numpy as np, warp as wp
@@ -414,6 +436,7 @@ np.savez(sys.argv[2], qpos=d.qpos.numpy(), qacc=d.qacc.numpy(), niter=d.solver_n
 """
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(DEVICE != "cpu", reason="runs Warp's CPU device with several threads per block")
 def test_block_kernels_with_many_threads(tmp_path):
     """The solver's block kernels (line search, gradient, warm-start choice, tiled Cholesky) with as many threads
@@ -689,3 +712,11 @@ def test_capsule_dropped_on_a_box_follows_mujoco():
                               'quat="0.9 0.1 0.4 0.2"><freejoint/><geom type="capsule" size="0.04 0.12"/></body>')
     assert x.ncon >= 1 and x.qpos[2] < 0.2  # on the lower box
     assert worst < 1e-4, f"qpos {worst:.2e} from MuJoCo's"
+
+
+def test_readme_lists_the_collision_table():
+    """The README's list of supported geom pairs is the one the collision table writes."""
+    from wmimic.kernels.collision import supported_pairs
+
+    readme = (TESTS.parent / "README.md").read_text()
+    assert f"    {supported_pairs()}\n" in readme

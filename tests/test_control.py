@@ -71,6 +71,7 @@ def test_pd_trajectory_matches_mujoco_replay():
     assert err < 1e-3, f"qpos differs from the MuJoCo replay by {err:.2e}"
 
 
+@pytest.mark.slow
 def test_free_fall_tracks_constant_pose_for_10_s():
     """No contact: from a random pose and velocity the PD-controlled humanoid reaches a fixed target pose and holds
     it for 10 s of simulated time at its 600 Hz substep, without blowing up."""

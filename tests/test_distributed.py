@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
@@ -47,6 +48,7 @@ def _merge_worker(rank, world, port, data, queue):
     group.close()
 
 
+@pytest.mark.slow
 def test_merged_normalizer_equals_all_data():
     rng = np.random.default_rng(0)
     data = [rng.normal(size=(40, 3)) * [1, 2, 3], rng.normal(size=(25, 3)) + 5, rng.normal(size=(10, 3))]
@@ -69,6 +71,7 @@ def test_merged_normalizer_equals_all_data():
         assert differs, "a parameter difference between ranks must be caught"
 
 
+@pytest.mark.slow
 def test_torchrun_two_processes_train_and_resume(tmp_path):
     out = tmp_path / "ddp"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}

@@ -410,6 +410,7 @@ def test_strike_on_deepmimic_punch_restarts_before_the_strike():
     assert spin.task.start_limit() is None and spin.task.effector in ("left_ankle", "right_ankle")
 
 
+@pytest.mark.slow
 def test_shipped_heading_policy_turns_around(tmp_path, capsys):
     """The README's command for the shipped heading policy: replayed on the CPU (MuJoCo C physics), it walks along
     +x, is told to turn back at 3 s, and walks along -x without falling; eval's direction metrics agree."""

@@ -29,6 +29,7 @@ def _params(path):
     return load_checkpoint(path)["model"]
 
 
+@pytest.mark.slow
 def test_resume_continues_exactly(tmp_path):
     train(_cfg(tmp_path / "a", 3), progress=False)
     train(_cfg(tmp_path / "b", 2), progress=False)
@@ -115,6 +116,7 @@ def test_normalizer_merge_equals_all_data():
     torch.testing.assert_close(b.var, a.var)
 
 
+@pytest.mark.slow
 def test_cli_train_and_eval(tmp_path, capsys):
     from wmimic.cli import main
 
@@ -150,6 +152,7 @@ def test_dataclass_roundtrip():
     assert dataclasses.replace(cfg, iterations=7).iterations == 7
 
 
+@pytest.mark.slow
 def test_ppo_learns_a_known_optimum():
     """The learner alone on a contextual bandit (reward -|a - W o|^2, one-step episodes): PPO must approach the
     optimal linear policy. Checks the signs and plumbing of the surrogate, GAE and the normalizer."""
@@ -211,6 +214,7 @@ def test_gaussian_kl_and_explained_variance_against_independent_formulas():
     assert explained_variance(ret, ret) == pytest.approx(1.0)
 
 
+@pytest.mark.slow
 def test_fall_rate_is_the_fraction_of_worlds_that_fell(tmp_path, monkeypatch):
     """Falls injected by hand: worlds 0 (twice) and 2 fall during the 4 steps of the iteration's rollout, so 2 of
     the 4 worlds fell (fall_rate 0.5), and every episode that finished was a fall (episode_fall_fraction 1)."""

@@ -216,6 +216,7 @@ def test_no_offscreen_platform_is_a_clear_error(monkeypatch):
         offscreen_platform()
 
 
+@pytest.mark.slow
 def test_render_a_frame_to_png(tmp_path):
     from PIL import Image
 
@@ -235,6 +236,7 @@ def test_render_a_frame_to_png(tmp_path):
     assert main(["render", "--usd", str(usd), "--png", str(png), "--frame", "99"]) == 2
 
 
+@pytest.mark.slow
 def test_render_draws_the_target_arrow(tmp_path):
     from wmimic.render import read_usd
 
@@ -262,6 +264,7 @@ def test_render_draws_the_target_arrow(tmp_path):
     assert green(usd) > 50 and green(plain) == 0, "the arrow is drawn green, and nothing else is"
 
 
+@pytest.mark.slow
 def test_render_a_rollout_to_mp4_and_gif(tmp_path):
     """Every frame of a play-motion file with two worlds, at its frame rate: the video's frame count, size and rate,
     a character that moves on screen, and the ghost of a rollout drawn translucent (the ref layer changes pixels)."""

@@ -10,7 +10,7 @@ from wmimic._warp_init import init_warp
 
 init_warp()
 
-from wmimic.collision import collision
+from wmimic.collision_driver import collision
 from wmimic.constraint import fwd_constraint, make_constraint, tendon
 from wmimic.control import control_step, mujoco_pd_ctrl, pd_control
 from wmimic.forward import (

@@ -279,7 +279,7 @@ def constraint_layout(mjm: mujoco.MjModel, pairs: list, mask: np.ndarray, ten_do
 
     Rows in order: joint-limit slots (two sides, or a ball joint's cone), the two sides of each limited tendon, the
     rows of each active equality constraint (3 for a connect, 6 for a weld, 1 for a joint), the contact slots of
-    each pair of ``pairs`` (:func:`wmimic.collision.pair_layout`; 4 pyramid edges or 1 frictionless row a slot),
+    each pair of ``pairs`` (:func:`wmimic.collision_driver.pair_layout`; 4 pyramid edges or 1 frictionless row a slot),
     and one friction-loss row per dof or tendon with frictionloss (see kernels/constraint.py). An equality row has
     frictionloss +inf: the Huber cost without its bound, always quadratic. Also the solver's Hessian pairs.
     """

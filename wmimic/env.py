@@ -18,7 +18,7 @@ import torch
 import warp as wp
 from mujoco import rollout as _rollout
 
-from wmimic.collision import collision
+from wmimic.collision_driver import collision
 from wmimic.control import control_step, pd_control
 from wmimic.character import character_file
 from wmimic.io import make_data, put_model

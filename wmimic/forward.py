@@ -11,7 +11,7 @@ import contextlib
 import warp as wp
 import warp._src.context as _wp_context
 
-from wmimic.collision import collision
+from wmimic.collision_driver import collision
 from wmimic.constraint import fwd_constraint, make_constraint, tendon
 from wmimic.kernels import constraint as _c
 from wmimic.kernels import dynamics as _dyn

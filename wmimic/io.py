@@ -1,8 +1,8 @@
 """Building a :class:`Model` from a MuJoCo ``MjModel`` and allocating :class:`Data`.
 
-:func:`put_model` checks the model (:mod:`wmimic.support`), then calls one builder per stage; each layout lives
-beside its stage: actuation and PD control in :mod:`wmimic.control`, geom pairs in :mod:`wmimic.collision`,
-tendons, constraint rows and the solver's Hessian pattern in :mod:`wmimic.constraint`, the character's numbers in
+:func:`put_model` checks the model (:mod:`wmimic.support`), then calls one builder per stage; each layout lives beside
+its stage: actuation and PD control in :mod:`wmimic.control`, geom pairs in :mod:`wmimic.collision_driver`, tendons,
+constraint rows and the solver's Hessian pattern in :mod:`wmimic.constraint`, the character's numbers in
 :mod:`wmimic.character`.
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from wmimic.character import character_data, ground_height
-from wmimic.collision import pair_fields, pair_layout
+from wmimic.collision_driver import pair_fields, pair_layout
 from wmimic.constraint import constraint_layout, dof_mask, tendon_layout
 from wmimic.control import actuator_layout
 from wmimic.mjcf import element_names, model_name

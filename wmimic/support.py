@@ -2,7 +2,7 @@
 
 Each check refuses, naming the element and the option, what wmimic would simulate differently from MuJoCo. The
 joint and geom types are the enums of ``kernels/math.py`` (:class:`JointType`, :class:`GeomType`); contacts are
-checked by pair where the pair table is read (:func:`wmimic.collision.pair_layout`).
+checked by pair where the pair table is read (:func:`wmimic.collision_driver.pair_layout`).
 """
 
 from __future__ import annotations

@@ -12,6 +12,7 @@ import warp as wp
 
 from wmimic.kernels import collision as _col
 from wmimic.kernels.collision import PAIR_SLOTS, supported_pairs
+from wmimic.kernels.math import GeomType
 from wmimic.mjcf import element_name
 from wmimic.types import Data, Model, farray, iarray
 
@@ -31,6 +32,14 @@ def collision(m: Model, d: Data):
               inputs=[m.con_geom1, m.con_geom2, m.geom_bodyid, d.contact_active],
               outputs=[d.ncon, d.body_contact], device=m.device)
 
+
+
+MUJOCO_VERSION = tuple(int(x) for x in mujoco.__version__.split(".")[:2])
+"""The installed MuJoCo's (major, minor) version."""
+
+CHANGED_AFTER_40 = {(int(GeomType.CAPSULE), int(GeomType.BOX))}
+"""Geom-type pairs whose collider MuJoCo 4.1 changed: wmimic collides them as MuJoCo 4.0 does, so it refuses them
+where a later MuJoCo is installed."""
 
 
 @dataclasses.dataclass
@@ -169,6 +178,11 @@ def pair_layout(mjm: mujoco.MjModel) -> list[Pair]:
             names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
             raise ValueError(f"{geom_pair_name(mjm, g1, g2)} ({names}) may collide, but wmimic collides only "
                              f"{supported_pairs()} (exclude the pair with contype/conaffinity or <exclude>)")
+        if kind in CHANGED_AFTER_40 and MUJOCO_VERSION >= (4, 1):
+            names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
+            raise ValueError(f"{geom_pair_name(mjm, g1, g2)} ({names}) may collide, but MuJoCo "
+                             f"{mujoco.__version__}'s {names} collider differs from MuJoCo 4.0's, which wmimic "
+                             "implements (exclude the pair, or install mujoco<4.1)")
         condim, friction, solref, solimp, margin, gap = params
         if condim not in (1, 3):
             raise ValueError(f"{geom_pair_name(mjm, a, b)}: condim {condim} is not supported; expected 1 or 3")
