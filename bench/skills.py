@@ -23,7 +23,6 @@ import subprocess
 import sys
 import time
 
-import torch
 
 PAPER = {"walk": (0.985, 61), "run": (0.951, 53), "backflip": (0.729, 72), "spinkick": (0.748, 67),
          "cartwheel": (0.804, 51)}
@@ -121,7 +120,9 @@ def main() -> int:
         with open(out / run / "metrics.csv") as f:
             hist = list(csv.DictReader(f))
 
-        it = torch.load(out / run / f"{which}.pt", map_location="cpu", weights_only=False)["iteration"]
+        from wmimic.checkpoint import load_checkpoint
+
+        it = load_checkpoint(out / run / f"{which}.pt")["iteration"]
         row = hist[it - 1] if it > 0 else {"env_steps": 0, "wall_s": 0.0}
         subprocess.run(_wmimic("export", "--checkpoint", str(out / run / f"{which}.pt"), "--out",
                                str(out / f"{run}.pt")), check=True, stdout=subprocess.DEVNULL)

@@ -92,6 +92,34 @@ def test_checkpoint_errors(tmp_path):
         evaluate(tmp_path / "run" / "bad.pt", episodes=2)
 
 
+class _Payload:
+    """Unpickling this object makes a folder: what a crafted checkpoint could do with any command."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        import os
+
+        return os.mkdir, (self.path,)
+
+
+def test_a_crafted_checkpoint_cannot_run_code(tmp_path, capsys):
+    """A file that would run code if unpickled (a wmimic checkpoint's fields plus an object whose unpickling calls
+    os.mkdir) is refused as data by load_checkpoint and by wmimic eval, and the code never runs."""
+    from wmimic.cli import main
+
+    marker = tmp_path / "ran"
+    shipped = load_checkpoint("walk")
+    torch.save({**shipped, "source": _Payload(marker)}, tmp_path / "crafted.pt")
+    with pytest.raises(TrainingError, match=r"crafted.pt: cannot be read as a wmimic checkpoint: it holds Python "
+                                            r"objects other than tensors, arrays and plain values \(posix.mkdir\)"):
+        load_checkpoint(tmp_path / "crafted.pt")
+    assert main(["eval", "--checkpoint", str(tmp_path / "crafted.pt"), "--episodes", "1", "--seconds", "0.1"]) != 0
+    assert "never runs code" in capsys.readouterr().err
+    assert not marker.exists(), "unpickling the crafted file ran its code"
+
+
 def test_eval_metrics(tmp_path):
     train(_cfg(tmp_path, 1), progress=False)
     res = evaluate(tmp_path / "best.pt", episodes=2, seconds=0.3)

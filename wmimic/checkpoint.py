@@ -13,6 +13,7 @@ import importlib.resources
 import os
 import pathlib
 
+import numpy as np
 import torch
 
 CHECKPOINT_FORMAT = "wmimic.checkpoint"
@@ -26,6 +27,34 @@ normalizer only)."""
 
 class TrainingError(RuntimeError):
     """Training stopped: a NaN, or a checkpoint that cannot be used."""
+
+
+_ARRAY_GLOBALS = [np._core.multiarray._reconstruct, np.ndarray, np.dtype] + sorted(
+    {type(np.dtype(t)) for t in (np.bool_, np.uint8, np.int32, np.int64, np.uint32, np.uint64, np.float32, np.float64)},
+    key=lambda t: t.__name__)
+"""What a checkpoint may hold besides tensors and plain Python values: numpy arrays (random generators' states,
+the environment's clocks) of numeric dtypes. Nothing else is unpickled."""
+
+
+def read_data(path: str | os.PathLike):
+    """Returns the contents of a file written by :func:`atomic_save`, read as data: tensors, numpy arrays of
+    numeric dtypes and plain Python values only (``torch.load`` with ``weights_only``), so that a shared file
+    cannot run code.
+
+    Raises:
+      TrainingError: naming the file, when it holds anything else or is not a torch file.
+    """
+    try:
+        with torch.serialization.safe_globals(_ARRAY_GLOBALS):
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        if "Weights only load failed" in reason:
+            found = [g for g in torch.serialization.get_unsafe_globals_in_checkpoint(path)
+                     if g not in {f"{x.__module__}.{x.__qualname__}" for x in _ARRAY_GLOBALS}]
+            reason = (f"it holds Python objects other than tensors, arrays and plain values ({', '.join(found)}), "
+                      "which wmimic does not unpickle: a checkpoint is read as data and never runs code")
+        raise TrainingError(f"checkpoint {path}: cannot be read as a wmimic checkpoint: {reason}") from e
 
 
 def atomic_save(obj, path: pathlib.Path):
@@ -63,10 +92,7 @@ def load_checkpoint(path: str | os.PathLike, resumable: bool = False) -> dict:
     path = checkpoint_path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path}: no such file")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise TrainingError(f"checkpoint {path}: cannot be read as a torch checkpoint ({e})") from e
+    ckpt = read_data(path)
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise TrainingError(f"checkpoint {path}: not a wmimic checkpoint (field 'format' != {CHECKPOINT_FORMAT!r})")
     version = ckpt.get("version")

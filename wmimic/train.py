@@ -29,6 +29,7 @@ from wmimic.checkpoint import (
     atomic_save,
     check_compatible,
     load_checkpoint,
+    read_data,
 )
 from wmimic.config import TrainConfig
 from wmimic.env import ImitationEnv
@@ -213,7 +214,7 @@ class Runner:
         if self.distributed is None:
             self.env.load_state_dict(ckpt["env_state"])
         else:
-            mine = torch.load(self.out / f"env_state.rank{self.rank}.pt", map_location="cpu", weights_only=False)
+            mine = read_data(self.out / f"env_state.rank{self.rank}.pt")
             self.env.load_state_dict(mine["env_state"])
             torch.set_rng_state(mine["torch"])
         self.obs = self.env.obs
