@@ -125,7 +125,7 @@ def reference_pd_ctrl(mjm: mujoco.MjModel, qpos: np.ndarray, action: np.ndarray)
             mujoco.mju_subQuat(err, target, q)
         else:
             err = np.array([action[adr] - qpos[qadr]])
-        kp = mjm.body_user[mjm.jnt_bodyid[j], 0] if mjm.nuser_body else 0.0
+        kp = mjm.body_user[mjm.jnt_bodyid[j], 0] if mjm.nuser_body >= 5 else 0.0
         for a in np.flatnonzero(mjm.actuator_trnid[:, 0] == j):
             gear = mjm.actuator_gear[a, :n]
             k = int(np.argmax(np.abs(gear)))

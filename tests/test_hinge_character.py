@@ -88,6 +88,7 @@ def test_servo_pd_matches_mujoco_with_self_collision(hinge):
     wmimic.pd_control(m, d, act)
     np.testing.assert_allclose(d.ctrl.numpy(), action, rtol=1e-6, atol=1e-7)
     np.testing.assert_array_equal(reference_pd_ctrl(hinge, qpos[0], action[0]), action[0])
+    np.testing.assert_allclose(wmimic.mujoco_pd_ctrl(m, qpos[0], action[0]), action[0], rtol=1e-7)  # float32
     xs = []
     for i in range(n):
         x = mujoco.MjData(hinge)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import wmimic
+from wmimic.constraint import EfcType
 
 BODY = '<body name="arm" pos="0 0 1"><joint name="hinge" {joint}/><geom size="0.1" fromto="0 0 0 0.3 0 0" ' \
        'type="capsule" {geom}/></body>'
@@ -461,7 +462,7 @@ def test_equality_constraints_step_as_mujoco():
     mjm = mujoco.MjModel.from_xml_path(str(TESTS / "models" / "equality.xml"))
     m = wmimic.put_model(mjm, device="cpu")
     assert m.neq == 4  # the inactive connect makes no rows
-    ours = np.flatnonzero(m.host["efc_type"] == wmimic.constraint.EfcType.EQUALITY)
+    ours = np.flatnonzero(m.host["efc_type"] == EfcType.EQUALITY)
     assert len(ours) == 3 + 6 + 1 + 1
     rng = np.random.default_rng(5)
     qvel = rng.normal(size=(4, mjm.nv)) * 0.5

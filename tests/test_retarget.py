@@ -1,4 +1,5 @@
-"""Retargeting BVH onto the humanoid (wmimic.retarget, wmimic.retarget_report, wmimic.refine, kernels/retarget.py).
+"""Retargeting BVH onto the humanoid (wmimic.retarget, wmimic.retarget_report, wmimic.refine, kernels/retarget.py,
+kernels/geom.py).
 
 The round trip: a clip of the humanoid itself is written as a BVH file with a Mixamo-style skeleton (extra spine,
 clavicle and toe joints, a T-pose rest, centimetres, y up, ZXY channels), then retargeted back with the shipped
@@ -16,7 +17,7 @@ import numpy as np
 import pytest
 import warp as wp
 from conftest import mujoco_kinematics
-from wmimic.kernels import retarget as kernels_retarget
+from wmimic.kernels import geom as kernels_geom
 
 import wmimic
 from wmimic import quat
@@ -214,7 +215,7 @@ def _geoms_over_floor(rng):
 
 
 def test_lowest_point_matches_mujoco_plane_contacts():
-    """kernels/retarget.geom_lowest through wmimic.poses.lowest_point, for each geom type it covers, against the
+    """kernels/geom.geom_lowest through wmimic.poses.lowest_point, for each geom type it covers, against the
     distance of MuJoCo's contacts of the geom with the floor (a large margin makes contacts of separated geoms)."""
     rng = np.random.default_rng(0)
     for _ in range(5):
@@ -237,7 +238,7 @@ def test_lowest_point_matches_mujoco_plane_contacts():
 def _lowest_sum(geom_type: wp.array[int], geom_size: wp.array[wp.vec3d], geom_xpos: wp.array[wp.vec3d],
                 geom_xmat: wp.array[wp.mat33d], total: wp.array[wp.float64]):
     g = wp.tid()
-    wp.atomic_add(total, 0, kernels_retarget.geom_lowest(geom_type[g], geom_size[g], geom_xpos[g], geom_xmat[g]))
+    wp.atomic_add(total, 0, kernels_geom.geom_lowest(geom_type[g], geom_size[g], geom_xpos[g], geom_xmat[g]))
 
 
 def test_lowest_point_gradient():

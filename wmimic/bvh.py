@@ -222,7 +222,7 @@ def read_bvh(path: str | os.PathLike, units: float | str = 1.0) -> BVH:
         wrong number of values, ...), naming the file and line.
     """
     where = os.fspath(path)
-    scale = _units(units)
+    scale = length_unit(units)
     if not os.path.isfile(where):
         raise FileNotFoundError(f"{where}: no such BVH file")
     with open(where, encoding="utf-8", errors="replace") as f:
@@ -274,7 +274,7 @@ def read_bvh(path: str | os.PathLike, units: float | str = 1.0) -> BVH:
                frame_time=float(frame_time), values=values)
 
 
-def _units(units: float | str) -> float:
+def length_unit(units: float | str) -> float:
     if isinstance(units, str):
         if units in UNITS:
             return UNITS[units]

@@ -12,7 +12,7 @@ import os
 import mujoco
 import numpy as np
 
-from wmimic.poses import lowest_point
+from wmimic.poses import body_geoms, lowest_point
 
 NUSER_BODY = 5
 """Character numbers in each body's ``user`` field: kp, kd, diff_weight, end_effector, fall_contact."""
@@ -91,7 +91,7 @@ def standing_bodies(mjm: mujoco.MjModel) -> np.ndarray:
     the default pose ``qpos0``: a humanoid's feet, when its MJCF stands it on the floor."""
     d = mujoco.MjData(mjm)
     mujoco.mj_kinematics(mjm, d)
-    g = np.flatnonzero(np.asarray(mjm.geom_bodyid) > 0)
+    g = body_geoms(mjm)
     if not len(g):
         return np.zeros(0, dtype=int)
     low = lowest_point(np.asarray(mjm.geom_type)[g], np.asarray(mjm.geom_size)[g], d.geom_xpos[g],

@@ -18,7 +18,7 @@ import numpy as np
 from wmimic.character import character_file
 from wmimic.constraint import EFC_TYPE_NAMES
 from wmimic.io import put_model
-from wmimic.mjcf import element_name, load_mjcf, model_name
+from wmimic.mjcf import element_name, geom_type_name, load_mjcf, model_name
 
 
 def _names(mjm: mujoco.MjModel, ids) -> list[str]:
@@ -32,7 +32,7 @@ def describe(mjm: mujoco.MjModel, m) -> dict:
     host = m.host
     pairs = collections.Counter()
     for g1, g2 in zip(host["con_geom1"], host["con_geom2"]):
-        kind = " - ".join(mujoco.mjtGeom(mjm.geom_type[g]).name[7:].lower() for g in (g1, g2))
+        kind = " - ".join(geom_type_name(mjm.geom_type[g]) for g in (g1, g2))
         pairs[kind] += 1
     rows = collections.Counter(EFC_TYPE_NAMES[int(k)] for k in host["efc_type"])
     drives = collections.Counter()

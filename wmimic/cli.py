@@ -525,7 +525,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
     from wmimic.render import RenderError
-    from wmimic.train import TrainingError
+    from wmimic.checkpoint import TrainingError
 
     try:
         return args.func(args)

@@ -1,6 +1,6 @@
 """The collision stage (mj_collision's narrow phase for the model's geom pairs) and its layout: which geom pairs may
-touch, with MuJoCo's filter and parameter mixing, and the contact slots each pair fills (``PAIR_SLOTS`` of
-``kernels/collision.py``, the one table of supported pairs)."""
+touch, with MuJoCo's filter and parameter mixing, and the contact slots each pair fills (``PAIR_SLOTS``, derived from
+``COLLIDERS`` of ``kernels/collision.py``, the one table of supported pairs)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import warp as wp
 from wmimic.kernels import collision as _col
 from wmimic.kernels.collision import PAIR_SLOTS, supported_pairs
 from wmimic.kernels.math import GeomType
-from wmimic.mjcf import element_name
+from wmimic.mjcf import element_name, geom_type_name
 from wmimic.types import Data, Model, farray, iarray
 
 
@@ -175,11 +175,11 @@ def pair_layout(mjm: mujoco.MjModel) -> list[Pair]:
         a, b = (g1, g2) if mjm.geom_type[g1] <= mjm.geom_type[g2] else (g2, g1)
         kind = (int(mjm.geom_type[a]), int(mjm.geom_type[b]))
         if kind not in PAIR_SLOTS:
-            names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
+            names = " and ".join(geom_type_name(t) for t in kind)
             raise ValueError(f"{geom_pair_name(mjm, g1, g2)} ({names}) may collide, but wmimic collides only "
                              f"{supported_pairs()} (exclude the pair with contype/conaffinity or <exclude>)")
         if kind in CHANGED_AFTER_40 and MUJOCO_VERSION >= (4, 1):
-            names = " and ".join(mujoco.mjtGeom(t).name[7:].lower() for t in kind)
+            names = " and ".join(geom_type_name(t) for t in kind)
             raise ValueError(f"{geom_pair_name(mjm, g1, g2)} ({names}) may collide, but MuJoCo "
                              f"{mujoco.__version__}'s {names} collider differs from MuJoCo 4.0's, which wmimic "
                              "implements (exclude the pair, or install mujoco<4.1)")

@@ -37,7 +37,7 @@ def tendon(m: Model, d: Data):
 
 def make_constraint(m: Model, d: Data):
     """As mj_makeConstraint and mj_referenceConstraint: ``efc_J``, ``efc_pos``, ``efc_margin``, ``efc_R``,
-    ``efc_D``, ``efc_aref`` and ``nefc``; needs :func:`collision`, com_pos and qvel."""
+    ``efc_D``, ``efc_aref`` and ``nefc``; needs :func:`wmimic.collision_driver.collision`, com_pos and qvel."""
     if m.njmax == 0:
         return
     if m.nlimit:
@@ -172,6 +172,18 @@ def dof_mask(mjm: mujoco.MjModel) -> np.ndarray:
             mask[body, mjm.body_dofadr[a]:mjm.body_dofadr[a] + n] = 1
             a = mjm.body_parentid[a]
     return mask
+
+
+def dof_pairs(mjm: mujoco.MjModel) -> list[tuple[int, int]]:
+    """The (i, j) dof pairs with j = i or a dof that moves i's body's ancestors: where the mass matrix's lower
+    triangle can be nonzero, row by row."""
+    pairs = []
+    for i in range(mjm.nv):
+        j = i
+        while j >= 0:
+            pairs.append((i, j))
+            j = mjm.dof_parentid[j]
+    return pairs
 
 
 def _solparams(solref: np.ndarray, solimp: np.ndarray, timestep: float, refsafe: bool):
@@ -450,12 +462,7 @@ def _hessian_pairs(mjm: mujoco.MjModel, pairs: list, mask: np.ndarray, eq_dofs: 
     of dofs that move the two bodies of a contact between two moving bodies (J' D J couples them; a contact with
     the world spans one body's ancestors only), the dofs of each equality's two bodies or joints, and the dofs of
     each limited or friction-loss tendon."""
-    hpairs = set()
-    for i in range(mjm.nv):
-        j = i
-        while j >= 0:
-            hpairs.add((i, j))
-            j = mjm.dof_parentid[j]
+    hpairs = set(dof_pairs(mjm))
     for pair in pairs:
         b1, b2 = mjm.geom_bodyid[pair.geom1], mjm.geom_bodyid[pair.geom2]
         if b1 and b2:

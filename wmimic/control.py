@@ -63,7 +63,8 @@ def control_step(m: Model, d: Data, action: wp.array, nsubstep: int):
 
 def mujoco_pd_ctrl(m: Model, qpos: np.ndarray, action: np.ndarray) -> np.ndarray:
     """The ``ctrl`` (nu,) that :func:`pd_control` writes for one state ``qpos`` (nq,) and targets ``action``
-    (nact,), by the same kernel: a MuJoCo replay of a wmimic policy sets it before each ``mj_step``."""
+    (nact,), by the same kernel and so in float32: a MuJoCo replay of a wmimic policy sets it before each
+    ``mj_step``."""
     qpos = wp.array(np.asarray(qpos, dtype=np.float32).reshape(1, m.nq), dtype=float, device=m.device)
     action = wp.array(np.asarray(action, dtype=np.float32).reshape(1, m.nact), dtype=float, device=m.device)
     ctrl = wp.zeros((1, m.nu), dtype=float, device=m.device)

@@ -14,7 +14,7 @@ import warp as wp
 
 from wmimic.character import character_data, ground_height
 from wmimic.collision_driver import pair_fields, pair_layout
-from wmimic.constraint import constraint_layout, dof_mask, tendon_layout
+from wmimic.constraint import constraint_layout, dof_mask, dof_pairs, tendon_layout
 from wmimic.control import actuator_layout
 from wmimic.mjcf import element_names, model_name
 from wmimic.support import check_model
@@ -81,13 +81,7 @@ def _tree(mjm: mujoco.MjModel, mask: np.ndarray, device: str) -> dict:
             pair_body.append(b)
             pair_anc.append(a)
             a = parent[a]
-    m_pair_i, m_pair_j = [], []
-    for i in range(mjm.nv):
-        j = i
-        while j >= 0:
-            m_pair_i.append(i)
-            m_pair_j.append(j)
-            j = mjm.dof_parentid[j]
+    m_pairs = dof_pairs(mjm)
     return {
         "qpos0": farray(mjm.qpos0, device),
         "qpos_spring": farray(mjm.qpos_spring, device),
@@ -128,8 +122,8 @@ def _tree(mjm: mujoco.MjModel, mask: np.ndarray, device: str) -> dict:
         "geom_size": farray(mjm.geom_size, device, wp.vec3),
         "tree_pair_body": iarray(pair_body, device),
         "tree_pair_ancestor": iarray(pair_anc, device),
-        "m_pair_i": iarray(m_pair_i, device),
-        "m_pair_j": iarray(m_pair_j, device),
+        "m_pair_i": iarray([i for i, _ in m_pairs], device),
+        "m_pair_j": iarray([j for _, j in m_pairs], device),
     }
 
 
@@ -176,7 +170,7 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     fields.update(constraint_layout(mjm, pairs, mask, ten_dofs, device))
     char = character_data(mjm)
     fields.update(_character(mjm, char, device))
-    host = {k: fields[k].numpy() for k in HOST_FIELDS}
+    host = {k: fields[k].numpy().copy() for k in HOST_FIELDS}
     host.update(qpos0=np.asarray(mjm.qpos0, dtype=np.float64), body_mass=np.asarray(mjm.body_mass, dtype=np.float64),
                 body_diffweight=char["diffweight"])
     side_stream = wp.Stream(device) if wp.get_device(device).is_cuda else None

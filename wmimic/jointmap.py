@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from wmimic.bvh import _units
+from wmimic.bvh import length_unit
 
 MAP_FORMAT = "wmimic.jointmap"
 MAP_VERSION = 1
@@ -157,7 +157,7 @@ def load_joint_map(name_or_path: str) -> JointMap:
         except (KeyError, TypeError) as e:
             raise RetargetError(f"{path}: legs[{i}]: expected 'source' and 'character' joint pairs") from e
     try:
-        units = _units(field("units"))
+        units = length_unit(field("units"))
     except ValueError as e:
         raise RetargetError(f"{path}: field 'units': {e}") from e
     return JointMap(path=path, character=field("character"), units=units, up=field("up"), forward=field("forward"),

@@ -28,6 +28,11 @@ def element_name(mjm: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
     return mujoco.mj_id2name(mjm, obj, int(i)) or f"#{i}"
 
 
+def geom_type_name(geom_type: int) -> str:
+    """How errors and reports name a geom type: MuJoCo's, lower case (``sphere``, ``box``)."""
+    return mujoco.mjtGeom(int(geom_type)).name[7:].lower()
+
+
 def element_names(mjm: mujoco.MjModel, obj: mujoco.mjtObj, n: int) -> list[str]:
     """The MJCF names of the first ``n`` elements of a kind, "" for unnamed ones."""
     return [mujoco.mj_id2name(mjm, obj, i) or "" for i in range(n)]

@@ -1,5 +1,5 @@
 """A character's poses over a clip's frames, by MuJoCo's kinematics, and the lowest point of its geoms (the host
-side of ``kernels/retarget.geom_lowest``, which the retargeting refinement differentiates)."""
+side of ``kernels/geom.geom_lowest``, which the retargeting refinement differentiates)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from wmimic.kernels import retarget as _k
+from wmimic.kernels import geom as _geom
 
 
 def character_poses(mjm: mujoco.MjModel, qpos: np.ndarray):
@@ -36,7 +36,7 @@ def body_geoms(mjm: mujoco.MjModel) -> np.ndarray:
 
 def lowest_point(geom_type: np.ndarray, geom_size: np.ndarray, geom_xpos: np.ndarray,
                  geom_xmat: np.ndarray) -> np.ndarray:
-    """Height of the lowest point of each geom [m], as ``kernels/retarget.geom_lowest`` computes it (spheres,
+    """Height of the lowest point of each geom [m], as ``kernels/geom.geom_lowest`` computes it (spheres,
     capsules, boxes, cylinders, ellipsoids; other types give their centre), in float64 on Warp's CPU device.
 
     Args:
@@ -51,7 +51,7 @@ def lowest_point(geom_type: np.ndarray, geom_size: np.ndarray, geom_xpos: np.nda
     ngeom = len(geom_type)
     nframe = int(np.prod(lead, dtype=np.int64))
     out = wp.empty((nframe, ngeom), dtype=wp.float64, device="cpu")
-    wp.launch(_k.lowest_point, dim=(nframe, ngeom), device="cpu",
+    wp.launch(_geom.lowest_point, dim=(nframe, ngeom), device="cpu",
               inputs=[wp.array(np.asarray(geom_type, dtype=np.int32), dtype=int, device="cpu"),
                       wp.array(np.asarray(geom_size, dtype=np.float64), dtype=wp.vec3d, device="cpu"),
                       wp.array(np.asarray(geom_xpos, dtype=np.float64).reshape(nframe, ngeom, 3), dtype=wp.vec3d,

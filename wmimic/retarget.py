@@ -14,7 +14,7 @@ from wmimic import quat
 from wmimic.bvh import BVH
 from wmimic.mjcf import model_name
 from wmimic.jointmap import JointMap, Keypoint, RetargetError, source_axes
-from wmimic.motion import Motion, best_cycle
+from wmimic.motion import Motion, MotionError, best_cycle
 from wmimic.poses import body_geoms, character_poses, lowest_point
 from wmimic.refine import refine_clip
 
@@ -202,7 +202,10 @@ def cycle_range(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.
       the segment's start and end [s], on the time axis of ``start``, and its largest joint jump [rad].
     """
     rough = retarget(bvh, mjm, jmap, start=start, end=end, fps=fps, refine=False)
-    first, last, mismatch = best_cycle(mjm, rough.motion.qpos, fps)
+    try:
+        first, last, mismatch = best_cycle(mjm, rough.motion.qpos, fps)
+    except MotionError as e:
+        raise RetargetError(str(e)) from None
     return start + first / fps, start + last / fps, mismatch
 
 

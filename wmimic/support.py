@@ -61,7 +61,7 @@ def _check_options(mjm: mujoco.MjModel):
     tendons through sites and pulleys, with limits, stiffness (with a dead band), damping (Euler) and friction loss;
     connect, weld (between bodies) and joint equality constraints, active as in the model (eq_active0); motor,
     position, velocity and general actuators with a joint transmission, a fixed gain and no or an affine bias;
-    contacts of the geom-type pairs in ``kernels/collision.PAIR_SLOTS``; the disable flags that ``put_model``
+    contacts of the geom-type pairs of ``kernels/collision.COLLIDERS``; the disable flags that ``put_model``
     reads. Sensors are ignored (wmimic computes no ``sensordata``); they do not change the dynamics. Refused here:
     the implicit and RK4 integrators, fluid forces, noslip, enable flags other than :data:`_ENABLE_IGNORED`, tendons
     wrapping around a sphere or cylinder, a tendon's armature, and its damping under implicitfast, other equality

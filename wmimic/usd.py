@@ -66,10 +66,10 @@ def _add_geoms(stage, parent, mjm: mujoco.MjModel, body: int, color, opacity):
             prim.CreateRadiusAttr(1.0)
             extent = [(-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)]
         else:
-            from wmimic.mjcf import element_name
+            from wmimic.mjcf import element_name, geom_type_name
 
             name = element_name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g)
-            raise ValueError(f"geom {name!r}: type {mujoco.mjtGeom(t).name[7:].lower()} is not written to USD "
+            raise ValueError(f"geom {name!r}: type {geom_type_name(t)} is not written to USD "
                              "(spheres, capsules, cylinders, boxes and ellipsoids are)")
         prim.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*extent[0]), Gf.Vec3f(*extent[1])]))
         xf = UsdGeom.Xformable(prim)
