@@ -359,13 +359,13 @@ def test_normalized_return_is_the_return_over_the_most_an_episode_can_get(tmp_pa
     res = run_episodes(env, model)
     _, env2, _ = load_policy(tmp_path / "run" / "last.pt", DEVICE, num_envs=3, time_limit=0.5)
     t0 = start_times(env2)
-    np.testing.assert_allclose(t0.numpy(), np.arange(3) * env2.motion.duration / 3, rtol=1e-6)
+    np.testing.assert_allclose(t0.cpu().numpy(), np.arange(3) * env2.motion.duration / 3, rtol=1e-6)
     obs = env2.reset(t0)
     total, over = np.zeros(3), np.zeros(3, dtype=bool)
     for _ in range(15):  # 0.5 s at 30 Hz
         obs, reward, done, _ = env2.step(model.act(obs, deterministic=True)[0])
-        total += np.where(over, 0.0, reward.numpy())
-        over |= done.numpy()
+        total += np.where(over, 0.0, reward.cpu().numpy())
+        over |= done.cpu().numpy()
     assert res["normalized_return"] == pytest.approx(float(np.mean(total / 15)), abs=1e-6)
     assert 0.0 < res["normalized_return"] < 1.0
 

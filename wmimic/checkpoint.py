@@ -50,10 +50,16 @@ def read_data(path: str | os.PathLike):
     except Exception as e:
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__
         if "Weights only load failed" in reason:
-            found = [g for g in torch.serialization.get_unsafe_globals_in_checkpoint(path)
-                     if g not in {f"{x.__module__}.{x.__qualname__}" for x in _ARRAY_GLOBALS}]
-            reason = (f"it holds Python objects other than tensors, arrays and plain values ({', '.join(found)}), "
-                      "which wmimic does not unpickle: a checkpoint is read as data and never runs code")
+            try:
+                found = [g for g in torch.serialization.get_unsafe_globals_in_checkpoint(path)
+                         if g not in {f"{x.__module__}.{x.__qualname__}" for x in _ARRAY_GLOBALS}]
+            except Exception:  # not a torch zip file at all: some torch versions say so only here
+                found = []
+            if found:
+                reason = (f"it holds Python objects other than tensors, arrays and plain values ({', '.join(found)}), "
+                          "which wmimic does not unpickle: a checkpoint is read as data and never runs code")
+            else:
+                reason = "it is not a file written by torch.save"
         raise TrainingError(f"checkpoint {path}: cannot be read as a wmimic checkpoint: {reason}") from e
 
 
