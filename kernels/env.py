@@ -3,6 +3,8 @@ frames, termination and resets of finished worlds."""
 
 from __future__ import annotations
 
+import enum
+
 import warp as wp
 
 from .math import (
@@ -101,6 +103,26 @@ def target_observation(
         _tan_norm(wp.mul(rinv, quat_from_wxyz(ref_xquat[worldid, b])), obs, worldid, col + 3)
 
 
+class EndKind(enum.IntEnum):
+    """Why a world's episode ended (``end_kind``): it has not; a fall (a ground contact of a body in the fall set,
+    the root-rotation failure, a state that is not finite); the end of a clip that does not loop; the time limit."""
+
+    NONE = 0
+    CONTACT = 1
+    ROOT_ROTATION = 2
+    NOT_FINITE = 3
+    CLIP_END = 4
+    TIME_LIMIT = 5
+
+
+END_NONE = wp.constant(int(EndKind.NONE))
+END_CONTACT = wp.constant(int(EndKind.CONTACT))
+END_ROOT_ROTATION = wp.constant(int(EndKind.ROOT_ROTATION))
+END_NOT_FINITE = wp.constant(int(EndKind.NOT_FINITE))
+END_CLIP = wp.constant(int(EndKind.CLIP_END))
+END_TIME_LIMIT = wp.constant(int(EndKind.TIME_LIMIT))
+
+
 @wp.kernel
 def termination(
     # Model:
@@ -122,34 +144,42 @@ def termination(
     fall: wp.array[int],
     timeout: wp.array[int],
     clip_done: wp.array[int],
+    end_kind: wp.array[int],
+    end_body: wp.array[int],
+    root_angle: wp.array[float],
 ):
-    """A world falls when a body flagged in ``body_fall`` touches the ground, when (``root_rot_fail``) its root's
-    rotation is more than pi/2 from the reference root's (DeepMimic's CheckRootRotFail), or when its state is not
-    finite. Otherwise it times out at ``time_limit`` (the learner bootstraps it), or, for clips that do not loop
-    (``clip_end`` > 0), it ends at the clip's end (``clip_done``: a terminal state, as in DeepMimic, where nothing
-    follows). Launch dim: nworld."""
+    """A world falls when its state is not finite, when a body flagged in ``body_fall`` touches the ground (the
+    first such body is ``end_body``), or when (``root_rot_fail``) its root's rotation is more than pi/2 from the
+    reference root's (DeepMimic's CheckRootRotFail; ``root_angle`` [rad] is that angle, in every world). Otherwise
+    it times out at ``time_limit`` (the learner bootstraps it), or, for clips that do not loop (``clip_end`` > 0), it
+    ends at the clip's end (``clip_done``: a terminal state, as in DeepMimic, where nothing follows). ``end_kind``
+    says which (END_*, in that order of precedence). Launch dim: nworld."""
     worldid = wp.tid()
-    f = int(0)
+    kind = int(END_NONE)
+    body = int(-1)
     for b in range(nbody):
-        if body_fall[b] != 0 and body_contact[worldid, b] != 0:
-            f = 1
+        if body_fall[b] != 0 and body_contact[worldid, b] != 0 and body < 0:
+            body = b
+    q0 = quat_from_wxyz(xquat[worldid, root])
+    q1 = quat_from_wxyz(ref_xquat[worldid, root])
+    angle = quat_angle(quat_diff(q0, q1))
+    if body >= 0:
+        kind = END_CONTACT
+    elif root_rot_fail != 0 and angle > 0.5 * wp.pi:
+        kind = END_ROOT_ROTATION
     for i in range(nq):
         if not wp.isfinite(qpos[worldid, i]):
-            f = 1
-    if root_rot_fail != 0:
-        q0 = quat_from_wxyz(xquat[worldid, root])
-        q1 = quat_from_wxyz(ref_xquat[worldid, root])
-        if quat_angle(quat_diff(q0, q1)) > 0.5 * wp.pi:
-            f = 1
-    fall[worldid] = f
-    e = int(0)
-    if clip_end > 0.0 and clip_time[worldid] >= clip_end - 1.0e-6:
-        e = 1
-    t = int(0)
-    if episode_time[worldid] >= time_limit - 1.0e-6:
-        t = 1
-    clip_done[worldid] = wp.where(f != 0, 0, e)
-    timeout[worldid] = wp.where(f != 0 or e != 0, 0, t)
+            kind = END_NOT_FINITE
+    if kind == END_NONE and clip_end > 0.0 and clip_time[worldid] >= clip_end - 1.0e-6:
+        kind = END_CLIP
+    if kind == END_NONE and episode_time[worldid] >= time_limit - 1.0e-6:
+        kind = END_TIME_LIMIT
+    fall[worldid] = wp.where(kind == END_CONTACT or kind == END_ROOT_ROTATION or kind == END_NOT_FINITE, 1, 0)
+    clip_done[worldid] = wp.where(kind == END_CLIP, 1, 0)
+    timeout[worldid] = wp.where(kind == END_TIME_LIMIT, 1, 0)
+    end_kind[worldid] = kind
+    end_body[worldid] = body
+    root_angle[worldid] = angle
 
 
 @wp.kernel

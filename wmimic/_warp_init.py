@@ -27,6 +27,10 @@ def init_warp():
     is not printed either: a CPU machine is a place wmimic runs on, and asking for a CUDA device there fails with
     Warp's own error."""
     wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+    if wp.config.cuda_output is None:
+        # cubins for the device's own architecture (Warp's choice depends on the driver version), so that a kernel
+        # cache filled by `wmimic precompile` on another machine is the one a GPU machine loads from
+        wp.config.cuda_output = "cubin"
     if _has_cuda_driver():
         wp.init()
         return

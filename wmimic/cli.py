@@ -111,6 +111,7 @@ def retarget_cmd(args: argparse.Namespace) -> int:
 
 def play_cmd(args: argparse.Namespace) -> int:
     from wmimic.evaluation import rollout
+    from wmimic.kernels.env import EndKind
     from wmimic.render import render_in_subprocess
     from wmimic.usd import write_usd
 
@@ -122,6 +123,9 @@ def play_cmd(args: argparse.Namespace) -> int:
     res = rollout(args.checkpoint, num_envs=args.num_envs, seconds=args.seconds, device=args.device,
                   heading_schedule=schedule)
     print(f"played {args.checkpoint} for {args.seconds:g} s in {args.num_envs} worlds ({res['falls']} fell)")
+    for end in res["ends"]:
+        if end.kind != EndKind.TIME_LIMIT:
+            print(f"  {end.describe()}")
     with tempfile.TemporaryDirectory() as tmp:
         usd = args.usd or str(pathlib.Path(tmp) / "rollout.usdc")
         goals = res["goals"]
@@ -200,6 +204,26 @@ def _default_device() -> str:
     import warp as wp
 
     return "cuda" if wp.is_cuda_available() else "cpu"
+
+
+def precompile_cmd(args: argparse.Namespace) -> int:
+    import time
+
+    import warp as wp
+
+    from wmimic.precompile import precompile
+
+    cache = pathlib.Path(args.cache) / wp.config.version if args.cache else pathlib.Path(wp.config.kernel_cache_dir)
+    t0 = time.perf_counter()
+    done = precompile(args.arch, tuple(args.model), cache)
+    compiled = sum(1 for _, _, s in done if s > 0)
+    for v, path, seconds in done:
+        print(f"{v.module.name:<40} block_dim {v.block_dim:>3}  {path.parent.name}/{path.name}"
+              f"  {f'compiled in {seconds:.1f} s' if seconds else 'there already'}")
+    print(f"{len(done)} module variants for sm_{args.arch} in {cache} ({compiled} compiled, "
+          f"{len(done) - compiled} there already), {time.perf_counter() - t0:.0f} s in all")
+    print(f"on the GPU machine: WARP_CACHE_PATH={cache.parent} (warp-lang {wp.config.version}, the same as here)")
+    return 0
 
 
 def train_cmd(args: argparse.Namespace) -> int:
@@ -342,7 +366,10 @@ def eval_cmd(args: argparse.Namespace) -> int:
     with open(out, "w") as f:
         json.dump(res, f, indent=2)
     for k, v in res.items():
-        print(f"{k:>27}: {v:.4f}" if isinstance(v, float) else f"{k:>27}: {v}")
+        if k != "episode_ends":
+            print(f"{k:>27}: {v:.4f}" if isinstance(v, float) else f"{k:>27}: {v}")
+    for line in res["episode_ends"]:
+        print(f"  {line}")
     print(f"written to {out}")
     return 0
 
@@ -511,6 +538,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", required=True, help="RUN_DIR/best.pt or last.pt")
     p.add_argument("--out", required=True, help="output .pt file")
     p.set_defaults(func=export_cmd)
+
+    p = command("precompile", "compile the CUDA binaries of every kernel module a training, evaluation or step "
+                "benchmark loads into a Warp kernel cache, on a machine without a GPU (NVRTC); a GPU machine given "
+                "that cache (WARP_CACHE_PATH) compiles nothing")
+    p.add_argument("--arch", type=COUNT, default=90, help="CUDA compute capability, as 90 for H100 and H200")
+    p.add_argument("--model", type=lambda t: tuple(n.strip() for n in t.split(",") if n.strip()),
+                   default=("humanoid", "humanoid_hinge"), metavar="NAME,NAME,...",
+                   help="shipped characters whose per-size kernels to compile")
+    p.add_argument("--cache", default=None,
+                   help="kernel cache folder to fill, as WARP_CACHE_PATH names one (default: Warp's, here)")
+    p.set_defaults(func=precompile_cmd)
 
     p = command("check", "load a character's MJCF as wmimic does (or say what it refuses), list what it built, and "
                 "step it beside MuJoCo")

@@ -93,7 +93,9 @@ class ImitationEnv:
       ``info["episode_length"]`` (N,) its length in steps, ``info["terms"]`` the reward terms (N,) each (pose, vel,
       end_eff, root, com; ``imitation``, their weighted total; ``task``, the task reward, with a task);
       ``info["clip_done"]`` (N,) bool marks worlds that reached the end of a clip that does not loop (a terminal state:
-      no bootstrap, no fall).
+      no bootstrap, no fall); ``info["end_kind"]`` (N,) int says why a world finished (``kernels.env.EndKind``),
+      ``info["end_body"]`` the first fall-set body touching the ground (or -1), ``info["root_angle"]`` [rad] the
+      root's rotation from the reference root's (see :func:`wmimic.evaluation.describe_end`).
     - ``state_dict()`` / ``load_state_dict(state)``: everything a run needs to continue exactly (physics state, episode
       clocks, the random generator); ``obs`` the current observations.
 
@@ -184,12 +186,18 @@ class ImitationEnv:
         self._fall_flag = torch.zeros(n, dtype=torch.int32, device=td)
         self._timeout = torch.zeros(n, dtype=torch.int32, device=td)
         self._clip_done = torch.zeros(n, dtype=torch.int32, device=td)
+        self._end_kind = torch.zeros(n, dtype=torch.int32, device=td)
+        self._end_body = torch.zeros(n, dtype=torch.int32, device=td)
+        self._root_angle = torch.zeros(n, device=td)
         self._target_time = torch.zeros(n, device=td)
         self._wp = {k: wp.from_torch(v) for k, v in (
             ("episode_time", self._episode_time), ("clip_time", self._clip_time), ("phase", self._phase),
             ("action", self._action), ("policy_action", self._policy_action), ("obs", self._obs),
             ("final_obs", self._final_obs), ("done", self._done), ("fall", self._fall_flag),
-            ("timeout", self._timeout), ("clip_done", self._clip_done), ("target_time", self._target_time))}
+            ("timeout", self._timeout), ("clip_done", self._clip_done), ("target_time", self._target_time),
+            ("end_kind", self._end_kind), ("end_body", self._end_body), ("root_angle", self._root_angle))}
+        self.restarts = True
+        """Finished worlds restart (RSI) at once; False: they play on from where they ended (``wmimic play``)."""
         self._reward = reward_buffers(m, n)
         self._reward_t = {k: wp.to_torch(v) for k, v in self._reward.items() if k != "com_delta"}
         self._graph = None
@@ -415,7 +423,8 @@ class ImitationEnv:
                   inputs=[m.nbody, m.nq, self._root, float(self.cfg.time_limit), self._clip_end,
                           int(self.termination.root_rot_fail), self._fall, d.body_contact, d.qpos, d.xquat,
                           self.d_ref.xquat, self._wp["episode_time"], self._wp["clip_time"]],
-                  outputs=[self._wp["fall"], self._wp["timeout"], self._wp["clip_done"]], device=m.device)
+                  outputs=[self._wp["fall"], self._wp["timeout"], self._wp["clip_done"], self._wp["end_kind"],
+                           self._wp["end_body"], self._wp["root_angle"]], device=m.device)
         fall = self._fall_flag.bool()
         timeout = self._timeout.bool()
         clip_done = self._clip_done.bool()
@@ -436,10 +445,14 @@ class ImitationEnv:
             "fall": fall,
             "timeout": timeout,
             "clip_done": clip_done,
+            "end_kind": self._end_kind.clone(),
+            "end_body": self._end_body.clone(),
+            "root_angle": self._root_angle.clone(),
             "episode_length": self._steps.clone(),
             "terms": terms,
         }
         self.task.update()
-        self._restart(done)
+        if self.restarts:
+            self._restart(done)
         self._observe("obs")
         return self._obs.clone(), reward, done, info

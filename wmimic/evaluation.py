@@ -28,6 +28,7 @@ import warp as wp
 from wmimic.checkpoint import KIND_POLICY, KIND_RUN, TrainingError, check_compatible, load_checkpoint
 from wmimic.config import TrainConfig
 from wmimic.env import ImitationEnv
+from wmimic.kernels.env import EndKind
 from wmimic.kernels.math import JointType
 from wmimic.ppo import ActorCritic
 from wmimic.reward import pose_metrics
@@ -36,6 +37,72 @@ POSE_FIELDS = {"body_pos_err": "body_pos_err_local", "body_pos_err_heading": "bo
                "body_pos_err_world": "body_pos_err", "end_eff_err": "end_eff_err_local",
                "root_pos_err": "root_pos_err", "heading_err": "heading_err"}
 """Evaluation metric <- wmimic.pose_metrics field, per world and step, averaged over the living worlds' steps."""
+
+
+FALLS = (EndKind.CONTACT, EndKind.ROOT_ROTATION, EndKind.NOT_FINITE)
+"""The ends that are falls (Early Termination): wmimic's training, ``eval`` and ``play`` share this meaning."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeEnd:
+    """How and when a world's (first) episode ended."""
+
+    world: int
+    kind: EndKind
+    time_s: float
+    """Seconds from the episode's start to the end of the step that ended it."""
+    body: str = ""
+    """The fall-set body touching the ground (kind CONTACT)."""
+    root_angle_deg: float = 0.0
+    """The root's rotation from the reference root's at the end [deg]."""
+
+    @property
+    def fall(self) -> bool:
+        return self.kind in FALLS
+
+    def describe(self) -> str:
+        """One line: ``world 3: root rotation 94 deg at 7.2 s``, ``world 5: contact of left_hand at 3.1 s``, ..."""
+        why = {EndKind.CONTACT: f"contact of {self.body}", EndKind.ROOT_ROTATION:
+               f"root rotation {self.root_angle_deg:.0f} deg", EndKind.NOT_FINITE: "state not finite",
+               EndKind.CLIP_END: "end of the clip", EndKind.TIME_LIMIT: "time limit"}[self.kind]
+        return f"world {self.world}: {why} at {self.time_s:.2f} s"
+
+
+class EndRecorder:
+    """The first end of each world's episode, from the ``info`` of :meth:`ImitationEnv.step`."""
+
+    def __init__(self, env: ImitationEnv):
+        self._dt = env.dt
+        self._names = [env.mjm.body(b).name for b in range(env.m.nbody)]
+        self.ends: list[EpisodeEnd | None] = [None] * env.num_envs
+
+    def update(self, info: dict, done: np.ndarray):
+        """Records the worlds ``done`` (N,) bool this step that had not ended yet."""
+        worlds = [i for i in np.flatnonzero(done) if self.ends[i] is None]
+        if not worlds:
+            return
+        kind, body = info["end_kind"].cpu().numpy(), info["end_body"].cpu().numpy()
+        angle, steps = info["root_angle"].cpu().numpy(), info["episode_length"].cpu().numpy()
+        for i in worlds:
+            k = EndKind(int(kind[i]))
+            self.ends[i] = EpisodeEnd(int(i), k, float(steps[i]) * self._dt,
+                                      self._names[body[i]] if k == EndKind.CONTACT else "",
+                                      float(np.degrees(angle[i])))
+
+    def finish(self, steps: np.ndarray) -> list[EpisodeEnd]:
+        """The ends, the worlds that have not ended given the time limit's at ``steps`` (N,) control steps."""
+        return [e if e is not None else EpisodeEnd(i, EndKind.TIME_LIMIT, float(steps[i]) * self._dt)
+                for i, e in enumerate(self.ends)]
+
+
+def end_summary(ends: list[EpisodeEnd]) -> dict[str, int]:
+    """Episodes per reason they ended (``contact of left_hand``, ``root rotation``, ``time limit``, ...)."""
+    out: dict[str, int] = {}
+    for e in ends:
+        key = e.describe().split(": ", 1)[1].rsplit(" at ", 1)[0]
+        key = "root rotation" if e.kind == EndKind.ROOT_ROTATION else key
+        out[key] = out.get(key, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
 def start_times(env: ImitationEnv) -> torch.Tensor:
@@ -70,13 +137,13 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
     ret = np.zeros(n)
     ret_imitation = np.zeros(n)
     length = np.zeros(n)
-    fell = np.zeros(n, dtype=bool)
     last_root_err = np.zeros(n)
     sums = dict.fromkeys([*POSE_FIELDS, "joint_rot_err"], 0.0)
     samples = 0
     task_sums: dict[str, float] = {}
     task_samples = 0
     events = {k: np.full(n, -1) for k in type(env.task).EVENTS}  # the step of each event's first occurrence
+    ends = EndRecorder(env)
     for step in range(int(max_steps.max())):
         action = model.act(obs, deterministic=deterministic)[0]
         obs, reward, done, info = env.step(action)
@@ -107,10 +174,12 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
         imitation = info["terms"]["imitation"].cpu().numpy().astype(np.float64)
         ret_imitation += np.where(info["fall"].cpu().numpy(), 0.0, imitation) * alive
         length += alive
-        fell |= info["fall"].cpu().numpy() & alive
+        ends.update(info, done & alive)
         alive &= ~done
         if not alive.any():
             break
+    episode_ends = ends.finish(length)
+    fell = np.array([e.fall for e in episode_ends])
     return {
         "episodes": n,
         "seconds": env.cfg.time_limit,
@@ -125,6 +194,8 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
         **{f"{k}_rate": float((first >= 0).mean()) for k, first in events.items()},
         **{f"{k}_time_s": float((first[first >= 0].mean() + 1) * env.dt) if (first >= 0).any() else float("nan")
            for k, first in events.items()},
+        "ends": end_summary(episode_ends),
+        "episode_ends": [e.describe() for e in episode_ends if e.kind != EndKind.TIME_LIMIT],
     }
 
 
@@ -183,16 +254,18 @@ def device_check(device: str):
 @torch.no_grad()
 def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5.0, device: str | None = None,
             seed: int = 0, heading_schedule: list[tuple[float, float]] | None = None) -> dict:
-    """Plays the checkpoint's policy deterministically (no resets: a world that falls stays down) and records the
-    simulated and reference body poses at the control rate, for USD export, with the task's goals per frame
-    (``goals``). The goals are the task's evaluation goals, or for the heading task ``heading_schedule``: (time
-    [s], heading [rad]) pairs, the first at time 0.
+    """Plays the checkpoint's policy deterministically from an evaluation's start times (:func:`start_times`), with
+    the episodes ending as in training and :func:`evaluate` but no restart (a world that ended plays on: one that
+    fell stays down), and records the simulated and reference body poses at the control rate, for USD export, with
+    the task's goals per frame (``goals``). The goals are the task's evaluation goals, or for the heading task
+    ``heading_schedule``: (time [s], heading [rad]) pairs, the first at time 0.
 
     Returns a dict: ``qpos``, ``xpos``, ``xquat`` and the reference's ``ref_qpos``, ``ref_xpos``, ``ref_xquat``
     (frames, num_envs, ...), frames = the control steps in ``seconds`` plus the initial one (quaternions w, x, y,
     z); ``goals`` (name -> (frames, num_envs, ...)); ``mjm``, ``character``, ``fps`` [1/s], ``ground`` (the ground
-    height [m]), ``falls`` (how many worlds fell) and ``target_radius`` [m] (the strike target's, 0 without)."""
-    _, env, model = load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=1e9)
+    height [m]), ``ends`` (each world's first :class:`EpisodeEnd`), ``falls`` (how many worlds fell) and
+    ``target_radius`` [m] (the strike target's, 0 without)."""
+    _, env, model = load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=seconds)
     if heading_schedule is not None:
         if env.task.name != "heading":
             raise ValueError(f"{checkpoint}: a heading schedule for a policy of the task {env.task.name!r}; "
@@ -201,26 +274,30 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
         env.task.set_schedule(times, headings)
     else:
         env.task.evaluation_goals(seconds)
-    obs = env.reset()
+    obs = env.reset(start_times(env))
+    env.restarts = False  # a world that ended plays on from where it ended
+    ends = EndRecorder(env)
     sources = {"qpos": env.d.qpos, "xpos": env.d.xpos, "xquat": env.d.xquat, "ref_qpos": env.d_ref.qpos,
                "ref_xpos": env.d_ref.xpos, "ref_xquat": env.d_ref.xquat}
     # copies: on Warp's CPU device numpy() is a view of the array, which the next step overwrites
     frames = {k: [a.numpy().copy()] for k, a in sources.items()}
     goals = {k: [v.cpu().numpy()] for k, v in env.task.goal_frames().items()}
-    fell = np.zeros(num_envs, dtype=bool)
-    fall_bodies = env.fall_bodies
-    env.disable_falls()  # keep playing after a fall: nothing ends an episode
-    for _ in range(int(round(seconds / env.dt))):
-        action = model.act(obs, deterministic=True)[0]
-        obs, _, _, _ = env.step(action)
-        fell |= (env.d.body_contact.numpy().astype(bool) & fall_bodies).any(1)
+    nstep = int(round(seconds / env.dt))
+    for _ in range(nstep):
+        action = model.act(torch.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0), deterministic=True)[0]
+        obs, _, done, info = env.step(action)
+        ends.update(info, done.cpu().numpy())
+        lost = [e.world for e in ends.ends if e is not None and e.kind == EndKind.NOT_FINITE]
         for k, a in sources.items():
-            frames[k].append(a.numpy().copy())
+            frame = a.numpy().copy()
+            frame[lost] = frames[k][-1][lost]  # a world whose state is not finite stays at its last finite pose
+            frames[k].append(frame)
         for k, v in env.task.goal_frames().items():
             goals[k].append(v.cpu().numpy())
     out = {k: np.stack(v) for k, v in frames.items()}
     out.update(mjm=env.mjm, character=env.cfg.character, fps=1.0 / env.dt, ground=env.m.ground_height,
-               falls=int(fell.sum()),
+               ends=(episode_ends := ends.finish(np.full(num_envs, nstep))),
+               falls=sum(e.fall for e in episode_ends),
                goals={k: np.stack(v) for k, v in goals.items()},
                target_radius=float(env.task.options.get("radius", 0.0)))
     return out
