@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import pathlib
 import shutil
 
 import numpy as np
@@ -396,4 +397,6 @@ def test_configuration_of_an_earlier_version_still_loads():
     assert cfg.env.obs == "deepmimic" and cfg.env.fall_contacts is None
     with pytest.raises(ValueError, match="env.allowed_contacts"):
         TrainConfig.from_dict({**old, "env": {**old["env"], "allowed_contacts": ["right_wrist"]}})
-    assert evaluate("walk", episodes=2, seconds=0.2)["obs"] == "deepmimic"  # the shipped version-1 policy
+    # the walk policy shipped until 2026-12-22, a version-1 file
+    old_policy = pathlib.Path(__file__).parent / "data" / "walk_v1.pt"
+    assert evaluate(old_policy, episodes=2, seconds=0.2)["obs"] == "deepmimic"
