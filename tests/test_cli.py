@@ -243,3 +243,14 @@ def test_check_controls_stay_in_the_middle_of_ctrlrange():
     assert u.shape == (500, 2) and np.all(u[:, 1] == 0.0)
     assert 0.8 <= u[:, 0].min() < 0.82 and 1.18 < u[:, 0].max() <= 1.2
     np.testing.assert_array_equal(u, u.astype(np.float32))
+
+
+def test_play_lists_the_shipped_policies(capsys):
+    """Each shipped policy with its clip, task and where it was trained, read from its file."""
+    from wmimic.cli import main
+
+    assert main(["play", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    walk = next(line for line in lines if line.startswith("walk "))
+    assert "humanoid3d_walk" in walk and "cuda" in walk and "23.3M" in walk and "normalized return 0.953" in walk
+    assert any(line.startswith("walk_heading ") and " heading " in line and " cpu " in line for line in lines)

@@ -10,7 +10,7 @@ import pytest
 from conftest import DEVICE, mujoco_kinematics
 
 import wmimic
-from wmimic.usd import grid_offsets, write_usd
+from wmimic.usd import Arrow, grid_offsets, write_usd
 
 pxr = pytest.importorskip("pxr")
 from pxr import Usd, UsdGeom, UsdUtils  # noqa: E402
@@ -112,7 +112,7 @@ def test_target_arrow_follows_the_root_and_points_along_the_heading(tmp_path):
     mjm, xpos, xquat = _walk_frames()
     heading = np.stack([np.linspace(0.0, np.pi, 12), np.full(12, -0.5)], 1)  # (T, nworld) [rad]
     path = tmp_path / "target.usda"
-    res = write_usd(path, mjm, 30.0, xpos, xquat, ground=0.0, target_heading=heading)
+    res = write_usd(path, mjm, 30.0, xpos, xquat, ground=0.0, visuals=[Arrow(xpos[:, :, 1], heading)])
     assert res["target"]
     stage = _check(path, mjm, xpos, xquat, 30.0, ghost=False)
     offsets = grid_offsets(2)
@@ -243,7 +243,7 @@ def test_render_draws_the_target_arrow(tmp_path):
     mjm, xpos, xquat = _walk_frames(nworld=1, nframe=3)
     heading = np.full((3, 1), 2.0)
     usd, plain = tmp_path / "target.usda", tmp_path / "plain.usda"
-    write_usd(usd, mjm, 30.0, xpos, xquat, target_heading=heading)
+    write_usd(usd, mjm, 30.0, xpos, xquat, visuals=[Arrow(xpos[:, :, 1], heading)])
     write_usd(plain, mjm, 30.0, xpos, xquat)
     data = read_usd(usd)
     np.testing.assert_allclose(data["target"]["mat"][1, 0, :, 0], [np.cos(2.0), np.sin(2.0), 0.0], atol=1e-6)

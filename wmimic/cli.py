@@ -109,33 +109,44 @@ def retarget_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def _list_policies() -> int:
+    from wmimic.checkpoint import load_checkpoint, shipped_policies
+
+    print(f"{'policy':<14} {'clip':<16} {'task':<8} {'obs':<9} {'trained on':<10} {'samples':>8}  last evaluation "
+          "in training")
+    for name in shipped_policies():
+        c = load_checkpoint(name)
+        env, ev = c["config"]["env"], c.get("eval") or {}
+        figures = (f"normalized return {ev['normalized_return']:.3f}, falls {ev['fall_rate']:.0%} of "
+                   f"{c['config']['eval_envs']} episodes of {ev['episode_length_s']:.0f} s" if ev else "none")
+        print(f"{name:<14} {env['motion']:<16} {env['task']:<8} {env['obs']:<9} {c['config']['device']:<10} "
+              f"{c['env_steps'] / 1e6:>7.1f}M  {figures}")
+    print("the 64-episode evaluations of each, in wmimic's and MuJoCo C's physics: README, bench/RESULTS.md")
+    return 0
+
+
 def play_cmd(args: argparse.Namespace) -> int:
     from wmimic.evaluation import rollout
     from wmimic.kernels.env import EndKind
     from wmimic.render import render_in_subprocess
     from wmimic.usd import write_usd
 
+    if args.list:
+        return _list_policies()
     if not (args.usd or args.mp4 or args.gif):
         raise ValueError("give --usd, --mp4 or --gif: where the rollout goes")
-    if args.heading is not None and args.heading_schedule is not None:
-        raise ValueError("give --heading or --heading-schedule, not both")
-    schedule = args.heading_schedule if args.heading is None else [(0.0, math.radians(args.heading))]
     res = rollout(args.checkpoint, num_envs=args.num_envs, seconds=args.seconds, device=args.device,
-                  heading_schedule=schedule)
+                  play_goals=_play_goals(args))
     print(f"played {args.checkpoint} for {args.seconds:g} s in {args.num_envs} worlds ({res['falls']} fell)")
     for end in res["ends"]:
         if end.kind != EndKind.TIME_LIMIT:
             print(f"  {end.describe()}")
     with tempfile.TemporaryDirectory() as tmp:
         usd = args.usd or str(pathlib.Path(tmp) / "rollout.usdc")
-        goals = res["goals"]
-        sphere = (goals["target_pos"], goals["target_hit"], res["target_radius"]) if "target_pos" in goals else None
         out = write_usd(usd, res["mjm"], res["fps"], res["xpos"], res["xquat"], res["ref_xpos"], res["ref_xquat"],
-                        ground=res["ground"], target_heading=goals.get("target_heading"), target_sphere=sphere,
-                        character=res["character"])
+                        ground=res["ground"], visuals=res["visuals"], character=res["character"])
         if args.usd:
-            target = (", and the target direction as a green arrow" if "target_heading" in goals else
-                      ", and the target as a sphere, red until hit, then green" if sphere is not None else "")
+            target = f", and {res['visuals_text']}" if res["visuals_text"] else ""
             print(f"wrote {out['path']}: {out['frames']} frames at {res['fps']:g} fps, {out['worlds']} worlds of "
                   f"{out['bodies']} bodies, with the reference as a translucent ghost{target}")
         for kind in ("mp4", "gif"):
@@ -164,40 +175,55 @@ def _on_off(text: str) -> bool:
     return text == "on"
 
 
-def _speed_range(text: str) -> tuple[float, float]:
-    """``1.2`` or ``1.0,1.4`` [m/s] as a (low, high) range."""
-    try:
-        parts = [float(v) for v in text.split(",")]
-    except ValueError:
-        parts = []
-    if len(parts) == 1:
-        parts = parts * 2
-    if len(parts) != 2 or not 0 <= parts[0] <= parts[1]:
-        raise argparse.ArgumentTypeError(f"expected a speed or LOW,HIGH in m/s with 0 <= LOW <= HIGH, got {text!r}")
-    return parts[0], parts[1]
+def _task_flags(tasks) -> list[tuple[str, str, str, dict]]:
+    """``wmimic train``'s flags of every task's options: (task, option, flag, argparse keyword arguments)."""
+    from wmimic.tasks.base import convert_option, option_fields
 
+    out, seen = [], {}
+    for task, cls in tasks.items():
+        for f, kind, optional in option_fields(cls.Options):
+            md = f.metadata
+            flag = md.get("flag") or f"--{task}-{f.name}".replace("_", "-")
+            if flag in seen:
+                raise RuntimeError(f"tasks {seen[flag]!r} and {task!r} both declare the option flag {flag}")
+            seen[flag] = task
 
-def _schedule(text: str) -> list[tuple[float, float]]:
-    """``0:0,4:90,8:180`` (seconds:degrees) as (time [s], heading [rad]) pairs, the first at 0."""
-    pairs = []
-    for item in text.split(","):
-        try:
-            t, h = (float(v) for v in item.split(":"))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected SECONDS:DEGREES pairs separated by commas, like "
-                                             f"0:0,4:90,8:180; got {item!r} in {text!r}") from None
-        pairs.append((t, math.radians(h)))
-    times = [t for t, _ in pairs]
-    if times[0] != 0.0 or any(b <= a for a, b in zip(times, times[1:])):
-        raise argparse.ArgumentTypeError(f"the schedule's times {times} must start at 0 and increase")
-    return pairs
+            def parse(text, task=task, f=f, kind=kind, optional=optional):
+                try:
+                    return convert_option(task, f, kind, optional, text)
+                except ValueError as e:
+                    raise argparse.ArgumentTypeError(str(e)) from None
+
+            parse.__name__ = f.name
+            default = (",".join(f"{v:g}" for v in f.default) if isinstance(f.default, tuple) else
+                       f"{f.default:g}" if isinstance(f.default, float) else f.default)
+            out.append((task, f.name, flag, dict(
+                type=parse, default=argparse.SUPPRESS, dest=f"task_option:{task}:{f.name}",
+                metavar=md.get("metavar") or ("|".join(md["choices"]) if md.get("choices") else
+                                              {float: "X", int: "N", str: "NAME", tuple: "LOW,HIGH"}[kind]),
+                help=f"{task} task: {md['help']}" + ("" if default is None else f" (default: {default})"))))
+    return out
 
 
 def _task_options(args: argparse.Namespace) -> dict:
-    """The task settings given on the command line (each task refuses the options that are not its own)."""
-    options = {"speed": None if args.target_speed is None else list(args.target_speed),
-               "effector": args.effector, "after_hit": args.after_hit}
-    return {k: v for k, v in options.items() if v is not None}
+    """The options of ``--task`` given on the command line; raises ValueError for flags of another task."""
+    from wmimic.tasks import TASKS
+
+    given = {(task, name, flag) for task, name, flag, kw in _task_flags(TASKS) if hasattr(args, kw["dest"])}
+    other = sorted(flag for task, _, flag in given if task != args.task)
+    if other:
+        owners = sorted({task for task, _, flag in given if task != args.task})
+        raise ValueError(f"{', '.join(other)}: {'an option' if len(other) == 1 else 'options'} of the task "
+                         f"{' and '.join(owners)}, not of --task {args.task}")
+    return {name: getattr(args, f"task_option:{task}:{name}") for task, name, _ in given}
+
+
+def _play_goals(args: argparse.Namespace) -> dict[str, dict]:
+    """``wmimic play``'s task goal flags given: task -> {dest: value}."""
+    from wmimic.tasks import TASKS
+
+    return {task: {kw["dest"]: getattr(args, kw["dest"]) for kw in cls.play_arguments().values()
+                   if hasattr(args, kw["dest"])} for task, cls in TASKS.items()}
 
 
 def _default_device() -> str:
@@ -396,6 +422,8 @@ def main(argv: list[str] | None = None) -> int:
     def command(name, help):
         return sub.add_parser(name, help=help, description=help, formatter_class=_HelpFormatter)
 
+    from wmimic.tasks import TASKS
+
     checkpoint_help = "RUN_DIR/best.pt or last.pt, an exported policy, or a shipped policy's name (walk)"
 
     p = command("play-motion", "play a motion clip through the batched kinematics and report on it")
@@ -428,7 +456,11 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=retarget_cmd)
 
     p = command("play", "roll out a trained policy and write it to USD, with the reference as a ghost")
-    p.add_argument("--checkpoint", required=True, help=checkpoint_help)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--checkpoint", help=checkpoint_help)
+    g.add_argument("--list", action="store_true",
+                   help="list the shipped policies: clip, task, where and how long each was trained, and its "
+                        "training's last evaluation")
     p.add_argument("--usd", default=None, help="output .usda or .usdc file")
     p.add_argument("--mp4", default=None, help="also (or instead) a video of the rollout, as wmimic render makes")
     p.add_argument("--gif", default=None, help="the same as a GIF")
@@ -438,11 +470,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=COUNT, default=640, help="video width [pixels]")
     p.add_argument("--height", type=COUNT, default=480, help="video height [pixels]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar while rendering")
-    p.add_argument("--heading", type=float, default=None, metavar="DEGREES",
-                   help="heading task: hold this target direction (degrees from +x, counter-clockwise)")
-    p.add_argument("--heading-schedule", type=_schedule, default=None, metavar="S:DEG,S:DEG,...",
-                   help="heading task: target directions at given seconds, e.g. 0:0,4:90,8:180,12:-90 (default: "
-                        "the evaluation's schedule, a turn every 4 s)")
+    for cls in TASKS.values():
+        for flag, kw in cls.play_arguments().items():
+            p.add_argument(flag, **{**kw, "default": argparse.SUPPRESS})
     p.set_defaults(func=play_cmd)
 
     p = command("train", "train a policy to imitate a clip with PPO")
@@ -468,18 +498,13 @@ def main(argv: list[str] | None = None) -> int:
                         "DeepMimic clips get DeepMimic's per-skill set, others every body but the feet)")
     p.add_argument("--root-rot-fail", type=_on_off, default=None, metavar="{on,off}",
                    help="a fall when the root turns more than 90 degrees from the reference's (default: the clip's)")
-    p.add_argument("--task", default="none", metavar="TASK",
+    p.add_argument("--task", default="none", choices=sorted(TASKS),
                    help="goal on top of imitation (wmimic.tasks): none, heading (walk or run in a target "
-                        "direction) or strike (hit a target with a hand or foot)")
+                        "direction), strike (hit a target with a hand or foot), ...")
     p.add_argument("--task-weight", type=_number(float, 0.0), default=0.3,
                    help="w_G of the reward r = (1 - w_G) r_imitation + w_G r_task, with a task")
-    p.add_argument("--target-speed", type=_speed_range, default=None, metavar="LOW,HIGH",
-                   help="heading task: target speeds [m/s] (default: 0.8 to 1 times the clip's root speed)")
-    p.add_argument("--effector", default=None, metavar="BODY",
-                   help="strike task: the striking body (default: the wrist or ankle reaching farthest in the clip)")
-    p.add_argument("--after-hit", choices=("stay", "new"), default=None,
-                   help="strike task: a hit target stays hit for the episode (stay, DeepMimic's; the default) or a "
-                        "new one appears (new)")
+    for _, _, flag, kw in _task_flags(TASKS):
+        p.add_argument(flag, **kw)
     p.add_argument("--eval-every", type=INDEX, default=50,
                    help="iterations between the evaluations that pick best.pt (and after the last); 0: none")
     p.add_argument("--eval-envs", type=COUNT, default=16, help="episodes of each evaluation, from fixed phases")

@@ -67,7 +67,7 @@ class EnvConfig:
     """Goal on top of imitation, a name in ``wmimic.tasks.TASKS``: ``none`` (imitation alone), ``heading``
     (DeepMimic's target-heading task) or ``strike`` (hit a target)."""
     task_options: dict = dataclasses.field(default_factory=dict)
-    """Settings of the task (its ``OPTIONS``, e.g. ``{"speed": [1.0, 1.4]}`` for heading)."""
+    """Settings of the task (fields of its ``Options``, e.g. ``{"speed": [1.0, 1.4]}`` for heading)."""
     imitation_weight: float = 0.7
     """w_I of DeepMimic's blend r = w_I r_imitation + w_G r_task, with a task (the task none uses r_imitation)."""
     task_weight: float = 0.3
@@ -77,6 +77,29 @@ class EnvConfig:
     mujoco.rollout on all CPU cores, CPU device only: the same MJCF, PD kernel and substeps, the simulator wmimic is
     checked against, faster on the CPU than Warp's single-threaded CPU kernels, bench/env_cpu.py), or "auto": warp
     on CUDA, mujoco on the CPU."""
+
+
+class TaskView:
+    """What a task (wmimic.tasks) sees of its environment, read-only: the sizes and devices, the character and its
+    clip, the simulated Data ``d`` (whose kinematics, com_pos and com_vel are current when the task's reward runs)
+    and the episode clocks."""
+
+    def __init__(self, env: ImitationEnv):
+        self._env = env
+
+    num_envs = property(lambda self: self._env.num_envs, doc="Worlds N.")
+    device = property(lambda self: self._env.device, doc="The Warp device.")
+    torch_device = property(lambda self: self._env.torch_device, doc="The torch device of the tensors.")
+    dt = property(lambda self: self._env.dt, doc="The control step [s].")
+    base_seed = property(lambda self: self._env.base_seed, doc="The environment's seed, for the task's own draws.")
+    mjm = property(lambda self: self._env.mjm, doc="The character's MjModel.")
+    m = property(lambda self: self._env.m, doc="The character's Model.")
+    d = property(lambda self: self._env.d, doc="The simulated Data (N worlds).")
+    motion = property(lambda self: self._env.motion, doc="The reference clip (wmimic.motion.Motion).")
+    root = property(lambda self: self._env._root, doc="The root body's index.")
+    episode_time = property(lambda self: self._env._episode_time, doc="Seconds since each world's restart (N,).")
+    clip_time = property(lambda self: self._env._wp["clip_time"],
+                         doc="Each world's time in the clip [s] (N,), a Warp array (for kernels).")
 
 
 class ImitationEnv:
@@ -164,7 +187,7 @@ class ImitationEnv:
         if min(cfg.imitation_weight, cfg.task_weight) < 0 or not cfg.imitation_weight + cfg.task_weight > 0:
             raise ValueError(f"imitation_weight {cfg.imitation_weight} and task_weight {cfg.task_weight} must not be "
                              f"negative, and not both 0")
-        self.task = make_task(cfg.task, self, cfg.task_options)
+        self.task = make_task(cfg.task, TaskView(self), cfg.task_options)
         """The goal (wmimic.tasks); the task ``none`` is imitation alone."""
         self.obs_dim = self._goal_col + self.task.goal_dim
         self.reward_max = 1.0 if cfg.task == "none" else cfg.imitation_weight + cfg.task_weight

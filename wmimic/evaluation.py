@@ -253,27 +253,29 @@ def device_check(device: str):
 
 @torch.no_grad()
 def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5.0, device: str | None = None,
-            seed: int = 0, heading_schedule: list[tuple[float, float]] | None = None) -> dict:
+            seed: int = 0, play_goals: dict[str, dict] | None = None) -> dict:
     """Plays the checkpoint's policy deterministically from an evaluation's start times (:func:`start_times`), with
     the episodes ending as in training and :func:`evaluate` but no restart (a world that ended plays on: one that
     fell stays down), and records the simulated and reference body poses at the control rate, for USD export, with
-    the task's goals per frame (``goals``). The goals are the task's evaluation goals, or for the heading task
-    ``heading_schedule``: (time [s], heading [rad]) pairs, the first at time 0.
+    the task's goals per frame (``goals``). The goals are the task's evaluation goals, or what ``play_goals`` gives
+    for the policy's task: task name -> {dest: value} of the task's play flags given (``Task.play_arguments``); a
+    task other than the policy's with flags given is refused.
 
     Returns a dict: ``qpos``, ``xpos``, ``xquat`` and the reference's ``ref_qpos``, ``ref_xpos``, ``ref_xquat``
     (frames, num_envs, ...), frames = the control steps in ``seconds`` plus the initial one (quaternions w, x, y,
-    z); ``goals`` (name -> (frames, num_envs, ...)); ``mjm``, ``character``, ``fps`` [1/s], ``ground`` (the ground
-    height [m]), ``ends`` (each world's first :class:`EpisodeEnd`), ``falls`` (how many worlds fell) and
-    ``target_radius`` [m] (the strike target's, 0 without)."""
+    z); ``goals`` (name -> (frames, num_envs, ...)); ``visuals`` (the task's, for wmimic.usd.write_usd) and
+    ``visuals_text`` (what they show); ``mjm``, ``character``, ``fps`` [1/s], ``ground`` (the ground height [m]),
+    ``ends`` (each world's first :class:`EpisodeEnd`) and ``falls`` (how many worlds fell)."""
     _, env, model = load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=seconds)
-    if heading_schedule is not None:
-        if env.task.name != "heading":
-            raise ValueError(f"{checkpoint}: a heading schedule for a policy of the task {env.task.name!r}; "
-                             f"it applies to policies trained with --task heading")
-        times, headings = zip(*heading_schedule)
-        env.task.set_schedule(times, headings)
-    else:
-        env.task.evaluation_goals(seconds)
+    given = {task: values for task, values in (play_goals or {}).items() if values}
+    others = sorted(set(given) - {env.task.name})
+    if others:
+        from wmimic.tasks import TASKS
+
+        flags = sorted(flag for t in others for flag, kw in TASKS[t].play_arguments().items() if kw["dest"] in given[t])
+        raise ValueError(f"{checkpoint}: {', '.join(flags)} set goals for policies trained with --task {others[0]}; "
+                         f"this policy's task is {env.task.name!r}")
+    env.task.play_goals(given.get(env.task.name, {}), seconds)
     obs = env.reset(start_times(env))
     env.restarts = False  # a world that ended plays on from where it ended
     ends = EndRecorder(env)
@@ -298,6 +300,6 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
     out.update(mjm=env.mjm, character=env.cfg.character, fps=1.0 / env.dt, ground=env.m.ground_height,
                ends=(episode_ends := ends.finish(np.full(num_envs, nstep))),
                falls=sum(e.fall for e in episode_ends),
-               goals={k: np.stack(v) for k, v in goals.items()},
-               target_radius=float(env.task.options.get("radius", 0.0)))
+               goals={k: np.stack(v) for k, v in goals.items()})
+    out.update(visuals=env.task.visuals(out["goals"], out["xpos"]), visuals_text=env.task.describe_visuals())
     return out

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -20,6 +21,27 @@ CHARACTER_KEY = "wmimic:character"
 """The stage's customLayerData entry naming the character (an MJCF path or a shipped name)."""
 ARROW_LENGTH = 0.8
 """Length of the target-direction arrow [m]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Arrow:
+    """A task's goal direction, drawn as an arrow lying on the ground at ``origin`` (T, nworld, 3) [m] and pointing
+    along ``heading`` (T, nworld) [rad from +x] (the USD prim ``target``; green)."""
+
+    origin: np.ndarray
+    heading: np.ndarray
+    name: str = "target"
+
+
+@dataclasses.dataclass(frozen=True)
+class Sphere:
+    """A task's goal point, drawn as a sphere of ``radius`` [m] at ``pos`` (T, nworld, 3) [m], red until ``hit``
+    (T, nworld) then green (the USD prim ``target_sphere``)."""
+
+    pos: np.ndarray
+    hit: np.ndarray
+    radius: float
+    name: str = "target_sphere"
 
 
 def grid_offsets(nworld: int, spacing: float = 2.0) -> np.ndarray:
@@ -146,12 +168,10 @@ def _add_sphere(stage, path, pos, hit, radius: float):
 def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np.ndarray, xquat: np.ndarray,
               ref_xpos: np.ndarray | None = None, ref_xquat: np.ndarray | None = None,
               offsets: np.ndarray | None = None, ground: float = 0.0,
-              target_heading: np.ndarray | None = None, target_sphere: tuple | None = None,
-              character: str = "") -> dict:
+              visuals: tuple = (), character: str = "") -> dict:
     """Writes a stage with the rollout ``xpos`` (T, nworld, nbody, 3) and ``xquat`` (T, nworld, nbody, 4, w x y z)
-    and, when given, the reference as ghosts, the heading task's ``target_heading`` (T, nworld) [rad] as an arrow
-    at the root (body 1) and the strike task's ``target_sphere`` = (position (T, nworld, 3), hit (T, nworld),
-    radius [m]). ``character`` (an MJCF file or a shipped character's name, "" for the humanoid) is recorded in the
+    and, when given, the reference as ghosts and a task's ``visuals`` (:class:`Arrow`, :class:`Sphere`; a task's
+    ``visuals`` hook makes them from its goals). ``character`` (an MJCF file or a shipped character's name, "" for the humanoid) is recorded in the
     stage's ``customLayerData`` as ``wmimic:character``, so that ``wmimic render`` draws that character's geoms.
 
     Layout of the stage (``.usda`` text or ``.usdc`` binary, by the file's extension)::
@@ -164,10 +184,9 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
                                     / Sphere of radius 1 (an ellipsoid), the box and ellipsoid scaled by their
                                     sizes, placed by the geom's pose in the body
             ref/<body>              the reference motion, translucent (displayOpacity), when a ghost is written
-            target                  the heading task's target direction, when written: an arrow (shaft Cube, head
-                                    Cone) lying on the ground at the character's root, time-sampled translate and
-                                    rotateZ (degrees from +x)
-            target_sphere           the strike task's target, when written: a Sphere of the target's radius with a
+            target                  an Arrow visual (the heading task's target direction): shaft Cube, head Cone,
+                                    lying on the ground, time-sampled translate and rotateZ (degrees from +x)
+            target_sphere           a Sphere visual (the strike task's target): a Sphere of its radius with a
                                     time-sampled translate and displayColor (red until hit, then green)
           env_1 ...
 
@@ -216,13 +235,15 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
         if ref_xpos is not None:
             _add_character(stage, Sdf.Path(f"/World/env_{w}/ref"), mjm, np.asarray(ref_xpos)[:, w],
                            np.asarray(ref_xquat)[:, w], REF_COLOR, REF_OPACITY)
-        if target_heading is not None:
-            _add_arrow(stage, Sdf.Path(f"/World/env_{w}/target"), xpos[:, w, 1], np.asarray(target_heading)[:, w],
-                       ground)
-        if target_sphere is not None:
-            pos, hit, radius = target_sphere
-            _add_sphere(stage, Sdf.Path(f"/World/env_{w}/target_sphere"), np.asarray(pos)[:, w],
-                        np.asarray(hit)[:, w], radius)
+        for v in visuals:
+            if isinstance(v, Arrow):
+                _add_arrow(stage, Sdf.Path(f"/World/env_{w}/{v.name}"), np.asarray(v.origin)[:, w],
+                           np.asarray(v.heading)[:, w], ground)
+            elif isinstance(v, Sphere):
+                _add_sphere(stage, Sdf.Path(f"/World/env_{w}/{v.name}"), np.asarray(v.pos)[:, w],
+                            np.asarray(v.hit)[:, w], v.radius)
+            else:
+                raise TypeError(f"visuals: {type(v).__name__} is not a wmimic.usd.Arrow or Sphere")
     stage.GetRootLayer().Save()
     return {"path": path, "frames": nframe, "worlds": nworld, "bodies": mjm.nbody - 1,
-            "ghost": ref_xpos is not None, "target": target_heading is not None or target_sphere is not None}
+            "ghost": ref_xpos is not None, "target": bool(visuals)}

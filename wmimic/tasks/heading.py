@@ -6,6 +6,8 @@ the target, and the task's metrics.
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import math
 
 import numpy as np
@@ -14,7 +16,7 @@ import warp as wp
 
 from wmimic import quat
 from wmimic.kernels import task as _task
-from wmimic.tasks.base import Task
+from wmimic.tasks.base import Task, option
 
 
 def clip_travel(motion) -> tuple[float, float]:
@@ -26,6 +28,38 @@ def clip_travel(motion) -> tuple[float, float]:
     if speed < 0.1:
         return float(quat.heading(motion.qpos[0, 3:7])), speed
     return float(math.atan2(disp[1], disp[0])), speed
+
+
+def parse_schedule(text: str) -> list[tuple[float, float]]:
+    """``0:0,4:90,8:180`` (seconds:degrees) as (time [s], heading [rad]) pairs, the first at 0."""
+    pairs = []
+    for item in text.split(","):
+        try:
+            t, h = (float(v) for v in item.split(":"))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected SECONDS:DEGREES pairs separated by commas, like "
+                                             f"0:0,4:90,8:180; got {item!r} in {text!r}") from None
+        pairs.append((t, math.radians(h)))
+    times = [t for t, _ in pairs]
+    if times[0] != 0.0 or any(b <= a for a, b in zip(times, times[1:])):
+        raise argparse.ArgumentTypeError(f"the schedule's times {times} must start at 0 and increase")
+    return pairs
+
+
+@dataclasses.dataclass(frozen=True)
+class HeadingOptions:
+    """Settings of the heading task (HeadingTask says what each does)."""
+
+    speed: tuple[float, float] | None = option(
+        None, "target speeds [m/s] (default: 0.8 to 1 times the clip's root speed)", low=0.0, flag="--target-speed",
+        metavar="LOW,HIGH")
+    change_seconds: tuple[float, float] = option((2.0, 5.0), "seconds between changes of the goal", above=0.0,
+                                                 metavar="LOW,HIGH")
+    sharp_prob: float = option(0.3, "probability that a new direction is drawn anywhere (a sharp turn)", low=0.0,
+                               high=1.0)
+    max_change: float = option(math.pi / 4, "otherwise the largest turn of a new direction [rad]", low=0.0)
+    turn_per_step: float = option(0.15, "the reference's largest turn per control step [rad]", above=0.0)
+    settle_seconds: float = option(1.0, "seconds after a change before the metrics count", low=0.0)
 
 
 def _wrap(a: torch.Tensor) -> torch.Tensor:
@@ -66,14 +100,7 @@ class HeadingTask(Task):
     """
 
     name = "heading"
-    OPTIONS = {
-        "speed": None,
-        "change_seconds": (2.0, 5.0),
-        "sharp_prob": 0.3,
-        "max_change": math.pi / 4,
-        "turn_per_step": 0.15,
-        "settle_seconds": 1.0,
-    }
+    Options = HeadingOptions
     ROOT_ROT_FAIL = False
     """The reference's heading is turned toward each new target, so a character turning behind it is not failing."""
     METRICS = ("goal_heading_err", "goal_within_1rad", "goal_speed", "goal_speed_err", "goal_speed_shortfall",
@@ -90,20 +117,8 @@ class HeadingTask(Task):
         if not env.motion.free_root:
             raise ValueError(f"task heading: the clip {env.motion.name!r} has no free root to turn")
         self.clip_heading, self.clip_speed = clip_travel(env.motion)
-        speed = o["speed"]
-        if speed is None:
-            speed = (0.8 * self.clip_speed, self.clip_speed)
-        speed = tuple(float(v) for v in (speed if np.ndim(speed) else (speed, speed)))
-        lo, hi = (float(v) for v in o["change_seconds"])
-        if len(speed) != 2 or not 0.0 <= speed[0] <= speed[1]:
-            raise ValueError(f"task_options.speed: {o['speed']}, expected [low, high] m/s with 0 <= low <= high")
-        if not 0.0 < lo <= hi:
-            raise ValueError(f"task_options.change_seconds: {o['change_seconds']}, expected [low, high] s, "
-                             f"0 < low <= high")
-        if not 0.0 <= o["sharp_prob"] <= 1.0 or o["max_change"] < 0 or not o["turn_per_step"] > 0:
-            raise ValueError(f"task_options: sharp_prob {o['sharp_prob']} must be in [0, 1], max_change "
-                             f"{o['max_change']} not negative, turn_per_step {o['turn_per_step']} positive")
-        self.speed_range, self.change_range = speed, (lo, hi)
+        speed = o.speed if o.speed is not None else (0.8 * self.clip_speed, self.clip_speed)
+        self.speed_range, self.change_range = speed, o.change_seconds
         n, td = env.num_envs, env.torch_device
         z = lambda: torch.zeros(n, device=td)
         self.heading, self.speed, self.timer, self.since = z(), z(), z(), z()
@@ -131,8 +146,8 @@ class HeadingTask(Task):
         o = self.options
         return (f"task heading: target speed {self.speed_range[0]:.2f} to {self.speed_range[1]:.2f} m/s (clip "
                 f"{self.clip_speed:.2f} m/s), a new direction every {self.change_range[0]:g} to "
-                f"{self.change_range[1]:g} s ({o['sharp_prob']:.0%} drawn anywhere, else turned by at most "
-                f"{o['max_change']:.2f} rad); the reference turns at most {o['turn_per_step']:g} rad per step")
+                f"{self.change_range[1]:g} s ({o.sharp_prob:.0%} drawn anywhere, else turned by at most "
+                f"{o.max_change:.2f} rad); the reference turns at most {o.turn_per_step:g} rad per step")
 
     # -- goals ---------------------------------------------------------------------------------------------
 
@@ -143,7 +158,7 @@ class HeadingTask(Task):
     def _scheduled(self) -> torch.Tensor:
         """The schedule's heading (N,) at each world's episode time."""
         times, headings = self._schedule
-        idx = torch.searchsorted(times, self.env._episode_time.contiguous() + 1e-6, right=True) - 1
+        idx = torch.searchsorted(times, self.env.episode_time.contiguous() + 1e-6, right=True) - 1
         return headings.gather(1, idx.clamp(min=0)[:, None])[:, 0]
 
     def _goal_yaw(self) -> torch.Tensor:
@@ -167,9 +182,9 @@ class HeadingTask(Task):
         env, o = self.env, self.options
         dt = env.dt
         self.since += dt
-        sharp = self._uniform(0.0, 1.0) < o["sharp_prob"]
+        sharp = self._uniform(0.0, 1.0) < o.sharp_prob
         anywhere = self._uniform(-math.pi, math.pi)
-        turn = self._uniform(-o["max_change"], o["max_change"])
+        turn = self._uniform(-o.max_change, o.max_change)
         speed = self._uniform(*self.speed_range)
         timer = self._uniform(*self.change_range)
         if self._schedule is None:
@@ -184,7 +199,7 @@ class HeadingTask(Task):
             change = torch.abs(_wrap(new - self.heading)) > 1e-6
             self.heading.copy_(new)
         self.since.masked_fill_(change, 0.0)
-        step = _wrap(self._goal_yaw() - self.ref_yaw).clamp(-o["turn_per_step"], o["turn_per_step"])
+        step = _wrap(self._goal_yaw() - self.ref_yaw).clamp(-o.turn_per_step, o.turn_per_step)
         self.ref_yaw.copy_(_wrap(self.ref_yaw + step))
         self._anchor_flag.fill_(int(_task.ANCHOR_SIM))
 
@@ -240,7 +255,7 @@ class HeadingTask(Task):
     def observe(self, obs: wp.array, col0: int):
         env = self.env
         wp.launch(_task.heading_observation, dim=env.num_envs,
-                  inputs=[env._root, col0, env.d.xquat, self._wp["heading"], self._wp["speed"]],
+                  inputs=[env.root, col0, env.d.xquat, self._wp["heading"], self._wp["speed"]],
                   outputs=[obs], device=env.device)
 
     def metrics(self):
@@ -249,8 +264,39 @@ class HeadingTask(Task):
         values = {"goal_heading_err": err, "goal_within_1rad": (err <= 1.0).float(), "goal_speed": out["along"],
                   "goal_speed_err": torch.abs(out["along"] - self.speed), "goal_speed_shortfall": out["shortfall"],
                   "goal_target_speed": self.speed}
-        return values, self.since >= self.options["settle_seconds"] - 1e-6
+        return values, self.since >= self.options.settle_seconds - 1e-6
 
     def goal_frames(self) -> dict[str, torch.Tensor]:
         return {"target_heading": self.heading.clone(), "target_speed": self.speed.clone()}
+
+    def visuals(self, goals: dict, xpos) -> list:
+        from wmimic.usd import Arrow
+
+        return [Arrow(xpos[:, :, 1], goals["target_heading"])]
+
+    def describe_visuals(self) -> str:
+        return "the target direction as a green arrow"
+
+    @classmethod
+    def play_arguments(cls) -> dict[str, dict]:
+        return {
+            "--heading": dict(type=float, default=None, metavar="DEGREES", dest="heading",
+                              help="heading task: hold this target direction (degrees from +x, counter-clockwise)"),
+            "--heading-schedule": dict(type=parse_schedule, default=None, metavar="S:DEG,S:DEG,...",
+                                       dest="heading_schedule",
+                                       help="heading task: target directions at given seconds, e.g. "
+                                            "0:0,4:90,8:180,12:-90 (default: the evaluation's schedule, a turn "
+                                            "every 4 s)")}
+
+    def play_goals(self, given: dict, seconds: float):
+        if "heading" in given and "heading_schedule" in given:
+            raise ValueError("give --heading or --heading-schedule, not both")
+        schedule = given.get("heading_schedule")
+        if "heading" in given:
+            schedule = [(0.0, math.radians(given["heading"]))]
+        if schedule is None:
+            self.evaluation_goals(seconds)
+            return
+        times, headings = zip(*schedule)
+        self.set_schedule(times, headings)
 

@@ -6,6 +6,8 @@ where targets are placed, and the task's metrics.
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import mujoco
@@ -15,7 +17,7 @@ import warp as wp
 
 from wmimic import quat
 from wmimic.kernels import task as _task
-from wmimic.tasks.base import Task
+from wmimic.tasks.base import Task, option
 
 
 def strike_table(mjm: mujoco.MjModel, endeff: np.ndarray, motion, body: str | None) -> dict:
@@ -65,6 +67,20 @@ def strike_table(mjm: mujoco.MjModel, endeff: np.ndarray, motion, body: str | No
             "frame": k_star, "time": float(motion.frame_times[k_star]), "rel": rel, "reach": float(reach[bid].max())}
 
 
+@dataclasses.dataclass(frozen=True)
+class StrikeOptions:
+    """Settings of the strike task (StrikeTask says what each does)."""
+
+    effector: str | None = option(None, "the striking body (default: the wrist or ankle reaching farthest in "
+                                  "the clip)", flag="--effector", metavar="BODY")
+    radius: float = option(0.2, "the target sphere's radius [m]", above=0.0)
+    after_hit: str = option("stay", "a hit target stays hit for the episode (stay, DeepMimic's) or a new one "
+                            "appears (new)", choices=("stay", "new"), flag="--after-hit")
+    distance_offset: float = option(0.2, "largest move of a target toward or away from the root [m]", low=0.0)
+    bearing_offset: float = option(0.3, "largest turn of a target about the root [rad]", low=0.0)
+    height_offset: float = option(0.15, "largest raise or drop of a target [m]", low=0.0)
+
+
 class StrikeTask(Task):
     """Strike the target sphere with the effector.
 
@@ -92,14 +108,7 @@ class StrikeTask(Task):
     """
 
     name = "strike"
-    OPTIONS = {
-        "effector": None,
-        "radius": 0.2,
-        "after_hit": "stay",
-        "distance_offset": 0.2,
-        "bearing_offset": 0.3,
-        "height_offset": 0.15,
-    }
+    Options = StrikeOptions
     METRICS = ("goal_distance",)
     EVENTS = ("goal_hit",)
     STATE = ("target", "hit", "_offset", "_place")
@@ -109,17 +118,13 @@ class StrikeTask(Task):
         o = self.options
         if not env.motion.free_root:
             raise ValueError(f"task strike: the clip {env.motion.name!r} has no free root")
-        if o["after_hit"] not in ("stay", "new"):
-            raise ValueError(f"task_options.after_hit: {o['after_hit']!r}, expected stay or new")
-        if not o["radius"] > 0 or min(o["distance_offset"], o["bearing_offset"], o["height_offset"]) < 0:
-            raise ValueError(f"task_options: radius {o['radius']} must be positive and the offsets not negative")
-        self.table = table = strike_table(env.mjm, env.m.body_endeff.numpy(), env.motion, o["effector"])
+        self.table = table = strike_table(env.mjm, env.m.body_endeff.numpy(), env.motion, o.effector)
         self.effector = table["name"]
         n, td = env.num_envs, env.torch_device
         self.target = torch.zeros(n, 3, device=td)
         self.hit = torch.zeros(n, dtype=torch.int32, device=td)
         self._offset = torch.zeros(n, 3, device=td)  # distance, bearing, height offsets of the next placement
-        self._offset_scale = torch.tensor([o["distance_offset"], o["bearing_offset"], o["height_offset"]], device=td)
+        self._offset_scale = torch.tensor([o.distance_offset, o.bearing_offset, o.height_offset], device=td)
         self._place = torch.zeros(n, dtype=torch.int32, device=td)  # 1: place the target at the next reference
         self._out = {k: torch.zeros(n, device=td) for k in ("reward", "distance")}
         self._hit_now = torch.zeros(n, dtype=torch.int32, device=td)
@@ -138,10 +143,10 @@ class StrikeTask(Task):
 
     def describe(self) -> str:
         o = self.options
-        return (f"task strike: {self.effector} hits a {o['radius']:g} m sphere near the clip's strike point (at "
+        return (f"task strike: {self.effector} hits a {o.radius:g} m sphere near the clip's strike point (at "
                 f"{self.table['time']:.2f} s, {self.table['reach']:.2f} m from the root), moved by up to "
-                f"{o['distance_offset']:g} m, {o['bearing_offset']:g} rad and {o['height_offset']:g} m; after a hit: "
-                f"{o['after_hit']}")
+                f"{o.distance_offset:g} m, {o.bearing_offset:g} rad and {o.height_offset:g} m; after a hit: "
+                f"{o.after_hit}")
 
     def start_limit(self) -> float | None:
         if self.env.motion.loop == "wrap":
@@ -161,7 +166,7 @@ class StrikeTask(Task):
         self.hit.masked_fill_(mask, 0)
 
     def update(self):
-        if self.options["after_hit"] == "new":
+        if self.options.after_hit == "new":
             done = self.hit != 0
             self._draw_offsets(done)
             self.hit.masked_fill_(done, 0)
@@ -173,8 +178,8 @@ class StrikeTask(Task):
             return
         env, w = self.env, self._wp
         wp.launch(_task.place_strike_targets, dim=env.num_envs,
-                  inputs=[int(env.motion.loop == "wrap"), float(self.options["radius"]), w["frame_times"], w["rel"],
-                          w["offset"], env._wp["clip_time"], d.qpos],
+                  inputs=[int(env.motion.loop == "wrap"), float(self.options.radius), w["frame_times"], w["rel"],
+                          w["offset"], env.clip_time, d.qpos],
                   outputs=[w["place"], w["target"]], device=env.device)
 
     # -- per step ------------------------------------------------------------------------------------------
@@ -183,14 +188,14 @@ class StrikeTask(Task):
         env, m, d, w = self.env, self.env.m, self.env.d, self._wp
         wp.launch(_task.strike_reward, dim=env.num_envs,
                   inputs=[self.table["geom"], m.geom_type, m.geom_size, d.geom_xpos, d.geom_xmat, w["target"],
-                          float(self.options["radius"]), int(self.options["after_hit"] == "stay")],
+                          float(self.options.radius), int(self.options.after_hit == "stay")],
                   outputs=[w["hit"], w["reward"], w["distance"], w["hit_now"]], device=env.device)
         return self._out["reward"]
 
     def observe(self, obs: wp.array, col0: int):
         env = self.env
         wp.launch(_task.strike_observation, dim=env.num_envs,
-                  inputs=[env._root, col0, env.d.xpos, env.d.xquat, self._wp["target"], self._wp["hit"]],
+                  inputs=[env.root, col0, env.d.xpos, env.d.xquat, self._wp["target"], self._wp["hit"]],
                   outputs=[obs], device=env.device)
 
     def metrics(self):
@@ -202,3 +207,11 @@ class StrikeTask(Task):
 
     def goal_frames(self) -> dict[str, torch.Tensor]:
         return {"target_pos": self.target.clone(), "target_hit": self.hit.clone()}
+
+    def visuals(self, goals: dict, xpos) -> list:
+        from wmimic.usd import Sphere
+
+        return [Sphere(goals["target_pos"], goals["target_hit"], self.options.radius)]
+
+    def describe_visuals(self) -> str:
+        return "the target as a sphere, red until hit, then green"
