@@ -232,6 +232,7 @@ def strike_observation(
 def place_strike_targets(
     # Task:
     wrap: int,
+    around: int,
     radius: float,
     frame_times: wp.array[float],
     strike_rel: wp.array[wp.vec3],
@@ -248,7 +249,8 @@ def place_strike_targets(
     point from the frame at ``clip_time`` (``strike_rel``: forward, left and height in that frame's root heading
     frame; the first frame at or after the time), its distance from the root and bearing moved by ``offset``
     [0] [m] and [1] [rad] and its height by [2] [m] (at least ``radius``), about the root of ``qpos`` (the
-    reference, as reference_state wrote it). Launch dim: nworld."""
+    reference, as reference_state wrote it). With ``around``, ``offset`` is the target itself: its distance from
+    the root [m], its bearing from the root's heading [rad] and its height [m]. Launch dim: nworld."""
     worldid = wp.tid()
     if place[worldid] == 0:
         return
@@ -265,7 +267,13 @@ def place_strike_targets(
     rel = strike_rel[k]
     off = offset[worldid]
     dist = wp.max(wp.sqrt(rel[0] * rel[0] + rel[1] * rel[1]) + off[0], 0.0)
-    bearing = wp.atan2(rel[1], rel[0]) + off[1] + heading(qpos_quat(qpos, worldid, 3))
+    bearing = wp.atan2(rel[1], rel[0]) + off[1]
+    height = rel[2] + off[2]
+    if around != 0:
+        dist = off[0]
+        bearing = off[1]
+        height = off[2]
+    bearing += heading(qpos_quat(qpos, worldid, 3))
     target[worldid] = wp.vec3(qpos[worldid, 0] + dist * wp.cos(bearing), qpos[worldid, 1] + dist * wp.sin(bearing),
-                              wp.max(rel[2] + off[2], radius))
+                              wp.max(height, radius))
     place[worldid] = 0

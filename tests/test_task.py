@@ -341,6 +341,47 @@ def test_strike_goal_features_and_targets_on_the_clips_path():
     assert closest.max() < 1e-3, f"the clip's effector passes {closest} m from the nominal targets"
 
 
+def _root_frame(q: np.ndarray):
+    """Root positions (N, 3) and headings (N,) [rad] of qpos rows (hand formula: the yaw of the root quaternion's
+    x axis, w x y z)."""
+    w, x, y, z = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
+    return q[:, :3], np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+@pytest.mark.parametrize("effector, heights", [("right_wrist", (0.3, 1.6)), ("right_ankle", (0.1, 1.2))])
+def test_strike_targets_around_the_character_lie_in_the_ranges(effector, heights):
+    """placement around: each target's distance from the reference root, bearing from its heading and height lie
+    in the ranges (the default heights by hand or foot), and they spread over them."""
+    n = 64
+    opts = {"effector": effector, "placement": "around"}
+    env = ImitationEnv(EnvConfig(num_envs=n, task="strike", task_options=opts), device=DEVICE, seed=0)
+    env.reset()
+    root, head = _root_frame(env.d_ref.qpos.numpy())
+    target = env.task.target.cpu().numpy()
+    d = target[:, :2] - root[:, :2]
+    dist = np.linalg.norm(d, axis=1)
+    bearing = np.angle(np.exp(1j * (np.arctan2(d[:, 1], d[:, 0]) - head)))
+    assert 0.5 - 1e-5 <= dist.min() and dist.max() <= 1.2 + 1e-5 and dist.max() - dist.min() > 0.4
+    assert np.abs(bearing).max() <= np.pi / 2 + 1e-5 and bearing.min() < -1.0 and bearing.max() > 1.0
+    lo, hi = heights
+    assert lo - 1e-6 <= target[:, 2].min() and target[:, 2].max() <= hi + 1e-6
+    assert "anywhere around the character" in env.task.describe()
+
+
+def test_play_target_puts_every_world_s_target_at_one_point():
+    """wmimic play --target 0.8,0.3,1.2: each world's target 0.8 m ahead, 0.3 m left of its reference root's
+    heading and 1.2 m high (hand computation)."""
+    n = 3
+    env = ImitationEnv(EnvConfig(num_envs=n, task="strike", task_options={"effector": "right_wrist"}), device=DEVICE,
+                       seed=0)
+    env.task.play_goals({"target": (0.8, 0.3, 1.2)}, 2.0)
+    env.reset(torch.tensor([0.0, 0.3, 0.6]))
+    root, head = _root_frame(env.d_ref.qpos.numpy())
+    c, s_ = np.cos(head), np.sin(head)
+    expected = np.stack([root[:, 0] + 0.8 * c - 0.3 * s_, root[:, 1] + 0.8 * s_ + 0.3 * c, np.full(n, 1.2)], 1)
+    assert_close(env.task.target.cpu().numpy(), expected, "targets", atol=1e-5)
+
+
 @pytest.mark.parametrize("task", ["heading", "strike"])
 def test_training_with_a_task_resumes_exactly(tmp_path, task):
     from wmimic.checkpoint import load_checkpoint
@@ -389,6 +430,15 @@ def test_cli_train_eval_and_play_with_the_strike_task(tmp_path, capsys):
     assert sphere.GetRadiusAttr().Get() == pytest.approx(0.2)
     colours = {tuple(round(c, 2) for c in sphere.GetDisplayColorAttr().Get(k)[0]) for k in range(31)}
     assert colours <= {(0.9, 0.2, 0.2), (0.2, 0.8, 0.3)} and colours
+    fixed = tmp_path / "fixed.usda"
+    r = _cli(capsys, "play", "--checkpoint", str(run / "last.pt"), "--usd", str(fixed), "--seconds", "0.2",
+             "--target", "0.8,0.3,1.2")
+    assert r.returncode == 0, r.stderr
+    stage = Usd.Stage.Open(str(fixed))
+    ops = UsdGeom.Xformable(stage.GetPrimAtPath("/World/env_0/target_sphere")).GetOrderedXformOps()
+    assert ops[0].Get(0)[2] == pytest.approx(1.2)
+    r = _cli(capsys, "play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--target", "0.8,0.3")
+    assert r.returncode != 0 and "expected FWD,LEFT,UP" in r.stderr
     r = _cli(capsys, "train", "--task", "strike", "--effector", "nose", "--iterations", "1", "--device", "cpu", "--out",
              str(tmp_path / "bad"))
     assert r.returncode != 0 and "task_options.effector: no body 'nose'" in r.stderr

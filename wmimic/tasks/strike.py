@@ -6,6 +6,7 @@ where targets are placed, and the task's metrics.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 
 import math
@@ -79,6 +80,37 @@ class StrikeOptions:
     distance_offset: float = option(0.2, "largest move of a target toward or away from the root [m]", low=0.0)
     bearing_offset: float = option(0.3, "largest turn of a target about the root [rad]", low=0.0)
     height_offset: float = option(0.15, "largest raise or drop of a target [m]", low=0.0)
+    placement: str = option("clip", "where targets appear: near the clip's strike point, moved by the offsets above "
+                            "(clip), or anywhere in the ranges below around the character (around)",
+                            choices=("clip", "around"))
+    around_distance: tuple[float, float] = option((0.5, 1.2), "with placement around: the target's distance from "
+                                                  "the root [m]", low=0.0, metavar="LOW,HIGH")
+    around_bearing: float = option(math.pi / 2, "with placement around: the largest bearing of a target from the "
+                                   "root's heading, either side [rad]", low=0.0, high=math.pi)
+    around_height: tuple[float, float] | None = option(
+        None, "with placement around: the target's height [m] (default: 0.3 to 1.6 for a hand, 0.1 to 1.2 for a "
+        "foot)", low=0.0, metavar="LOW,HIGH")
+
+
+def _parse_target(text: str) -> tuple[float, float, float]:
+    """``0.8,0.3,1.2`` as (forward, left, up) [m]."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values) or values[2] < 0:
+        raise argparse.ArgumentTypeError(f"expected FWD,LEFT,UP in metres (UP not negative), like 0.8,0.3,1.2; "
+                                         f"got {text!r}")
+    return values
+
+
+def _is_foot(mjm: mujoco.MjModel, body: int) -> bool:
+    """Whether ``body`` is in the lower half of the root's height in the model's rest pose (qpos0): a foot (a
+    hanging hand is higher)."""
+    d = mujoco.MjData(mjm)
+    mujoco.mj_kinematics(mjm, d)
+    root = next(b for b in range(1, mjm.nbody) if mjm.body_parentid[b] == 0)
+    return bool(d.xpos[body, 2] < 0.5 * d.xpos[root, 2])
 
 
 class StrikeTask(Task):
@@ -99,8 +131,11 @@ class StrikeTask(Task):
     the frame of the reference root at t (its position and heading); the target is that point moved by up to
     ``distance_offset`` (0.2 m) toward or away from the root, turned about the root by up to ``bearing_offset``
     (0.3 rad) and raised or lowered by up to ``height_offset`` (0.15 m), drawn uniformly, so that the clip's own
-    motion comes near it and the policy adapts the rest. A clip that does not loop restarts only before its strike,
-    at a clip time drawn in [0, strike time - 0.2 s].
+    motion comes near it and the policy adapts the rest. With ``placement`` ``around`` the target is anywhere
+    around the reference root instead: at a distance drawn in ``around_distance``, a bearing from the root's heading
+    within ``around_bearing`` either side and a height in ``around_height``, so that the character must turn and step
+    to it. ``wmimic play --target FWD,LEFT,UP`` puts every world's target at one such point. A clip that does not
+    loop restarts only before its strike, at a clip time drawn in [0, strike time - 0.2 s].
 
     Metrics (wmimic eval): ``goal_hit_rate``, the fraction of episodes with a hit; ``goal_hit_time_s``, the mean
     time of the first hit in those episodes; ``goal_distance``, the mean gap between the effector and the sphere
@@ -120,6 +155,10 @@ class StrikeTask(Task):
             raise ValueError(f"task strike: the clip {env.motion.name!r} has no free root")
         self.table = table = strike_table(env.mjm, env.m.body_endeff.numpy(), env.motion, o.effector)
         self.effector = table["name"]
+        self.foot = _is_foot(env.mjm, table["body"])
+        """Whether the effector is a foot (low in the MJCF pose): it sets the default heights."""
+        self.around_height = o.around_height or ((0.1, 1.2) if self.foot else (0.3, 1.6))
+        self._fixed: torch.Tensor | None = None  # wmimic play --target: (distance, bearing, height) for every world
         n, td = env.num_envs, env.torch_device
         self.target = torch.zeros(n, 3, device=td)
         self.hit = torch.zeros(n, dtype=torch.int32, device=td)
@@ -143,10 +182,15 @@ class StrikeTask(Task):
 
     def describe(self) -> str:
         o = self.options
-        return (f"task strike: {self.effector} hits a {o.radius:g} m sphere near the clip's strike point (at "
-                f"{self.table['time']:.2f} s, {self.table['reach']:.2f} m from the root), moved by up to "
-                f"{o.distance_offset:g} m, {o.bearing_offset:g} rad and {o.height_offset:g} m; after a hit: "
-                f"{o.after_hit}")
+        if o.placement == "around":
+            (d0, d1), (h0, h1) = o.around_distance, self.around_height
+            where = (f"anywhere around the character ({d0:g} to {d1:g} m away, within {o.around_bearing:.2f} rad of "
+                     f"its heading, {h0:g} to {h1:g} m high)")
+        else:
+            where = (f"near the clip's strike point (at {self.table['time']:.2f} s, {self.table['reach']:.2f} m from "
+                     f"the root), moved by up to {o.distance_offset:g} m, {o.bearing_offset:g} rad and "
+                     f"{o.height_offset:g} m")
+        return f"task strike: {self.effector} hits a {o.radius:g} m sphere {where}; after a hit: {o.after_hit}"
 
     def start_limit(self) -> float | None:
         if self.env.motion.loop == "wrap":
@@ -155,10 +199,21 @@ class StrikeTask(Task):
 
     # -- goals ---------------------------------------------------------------------------------------------
 
+    @property
+    def _around(self) -> bool:
+        return self.options.placement == "around" or self._fixed is not None
+
     def _draw_offsets(self, mask: torch.Tensor):
         n, td = self.env.num_envs, self.env.torch_device
-        r = torch.rand(n, 3, generator=self._gen, device=td) * 2.0 - 1.0
-        self._offset.copy_(torch.where(mask[:, None], r * self._offset_scale, self._offset))
+        r = torch.rand(n, 3, generator=self._gen, device=td)
+        if self._fixed is not None:
+            draw = self._fixed.expand(n, 3)
+        elif self._around:
+            (d0, d1), b, (h0, h1) = self.options.around_distance, self.options.around_bearing, self.around_height
+            draw = torch.stack([d0 + (d1 - d0) * r[:, 0], b * (2.0 * r[:, 1] - 1.0), h0 + (h1 - h0) * r[:, 2]], 1)
+        else:
+            draw = (r * 2.0 - 1.0) * self._offset_scale
+        self._offset.copy_(torch.where(mask[:, None], draw, self._offset))
         self._place.masked_fill_(mask, 1)
 
     def reset(self, mask: torch.Tensor):
@@ -178,7 +233,8 @@ class StrikeTask(Task):
             return
         env, w = self.env, self._wp
         wp.launch(_task.place_strike_targets, dim=env.num_envs,
-                  inputs=[int(env.motion.loop == "wrap"), float(self.options.radius), w["frame_times"], w["rel"],
+                  inputs=[int(env.motion.loop == "wrap"), int(self._around), float(self.options.radius),
+                          w["frame_times"], w["rel"],
                           w["offset"], env.clip_time, d.qpos],
                   outputs=[w["place"], w["target"]], device=env.device)
 
@@ -215,3 +271,16 @@ class StrikeTask(Task):
 
     def describe_visuals(self) -> str:
         return "the target as a sphere, red until hit, then green"
+
+    @classmethod
+    def play_arguments(cls) -> dict[str, dict]:
+        return {"--target": dict(type=_parse_target, default=None, metavar="FWD,LEFT,UP", dest="target",
+                                 help="strike task: one target for every world, FWD m ahead of the character's start, "
+                                      "LEFT m to its left and UP m above the ground (default: the evaluation's)")}
+
+    def play_goals(self, given: dict, seconds: float):
+        self.evaluation_goals(seconds)
+        if "target" in given:
+            fwd, left, up = given["target"]
+            self._fixed = torch.tensor([math.hypot(fwd, left), math.atan2(left, fwd), up],
+                                       device=self.env.torch_device)
