@@ -60,11 +60,16 @@ class EpisodeEnd:
     def fall(self) -> bool:
         return self.kind in FALLS
 
+    @property
+    def reason(self) -> str:
+        """Why, without the numbers that vary: ``contact of left_hand``, ``root rotation``, ``time limit``, ..."""
+        return {EndKind.CONTACT: f"contact of {self.body}", EndKind.ROOT_ROTATION: "root rotation",
+                EndKind.NOT_FINITE: "state not finite", EndKind.CLIP_END: "end of the clip",
+                EndKind.TIME_LIMIT: "time limit"}[self.kind]
+
     def describe(self) -> str:
-        """One line: ``world 3: root rotation 94 deg at 7.2 s``, ``world 5: contact of left_hand at 3.1 s``, ..."""
-        why = {EndKind.CONTACT: f"contact of {self.body}", EndKind.ROOT_ROTATION:
-               f"root rotation {self.root_angle_deg:.0f} deg", EndKind.NOT_FINITE: "state not finite",
-               EndKind.CLIP_END: "end of the clip", EndKind.TIME_LIMIT: "time limit"}[self.kind]
+        """One line: ``world 3: root rotation 94 deg at 7.20 s``, ``world 5: contact of left_hand at 3.10 s``, ..."""
+        why = f"root rotation {self.root_angle_deg:.0f} deg" if self.kind == EndKind.ROOT_ROTATION else self.reason
         return f"world {self.world}: {why} at {self.time_s:.2f} s"
 
 
@@ -99,9 +104,7 @@ def end_summary(ends: list[EpisodeEnd]) -> dict[str, int]:
     """Episodes per reason they ended (``contact of left_hand``, ``root rotation``, ``time limit``, ...)."""
     out: dict[str, int] = {}
     for e in ends:
-        key = e.describe().split(": ", 1)[1].rsplit(" at ", 1)[0]
-        key = "root rotation" if e.kind == EndKind.ROOT_ROTATION else key
-        out[key] = out.get(key, 0) + 1
+        out[e.reason] = out.get(e.reason, 0) + 1
     return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
