@@ -426,3 +426,40 @@ def test_cli_retarget_then_play_and_train(tmp_path, humanoid, capsys):
     chain = os.path.join(os.path.dirname(__file__), "models", "chain.xml")
     assert main(["retarget", "--bvh", bvh, "--map", "mixamo", "--out", clip, "--model", chain]) == 2
     assert "chain.xml: character 'chain'" in capsys.readouterr().err
+
+
+@needs_cmu
+def test_retarget_a_folder_of_takes(tmp_path, capsys):
+    """wmimic retarget --bvh DIR --out DIR: a clip and report per take and report.csv; a broken take is reported
+    and skipped, the others go on; each clip is the one the single-file command writes for its take."""
+    import csv
+    import shutil
+
+    src = tmp_path / "takes"
+    src.mkdir()
+    for take in ("08_02.bvh", "16_45.bvh"):
+        shutil.copy(os.path.join(CMU, take), src / take)
+    (src / "broken.bvh").write_text("HIERARCHY\nJOINT nothing\n")
+    (src / "notes.txt").write_text("not a take")
+    out = tmp_path / "clips"
+    assert main(["retarget", "--bvh", str(src), "--out", str(out), "--iterations", "20", "--device", "cpu"]) == 1
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0].startswith("08_02.bvh: 78 frames, 2.57 s; keypoint error ")
+    assert printed[2].startswith("broken.bvh: failed: ") and "line 2: expected 'ROOT'" in printed[2]
+    assert printed[-1].endswith("report.csv; 1 failed: broken.bvh")
+    rows = list(csv.DictReader(open(out / "report.csv")))
+    assert [(r["take"], r["status"]) for r in rows] == [("08_02.bvh", "ok"), ("16_45.bvh", "ok"),
+                                                        ("broken.bvh", "failed")]
+    assert sorted(p.name for p in out.iterdir()) == ["08_02.npz", "08_02.retarget.json", "16_45.npz",
+                                                      "16_45.retarget.json", "report.csv"]
+    rep = json.loads((out / "16_45.retarget.json").read_text())
+    assert float(rows[1]["foot_skating_max_m_s"]) == pytest.approx(max(rep["foot_skating_m_s"].values()))
+    assert float(rows[1]["root_speed_m_s"]) > 3.0  # a run
+    single = tmp_path / "one.npz"
+    assert main(["retarget", "--bvh", str(src / "16_45.bvh"), "--out", str(single), "--iterations", "20",
+                 "--device", "cpu"]) == 0
+    np.testing.assert_array_equal(np.load(single)["qpos"], np.load(out / "16_45.npz")["qpos"])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["retarget", "--bvh", str(empty), "--out", str(tmp_path / "none")]) == 2
+    assert "empty: no .bvh files in the folder" in capsys.readouterr().err

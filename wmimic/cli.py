@@ -73,39 +73,32 @@ def play_motion(args: argparse.Namespace) -> int:
 
 
 def retarget_cmd(args: argparse.Namespace) -> int:
-    import json
-
     import wmimic
-    from wmimic.bvh import read_bvh
-    from wmimic.jointmap import RetargetError, load_joint_map
-    from wmimic.motion import save_motion
-    from wmimic.retarget import cycle_range, retarget
-    from wmimic.retarget_report import format_report, report
+    from wmimic.jointmap import load_joint_map
+    from wmimic.retarget_batch import RetargetOptions, retarget_file, retarget_folder
+    from wmimic.retarget_report import format_report
 
     jmap = load_joint_map(args.map)
-    bvh = read_bvh(args.bvh, args.units if args.units is not None else jmap.units)
     model = wmimic.character_file(args.model or "")
     mjm = wmimic.load_mjcf(model)
-    start, end, loop = args.start, args.end, args.loop
-    try:
-        if args.cycle:
-            start, end, mismatch = cycle_range(bvh, mjm, jmap, start=start, end=end, fps=args.fps)
-            loop = True
-            print(f"cycle: {start:.4f} s to {end:.4f} s closes best (largest joint jump {mismatch:.3f} rad)")
-        result = retarget(bvh, mjm, jmap, start=start, end=end, fps=args.fps, loop=loop, refine=not args.no_refine,
-                          iterations=args.iterations, device=args.device)
-    except RetargetError as e:
-        raise (RetargetError(f"{model}: {e}") if str(e).startswith("character ") else e) from None
-    save_motion(result.motion, args.out)
-    rep = report(result, mjm)
-    rep.update(bvh=os.path.abspath(args.bvh), map=jmap.path, clip=os.path.abspath(args.out))
-    path = os.path.splitext(args.out)[0] + ".retarget.json"
-    with open(path, "w") as f:
-        json.dump(rep, f, indent=2)
-    print(f"wrote {args.out}: {result.motion.nframe} frames at {args.fps:g} fps, {result.motion.duration:.3f} s, "
-          f"loop {result.motion.loop}")
+    opts = RetargetOptions(units=args.units, start=args.start, end=args.end, fps=args.fps, loop=args.loop,
+                           cycle=args.cycle, refine=not args.no_refine, iterations=args.iterations, device=args.device)
+    if os.path.isdir(args.bvh):
+        rows = retarget_folder(args.bvh, args.out, jmap, mjm, model, opts)
+        failed = [r["take"] for r in rows if r["status"] != "ok"]
+        print(f"wrote {len(rows) - len(failed)} clips and {os.path.join(args.out, 'report.csv')}"
+              + (f"; {len(failed)} failed: {', '.join(failed)}" if failed else ""))
+        return 0 if not failed else 1
+    if os.path.isdir(args.out):
+        raise ValueError(f"--out {args.out}: a folder; give a clip file (.npz) for one BVH file, or a folder as --bvh")
+    rep = retarget_file(args.bvh, args.out, jmap, mjm, model, opts)
+    if rep["cycle"] is not None:
+        c = rep["cycle"]
+        print(f"cycle: {c['start_s']:.4f} s to {c['end_s']:.4f} s closes best (largest joint jump "
+              f"{c['mismatch_rad']:.3f} rad)")
+    print(f"wrote {args.out}: {rep['frames']} frames at {args.fps:g} fps, {rep['seconds']:.3f} s, loop {rep['loop']}")
     print(format_report(rep))
-    print(f"wrote {path}")
+    print(f"wrote {rep['report_path']}")
     return 0
 
 
@@ -438,8 +431,9 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=play_motion)
 
     p = command("retarget", "retarget a BVH motion capture file onto the character as a wmimic clip, with a report")
-    p.add_argument("--bvh", required=True, help="the BVH file")
-    p.add_argument("--out", required=True, help="output clip (.npz); the report goes beside it as .retarget.json")
+    p.add_argument("--bvh", required=True, help="the BVH file, or a folder: every .bvh take in it")
+    p.add_argument("--out", required=True, help="output clip (.npz; the report goes beside it as .retarget.json), or "
+                   "with a folder as --bvh the output folder (a clip and report per take, and report.csv)")
     p.add_argument("--map", default="cmu", help="joint map: a shipped one (cmu, mixamo) or a JSON file")
     p.add_argument("--units", default=None, help="metres per BVH unit, or m, cm, mm, inch, cmu (default: the map's)")
     p.add_argument("--model", default=None, help="MJCF character (default: the shipped humanoid)")
