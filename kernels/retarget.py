@@ -152,3 +152,26 @@ def offset_loss(
         dv = delta[f + 1, i] - v
         total += smooth_weight * dv * dv
     wp.atomic_add(loss, 0, total / n)
+
+
+@wp.kernel
+def foot_lock_loss(
+    lock_body: wp.array[int],
+    weight: float,
+    stance: wp.array2d[float],
+    anchor: wp.array2d[wp.vec3],
+    # Data in:
+    xpos: wp.array2d[wp.vec3],
+    # Out:
+    loss: wp.array[float],
+):
+    """The pull of each locked foot, in the frames where it stands (``stance`` 1), towards its stance's anchor in
+    the ground plane: weight |xy - anchor_xy|^2, over the frames. Launch dim: (nframe, nfoot)."""
+    f, k = wp.tid()
+    if stance[f, k] == 0.0:
+        return
+    p = xpos[f, lock_body[k]]
+    a = anchor[f, k]
+    dx = p[0] - a[0]
+    dy = p[1] - a[1]
+    wp.atomic_add(loss, 0, weight * stance[f, k] * (dx * dx + dy * dy) / float(stance.shape[0]))

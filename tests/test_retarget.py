@@ -463,3 +463,32 @@ def test_retarget_a_folder_of_takes(tmp_path, capsys):
     empty.mkdir()
     assert main(["retarget", "--bvh", str(empty), "--out", str(tmp_path / "none")]) == 2
     assert "empty: no .bvh files in the folder" in capsys.readouterr().err
+
+
+@needs_cmu
+def test_foot_lock_holds_standing_feet(humanoid):
+    """--foot-lock: in the frames where a foot stands in the direct solution (Retargeted.stance), MuJoCo's
+    kinematics of the refined clip put the ankle at one place per stance (horizontal speed, by differences of
+    mj_kinematics positions, under 0.02 m/s), where the refinement without the lock lets it slide."""
+    from wmimic.retarget import Character
+
+    jmap = load_joint_map("cmu")
+    bvh = read_bvh(os.path.join(CMU, "08_02.bvh"), jmap.units)
+    ch = Character(humanoid)
+    feet = [ch.body(c1, "legs") for _, (_, c1) in jmap.legs]
+    speeds = {}
+    for lock in (False, True):
+        res = retarget(bvh, humanoid, jmap, foot_lock=lock, iterations=150, device="cpu")
+        if lock:
+            stance = res.stance  # the frames the lock held; without it, the same frames are measured
+        else:
+            assert res.stance is None
+            stance = retarget(bvh, humanoid, jmap, foot_lock=True, iterations=0, device="cpu").stance
+        xpos, _, _ = mujoco_kinematics(humanoid, res.motion.qpos)
+        inner = stance.astype(bool)
+        inner[1:] &= stance[:-1].astype(bool)  # both ends of a difference in the stance
+        inner[0] = False
+        v = np.linalg.norm(np.diff(xpos[:, feet, :2], axis=0), axis=-1) * 30.0
+        speeds[lock] = float(v[inner[1:]].mean())
+        assert inner.sum() > 20
+    assert speeds[True] < 0.02 and speeds[False] > 0.05, speeds

@@ -82,7 +82,8 @@ def retarget_cmd(args: argparse.Namespace) -> int:
     model = wmimic.character_file(args.model or "")
     mjm = wmimic.load_mjcf(model)
     opts = RetargetOptions(units=args.units, start=args.start, end=args.end, fps=args.fps, loop=args.loop,
-                           cycle=args.cycle, refine=not args.no_refine, iterations=args.iterations, device=args.device)
+                           cycle=args.cycle, refine=not args.no_refine, iterations=args.iterations,
+                           foot_lock=args.foot_lock, device=args.device)
     if os.path.isdir(args.bvh):
         rows = retarget_folder(args.bvh, args.out, jmap, mjm, model, opts)
         failed = [r["take"] for r in rows if r["status"] != "ok"]
@@ -446,6 +447,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-refine", action="store_true",
                    help="skip the gradient refinement through the kinematics (direct joint mapping only)")
     p.add_argument("--iterations", type=COUNT, default=300, help="refinement steps")
+    p.add_argument("--foot-lock", action="store_true",
+                   help="in the refinement, hold each foot where it stands in the direct solution (its stances: "
+                        "runs of frames within 5 cm of the floor and slower than 1 m/s)")
     p.add_argument("--device", default=None, help="Warp device for the refinement (default: Warp's, CUDA if present)")
     p.set_defaults(func=retarget_cmd)
 

@@ -15,8 +15,8 @@ from wmimic.bvh import BVH
 from wmimic.mjcf import model_name
 from wmimic.jointmap import JointMap, Keypoint, RetargetError, source_axes
 from wmimic.motion import Motion, MotionError, best_cycle
-from wmimic.poses import body_geoms, character_poses, lowest_point
-from wmimic.refine import refine_clip
+from wmimic.poses import body_geoms, character_poses, foot_tracks, lowest_point
+from wmimic.refine import refine_clip, stances
 
 
 REFINE_FLOOR_QUANTILE = 0.2
@@ -131,11 +131,16 @@ class Retargeted:
     """The slope of the source's floor that was taken out [rad]."""
     refine_loss: tuple[float, float] | None = None
     """The refinement's objective before and after, when it ran."""
+    unrefined_qpos: np.ndarray | None = None
+    """The direct solution (steps 1 to 4, on the floor as the clip is), when the refinement ran: what the report
+    compares the clip's foot skating with."""
+    stance: np.ndarray | None = None
+    """With the foot lock: the frames (nframe, nleg) where each of the legs' feet was held (1.0), else None."""
 
 
 def retarget(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, end: float | None = None,
              fps: float = 30.0, loop: bool = False, refine: bool = True, iterations: int = 300,
-             level: bool = True, device: str | None = None) -> Retargeted:
+             level: bool = True, foot_lock: bool = False, device: str | None = None) -> Retargeted:
     """Retargets ``bvh`` (read with the map's units) onto the character ``mjm``.
 
     Method:
@@ -156,13 +161,17 @@ def retarget(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, 
     5. **Refinement** (optional, on by default): the joint angles of every frame are adjusted by gradient descent
        (Adam) through wmimic's forward kinematics under ``wp.Tape`` (:mod:`wmimic.refine`), so that the keypoints
        meet the scaled source joints, with penalties on floor penetration and joint limits and a pull towards the
-       direct solution and towards smoothness in time. All frames are worlds of one batch.
+       direct solution and towards smoothness in time. With ``foot_lock``, each foot of the map's
+       legs that stands in the direct solution (runs of frames near the floor and slow: :func:`wmimic.refine.stances`)
+       is also pulled towards the mean position of its stance in the ground plane, which takes out foot skating.
+       All frames are worlds of one batch.
 
     Args:
       start, end: the time range [s] of the source, counted after the map's ``skip_frames``.
       fps: the clip's frame rate.
       loop: mark the clip ``wrap`` (the caller picks a range that closes a cycle: :func:`cycle_range`).
       refine: run the gradient refinement through wmimic's kinematics.
+      foot_lock: in the refinement, hold standing feet where they stand.
       level: take out the slope of the source's floor (:func:`_level`).
 
     Returns:
@@ -182,7 +191,11 @@ def retarget(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, 
     targets, root = _face_forward(qpos, targets, root)
     feet = [ch.body(c1, f"{jmap.path}: legs") for _, (_, c1) in jmap.legs]
     tilt = _level(mjm, qpos, targets, feet) if level else 0.0
-    loss = _refine(ch, qpos, targets, jmap, iterations, device) if refine and jmap.keypoints else None
+    unrefined = loss = stance = None
+    if refine and jmap.keypoints:
+        unrefined = qpos.copy()
+        _lift(mjm, unrefined, targets.copy())
+        loss, stance = _refine(ch, qpos, targets, jmap, iterations, device, feet if foot_lock else None, fps)
     _lift(mjm, qpos, targets)
     motion = Motion(qpos=qpos, frame_times=t_out, loop="wrap" if loop else "none",
                     source=f"retargeted from {os.path.basename(bvh.path)} [{src.start:g}, {src.end:g}] s with joint "
@@ -190,7 +203,8 @@ def retarget(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, 
                     character=ch.model)
     speed = float(np.mean(np.linalg.norm(np.diff(root[:, :2], axis=0), axis=1)) * fps)
     return Retargeted(motion=motion, targets=targets, keypoints=jmap.keypoints, legs=jmap.legs,
-                      source_root_speed=speed, scale=scale, floor_tilt=tilt, refine_loss=loss)
+                      source_root_speed=speed, scale=scale, floor_tilt=tilt, refine_loss=loss,
+                      unrefined_qpos=unrefined, stance=stance)
 
 
 def cycle_range(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, end: float | None = None,
@@ -373,17 +387,21 @@ def _face_forward(qpos: np.ndarray, targets: np.ndarray, root: np.ndarray) -> tu
 
 
 def _refine(ch: Character, qpos: np.ndarray, targets: np.ndarray, jmap: JointMap, iterations: int,
-            device: str | None) -> tuple[float, float]:
+            device: str | None, feet: list[int] | None = None, fps: float = 30.0):
     """Step 5 of the method, in place: the clip stood on its typical lowest point (the refinement's floor term
-    then lifts what goes below), refined, and its joints put back into their limits.
+    then lifts what goes below), refined (the ``feet`` bodies' stances on that floor held, when given), and its
+    joints put back into their limits.
 
     Returns:
-      the refinement's objective before and after.
+      the refinement's objective before and after, and the stance frames held (nframe, nfeet) or None.
     """
     _lift(ch.mjm, qpos, targets, quantile=REFINE_FLOOR_QUANTILE)
-    loss = refine_clip(ch.mjm, qpos, targets, jmap, ch, iterations=iterations, device=device)
+    lock = None
+    if feet:
+        lock = (np.asarray(feet), *stances(*foot_tracks(ch.mjm, qpos, fps, feet)))
+    loss = refine_clip(ch.mjm, qpos, targets, jmap, ch, iterations=iterations, device=device, lock=lock)
     _clamp_limits(ch.mjm, qpos)
-    return loss
+    return loss, (None if lock is None else lock[1])
 
 
 def _clamp_ball(q: np.ndarray, mjm: mujoco.MjModel, jid: int) -> np.ndarray:

@@ -37,6 +37,7 @@ class RetargetOptions:
     cycle: bool = False
     refine: bool = True
     iterations: int = 300
+    foot_lock: bool = False
     device: str | None = None
 
 
@@ -52,7 +53,7 @@ def retarget_file(bvh_path: str | os.PathLike, out: str | os.PathLike, jmap: Joi
             start, end, mismatch = cycle_range(bvh, mjm, jmap, start=start, end=end, fps=opts.fps)
             loop, cycle = True, {"start_s": start, "end_s": end, "mismatch_rad": mismatch}
         result = retarget(bvh, mjm, jmap, start=start, end=end, fps=opts.fps, loop=loop, refine=opts.refine,
-                          iterations=opts.iterations, device=opts.device)
+                          iterations=opts.iterations, foot_lock=opts.foot_lock, device=opts.device)
     except RetargetError as e:
         raise (RetargetError(f"{model}: {e}") if str(e).startswith("character ") else e) from None
     save_motion(result.motion, out)

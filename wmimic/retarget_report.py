@@ -10,7 +10,7 @@ import numpy as np
 
 from wmimic import quat
 from wmimic.motion import loop_mismatch
-from wmimic.poses import body_geoms, character_poses, lowest_point
+from wmimic.poses import body_geoms, character_poses, foot_tracks, lowest_point
 from wmimic.retarget import Character, Retargeted
 
 CONTACT_HEIGHT = 0.02
@@ -41,16 +41,20 @@ def report(result: Retargeted, mjm: mujoco.MjModel, feet: tuple[str, ...] | None
     low = lowest_point(gtype, gsize, gpos[:, g], gmat[:, g])
     if feet is None:
         feet = tuple(c1 for _, (_, c1) in result.legs)
+    heights, speeds, _ = foot_tracks(mjm, motion.qpos, fps, [ch.body(name, "feet") for name in feet])
     skating, contact_frac, within = {}, {}, {}
-    for name in feet:
-        b = ch.body(name, "feet")
-        geoms = [i for i, gi in enumerate(g) if mjm.geom_bodyid[gi] == b]
-        height = low[:, geoms].min(axis=1)
+    for k, name in enumerate(feet):
+        height, speed = heights[:, k], speeds[:, k]
         touching = height < CONTACT_HEIGHT
-        speed = np.linalg.norm(np.gradient(xpos[:, b, :2], 1.0 / fps, axis=0), axis=1)
         skating[name] = float(speed[touching].mean()) if touching.any() else 0.0
         contact_frac[name] = float(touching.mean())
         within[name] = float((height < 0.03).mean())
+    unrefined = {}
+    if result.unrefined_qpos is not None:
+        heights, speeds, _ = foot_tracks(mjm, result.unrefined_qpos, fps, [ch.body(name, "feet") for name in feet])
+        for k, name in enumerate(feet):
+            touching = heights[:, k] < CONTACT_HEIGHT
+            unrefined[name] = float(speeds[touching, k].mean()) if touching.any() else 0.0
     violations, worst = 0, 0.0
     for j in range(mjm.njnt):
         if not mjm.jnt_limited[j]:
@@ -79,6 +83,7 @@ def report(result: Retargeted, mjm: mujoco.MjModel, feet: tuple[str, ...] | None
         "keypoint_err_max_m": max((v["max_m"] for v in per.values()), default=0.0),
         "keypoints": per,
         "foot_skating_m_s": skating,
+        "foot_skating_unrefined_m_s": unrefined or None,
         "foot_contact_frac": contact_frac,
         "foot_within_3cm_frac": within,
         "lowest_point_m": float(low.min()),
@@ -102,7 +107,9 @@ def format_report(rep: dict) -> str:
     for name, e in rep["keypoints"].items():
         lines.append(f"    {name:<40} mean {e['mean_m']:.3f} m  max {e['max_m']:.3f} m")
     for foot, v in rep["foot_skating_m_s"].items():
-        lines.append(f"  {foot}: skating {v:.3f} m/s while within {100 * CONTACT_HEIGHT:g} cm of the floor "
+        before = rep.get("foot_skating_unrefined_m_s") or {}
+        was = f" ({before[foot]:.3f} before the refinement)" if foot in before else ""
+        lines.append(f"  {foot}: skating {v:.3f} m/s{was} while within {100 * CONTACT_HEIGHT:g} cm of the floor "
                      f"({100 * rep['foot_contact_frac'][foot]:.0f} % of frames), within 3 cm "
                      f"{100 * rep['foot_within_3cm_frac'][foot]:.0f} % of frames")
     lines.append(f"  lowest point {rep['lowest_point_m']:+.4f} m; floor slope removed "
