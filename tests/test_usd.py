@@ -123,8 +123,8 @@ def test_target_arrow_follows_the_root_and_points_along_the_heading(tmp_path):
         for k in (0, 5, 11):
             world = UsdGeom.XformCache(float(k)).GetLocalToWorldTransform(arrow)
             origin = np.array(world.ExtractTranslation()) - offsets[w]
-            np.testing.assert_allclose(origin[:2], xpos[k, w, 1, :2], atol=1e-5)  # at the root, on the ground
-            assert abs(origin[2] - 0.01) < 1e-6
+            np.testing.assert_allclose(origin[:2], xpos[k, w, 1, :2], atol=1e-5)  # over the root, above the head
+            assert abs(origin[2] - 1.9) < 1e-6
             tip = np.array(world.Transform(pxr.Gf.Vec3d(1.0, 0.0, 0.0))) - offsets[w] - origin
             np.testing.assert_allclose(tip, [np.cos(heading[k, w]), np.sin(heading[k, w]), 0.0], atol=1e-5)
 

@@ -186,7 +186,7 @@ def _add_arrow(scene, pos, mat):
     geom = scene.geoms[scene.ngeom]
     mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.eye(3).reshape(9),
                         np.asarray(TARGET_RGBA, dtype=np.float32))
-    mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.04, pos, pos + ARROW_LENGTH * mat[:, 0])
+    mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.05, pos, pos + ARROW_LENGTH * mat[:, 0])
     scene.ngeom += 1
 
 

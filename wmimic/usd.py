@@ -21,12 +21,15 @@ CHARACTER_KEY = "wmimic:character"
 """The stage's customLayerData entry naming the character (an MJCF path or a shipped name)."""
 ARROW_LENGTH = 0.8
 """Length of the target-direction arrow [m]."""
+ARROW_HEIGHT = 1.9
+"""Height of the target-direction arrow above the ground [m]: over the character's head, where the default camera
+of ``wmimic render`` sees it (on the ground, the character hides it)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class Arrow:
-    """A task's goal direction, drawn as an arrow lying on the ground at ``origin`` (T, nworld, 3) [m] and pointing
-    along ``heading`` (T, nworld) [rad from +x] (the USD prim ``target``; green)."""
+    """A task's goal direction, drawn as an arrow ARROW_HEIGHT over the ground above ``origin`` (T, nworld, 3) [m],
+    pointing along ``heading`` (T, nworld) [rad from +x] (the USD prim ``target``; green)."""
 
     origin: np.ndarray
     heading: np.ndarray
@@ -123,7 +126,8 @@ def _add_character(stage, root_path, mjm, xpos, xquat, color, opacity):
 
 
 def _add_arrow(stage, path, root_xpos, heading, ground: float):
-    """The target-direction arrow: on the ground under ``root_xpos`` (T, 3), pointing along ``heading`` (T,)."""
+    """The target-direction arrow: ARROW_HEIGHT above the ground over ``root_xpos`` (T, 3), pointing along
+    ``heading`` (T,)."""
     from pxr import Gf, UsdGeom, Vt
 
     arrow = UsdGeom.Xform.Define(stage, path)
@@ -131,7 +135,7 @@ def _add_arrow(stage, path, root_xpos, heading, ground: float):
     rotate = arrow.AddRotateZOp()
     for k in range(len(heading)):
         p = root_xpos[k]
-        translate.Set(Gf.Vec3d(float(p[0]), float(p[1]), ground + 0.01), float(k))
+        translate.Set(Gf.Vec3d(float(p[0]), float(p[1]), ground + ARROW_HEIGHT), float(k))
         rotate.Set(float(np.degrees(heading[k])), float(k))
     shaft_len, head_len = 0.75 * ARROW_LENGTH, 0.25 * ARROW_LENGTH
     shaft = UsdGeom.Cube.Define(stage, path.AppendChild("shaft"))
@@ -139,7 +143,7 @@ def _add_arrow(stage, path, root_xpos, heading, ground: float):
     shaft.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.5, -0.5, -0.5), Gf.Vec3f(0.5, 0.5, 0.5)]))
     xf = UsdGeom.Xformable(shaft)
     xf.AddTranslateOp().Set(Gf.Vec3d(0.5 * shaft_len, 0.0, 0.0))
-    xf.AddScaleOp().Set(Gf.Vec3f(shaft_len, 0.05, 0.01))
+    xf.AddScaleOp().Set(Gf.Vec3f(shaft_len, 0.06, 0.03))
     head = UsdGeom.Cone.Define(stage, path.AppendChild("head"))
     head.CreateAxisAttr(UsdGeom.Tokens.x)
     head.CreateHeightAttr(head_len)
@@ -185,7 +189,8 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
                                     sizes, placed by the geom's pose in the body
             ref/<body>              the reference motion, translucent (displayOpacity), when a ghost is written
             target                  an Arrow visual (the heading task's target direction): shaft Cube, head Cone,
-                                    lying on the ground, time-sampled translate and rotateZ (degrees from +x)
+                                    ARROW_HEIGHT over the ground, time-sampled translate and rotateZ (degrees
+                                    from +x)
             target_sphere           a Sphere visual (the strike task's target): a Sphere of its radius with a
                                     time-sampled translate and displayColor (red until hit, then green)
           env_1 ...
