@@ -162,3 +162,22 @@ def test_step_gradient_matches_finite_differences(name):
         g = g.numpy()[0]
         err = np.linalg.norm(g - r) / np.linalg.norm(r)
         assert err < GRAD_RTOL, f"{name}: d/d{field} relative error {err:.2e} (worst index {np.argmax(np.abs(g - r))})"
+
+
+def test_a_tape_through_stages_without_an_adjoint_is_refused():
+    """A wp.Tape through the constraint solve (the humanoid with its contacts and limits) or the implicitfast
+    integrator raises, naming the stage, instead of recording wrong gradients; outside a tape the step runs."""
+    mjm = wmimic.load_mjcf(wmimic.character_file(""))
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d, out = wmimic.make_data(m, 1, requires_grad=True), wmimic.make_data(m, 1, requires_grad=True)
+    with pytest.raises(NotImplementedError, match=r"wmimic.fwd_constraint .* has no adjoint yet"):
+        with wp.Tape():
+            wmimic.step(m, d, out)
+    wmimic.step(m, d, out)
+    mjm.opt.disableflags |= NOCONSTRAINT
+    mjm.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d, out = wmimic.make_data(m, 1, requires_grad=True), wmimic.make_data(m, 1, requires_grad=True)
+    with pytest.raises(NotImplementedError, match="implicitfast integrator has no adjoint yet"):
+        with wp.Tape():
+            wmimic.step(m, d, out)

@@ -14,6 +14,7 @@ import enum
 import mujoco
 import numpy as np
 import warp as wp
+import warp._src.context as _wp_context
 
 from wmimic.kernels import constraint as _c
 from wmimic.kernels import dynamics as _dyn
@@ -126,6 +127,12 @@ def fwd_constraint(m: Model, d: Data):
     ill-conditioned for a float32 solve to reach the problem's own precision)."""
     if m.njmax == 0:
         return
+    if _wp_context.runtime.tape is not None:
+        raise NotImplementedError(
+            f"wmimic.fwd_constraint (the constraint solve: contacts, joint limits, equality constraints, friction "
+            f"loss) has no adjoint yet, and this model makes up to {m.njmax} constraint rows: a wp.Tape through it "
+            f"would give wrong gradients. Differentiate with constraints disabled (MjModel.opt.disableflags |= "
+            f"mjDSBL_CONSTRAINT) or run the step outside the tape")
     wp.launch(_isl.solver_islands, dim=d.nworld,
               inputs=[m.nv, m.ntree, int(m.disable_island), m.dof_treeid, m.efc_treeadr, m.efc_treenum, m.efc_tree,
                       d.qacc_smooth, d.efc_rows, d.nefc],

@@ -194,6 +194,9 @@ def _implicitfast(m: Model, d: Data):
     passive and actuator forces with respect to qvel, which is symmetric here; no Coriolis derivative). qM and the
     actuator part are summed in ``qH``, the factor kernel adds the damping diagonal and factors it in place. Not
     differentiated (no ``wp.Tape`` adjoint)."""
+    if _wp_context.runtime.tape is not None:
+        raise NotImplementedError("wmimic.euler with the implicitfast integrator has no adjoint yet: a wp.Tape through "
+                                  "it would give wrong gradients; differentiate a model with the Euler integrator")
     h = m.opt_timestep
     wp.copy(d.qH, d.qM)
     if m.nu and not m.disable_actuation:
