@@ -26,6 +26,24 @@ MODELS = {
 DEVICE = os.environ.get("WMIMIC_TEST_DEVICE", "cpu")
 """Warp device the tests run on; set WMIMIC_TEST_DEVICE=cuda on a GPU machine."""
 
+PRECOMPILE_CACHE = os.environ.get("WMIMIC_PRECOMPILE_CACHE")
+"""A kernel cache folder (as WARP_CACHE_PATH names one): the run records every launch of the tests and, at its end,
+compiles each module variant to CUDA cubins there (compute capability WMIMIC_PRECOMPILE_ARCH, default 90), so that
+the suite on a GPU machine given that cache compiles nothing (wmimic.precompile)."""
+
+if PRECOMPILE_CACHE:
+    from wmimic.precompile import compile_variants, recorded_launches
+
+    _recording = recorded_launches()
+    _variants = _recording.__enter__()
+
+    def pytest_sessionfinish(session, exitstatus):
+        _recording.__exit__(None, None, None)
+        arch = int(os.environ.get("WMIMIC_PRECOMPILE_ARCH", "90"))
+        done = compile_variants(_variants, arch, pathlib.Path(PRECOMPILE_CACHE) / wp.config.version)
+        compiled = sum(1 for _, _, sec in done if sec > 0)
+        print(f"\nprecompile: {len(done)} module variants for sm_{arch} in {PRECOMPILE_CACHE} ({compiled} compiled)")
+
 needs_deepmimic = pytest.mark.skipif(
     not (DEEPMIMIC / "motions").is_dir(),
     reason=f"DeepMimic reference data not found at {DEEPMIMIC} (the ../shared folder beside the checkout)",
