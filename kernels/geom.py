@@ -54,3 +54,42 @@ def lowest_point(
     """Height of each geom's lowest point [m], in float64. Launch dim: (nframe, ngeom)."""
     f, g = wp.tid()
     geom_low[f, g] = geom_lowest(geom_type[g], geom_size[g], geom_xpos[f, g], geom_xmat[f, g])
+
+
+@wp.kernel
+def height_scan(
+    nbox: int,
+    box_pos: wp.array[wp.vec3],
+    box_mat: wp.array[wp.mat33],
+    box_size: wp.array[wp.vec3],
+    ground: float,
+    points: wp.array[wp.vec2],
+    # Out:
+    height: wp.array[float],
+):
+    """The highest point where a vertical ray at each of ``points`` (x, y) meets a box (centre, rotation, half
+    sizes), or ``ground``: a slab test in each box's frame. Launch dim: npoint."""
+    i = wp.tid()
+    top = float(50.0)  # the rays start here: terrain below 50 m, heights to float32's 4e-6 there
+    p = wp.vec3(points[i][0], points[i][1], top)
+    best = ground
+    for b in range(nbox):
+        rt = wp.transpose(box_mat[b])
+        o = rt * (p - box_pos[b])
+        d = rt * wp.vec3(0.0, 0.0, -1.0)
+        s = box_size[b]
+        tmin = float(-1.0e30)
+        tmax = float(1.0e30)
+        hit = int(1)
+        for k in range(3):
+            if wp.abs(d[k]) < 1.0e-12:
+                if wp.abs(o[k]) > s[k]:
+                    hit = 0
+            else:
+                t0 = (-s[k] - o[k]) / d[k]
+                t1 = (s[k] - o[k]) / d[k]
+                tmin = wp.max(tmin, wp.min(t0, t1))
+                tmax = wp.min(tmax, wp.max(t0, t1))
+        if hit != 0 and tmax >= tmin and tmax >= 0.0:
+            best = wp.max(best, top - wp.max(tmin, 0.0))
+    height[i] = best

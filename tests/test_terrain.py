@@ -1,0 +1,92 @@
+"""Terrain (wmimic/terrain.py): box sub-terrains that collide as MuJoCo's do, and the height scan against mj_ray."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import DEVICE
+
+import wmimic
+from wmimic.terrain import SUBTERRAINS, TERRAIN_GROUP, add_terrain, height_scan, terrain_boxes, tile_boxes
+
+TILE = (3.0, 1.5)
+"""A small tile, for few boxes per test."""
+
+
+def _mj_heights(mjm: mujoco.MjModel, points: np.ndarray) -> np.ndarray:
+    """MuJoCo's mj_ray straight down from 100 m onto the terrain group's geoms; the floor (0) where none is hit."""
+    d = mujoco.MjData(mjm)
+    mujoco.mj_forward(mjm, d)
+    group = np.zeros(6, np.uint8)
+    group[TERRAIN_GROUP] = 1
+    gid = np.zeros(1, np.int32)
+    out = []
+    for x, y in points:
+        dist = mujoco.mj_ray(mjm, d, np.array([x, y, 100.0]), np.array([0.0, 0.0, -1.0]), group, 1, -1, gid)
+        out.append(100.0 - dist if dist >= 0 else 0.0)
+    return np.array(out)
+
+
+def test_height_scan_matches_mj_ray():
+    """Every sub-terrain at three difficulties, 600 random points: the scan's heights equal MuJoCo's rays' hits to
+    float32 precision (boxes, the tilted slope included, and the floor between them)."""
+    boxes = terrain_boxes(SUBTERRAINS, levels=3, tile=TILE, seed=1)
+    mjm = add_terrain(wmimic.character_file(""), boxes)
+    rng = np.random.default_rng(0)
+    rows = len(SUBTERRAINS)
+    pts = np.stack([rng.uniform(0, 3 * TILE[0], 600), rng.uniform(-rows / 2 * TILE[1], rows / 2 * TILE[1], 600)], 1)
+    ours = height_scan(boxes, pts, device=DEVICE)
+    ref = _mj_heights(mjm, pts)
+    np.testing.assert_allclose(ours, ref, atol=2e-5)
+    assert (ref > 0.01).mean() > 0.3  # the points do land on terrain
+
+
+def test_terrain_boxes_take_the_floor_s_contact_parameters():
+    mjm = add_terrain(wmimic.character_file(""), tile_boxes("stairs_up", 0.0, 0.0, 0.5, TILE))
+    floor = next(g for g in range(mjm.ngeom) if mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE)
+    boxes = [g for g in range(mjm.ngeom) if (mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g) or "")
+             .startswith("terrain_")]
+    assert len(boxes) == 4  # three 0.3 m steps over the tile's middle metre, and the platform
+    for g in boxes:
+        assert mjm.geom_bodyid[g] == 0 and mjm.geom_group[g] == TERRAIN_GROUP
+        for field in ("geom_contype", "geom_conaffinity", "geom_condim", "geom_friction", "geom_solref",
+                      "geom_solimp", "geom_margin", "geom_gap"):
+            np.testing.assert_array_equal(getattr(mjm, field)[g], getattr(mjm, field)[floor], err_msg=field)
+    with pytest.raises(ValueError, match="'hill' is not a sub-terrain"):
+        tile_boxes("hill", 0.0, 0.0, 0.5)
+
+
+@pytest.mark.parametrize("kind", [k for k in SUBTERRAINS if k != "flat"])
+def test_a_character_falling_on_each_sub_terrain_moves_as_in_mujoco(kind):
+    """The humanoid dropped 5 cm above a tile's hardest terrain (unpowered), 300 steps beside mj_step: the contacts
+    of every 30th state equal MuJoCo's (number, geom pairs, positions, frames, distances), and qpos stays within 1e-3 of MuJoCo's (or within
+    100 times MuJoCo's own divergence after a 1e-6 change of the initial state, where contact makes it chaotic)."""
+    from test_contact import _assert_contacts_match, _divergence
+
+    boxes = tile_boxes(kind, -TILE[0] / 2, -TILE[1] / 2, 1.0, TILE, np.random.default_rng(2))
+    mjm = add_terrain(wmimic.character_file(""), boxes)
+    around = np.stack(np.meshgrid(np.linspace(-0.4, 0.4, 9), np.linspace(-0.4, 0.4, 9)), -1).reshape(-1, 2)
+    x = mujoco.MjData(mjm)
+    x.qpos[:] = mjm.qpos0
+    x.qpos[2] += float(height_scan(boxes, around).max()) + 0.05
+    state = (x.qpos.copy(), np.zeros(mjm.nv), np.zeros(mjm.nu), np.zeros(mjm.nv))
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d = wmimic.make_data(m, 1)
+    d.qpos.assign(state[0][None])
+    ncon, on_boxes = [], 0
+    for step in range(300):
+        if step % 30 == 0:
+            wmimic.forward(m, d)
+            mujoco.mj_forward(mjm, x)
+            _assert_contacts_match(m, d, 0, x, kind)
+            ncon.append(x.ncon)
+            on_boxes += sum(mjm.geom_type[x.contact[i].geom1] == mujoco.mjtGeom.mjGEOM_BOX or
+                            mjm.geom_type[x.contact[i].geom2] == mujoco.mjtGeom.mjGEOM_BOX for i in range(x.ncon))
+        wmimic.step(m, d)
+        mujoco.mj_step(mjm, x)
+    assert max(ncon) > 0 and on_boxes > 0, (ncon, on_boxes)  # it did land on the terrain's boxes
+    err = float(np.abs(d.qpos.numpy()[0] - x.qpos).max())
+    if err >= 1e-3:
+        bound = 100 * _divergence(mjm, [state], 300)
+        assert err < bound, f"{kind}: qpos {err:.2e} from MuJoCo's after 300 steps, 100 x its divergence {bound:.2e}"
