@@ -1,0 +1,100 @@
+"""The step rate of several commits on one card, each from a kernel cache compiled beforehand on the CPU, for
+finding what made the step slower (issue 39's regression hunt).
+
+On the development machine (no GPU needed):
+
+    python bench/versions.py prepare --commits b3fd084,07dd99e,a94a42e,2909612,52e71f2,d2d795f --out .dev-versions
+
+writes, per commit, ``OUT/<commit>/pkg`` (its package laid out as installed: wmimic/ with kernels/, characters/,
+motions/ inside) and ``OUT/<commit>/cache`` (the CUDA binaries its step loads, from bench/version_rate.py
+--record), and a copy of this checkout's bench/version_rate.py and its recorder beside them. On the GPU machine,
+with OUT carried (about 10 MB a commit) and warp-lang and mujoco installed:
+
+    python OUT/version_rate.py ...            # one version, or all of them:
+    python bench/versions.py time --out OUT --scenario stand,fall --worlds 4096,8192,32768 --steps 100
+
+prints a table of steps/s per commit, scenario and world count, every version timed in the same call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tarfile
+import tempfile
+
+HERE = pathlib.Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+
+def prepare(commits: list[str], out: pathlib.Path):
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copy(HERE / "version_rate.py", out / "version_rate.py")
+    shutil.copy(ROOT / "wmimic" / "precompile.py", out / "precompile_helper.py")
+    for commit in commits:
+        dest = out / commit
+        if dest.exists():
+            shutil.rmtree(dest)
+        with tempfile.TemporaryDirectory() as tmp:
+            archive = pathlib.Path(tmp) / "tree.tar"
+            subprocess.run(["git", "-C", str(ROOT), "archive", "-o", str(archive), commit, "wmimic", "kernels",
+                            "characters", "motions"], check=True)
+            with tarfile.open(archive) as tar:
+                tar.extractall(pathlib.Path(tmp) / "tree", filter="data")
+            pkg = dest / "pkg" / "wmimic"
+            shutil.copytree(pathlib.Path(tmp) / "tree" / "wmimic", pkg)
+            for d in ("kernels", "characters", "motions"):
+                if (pathlib.Path(tmp) / "tree" / d).is_dir():
+                    shutil.copytree(pathlib.Path(tmp) / "tree" / d, pkg / d, dirs_exist_ok=True)
+        env = {**os.environ, "PYTHONPATH": str(dest / "pkg")}
+        r = subprocess.run([sys.executable, str(out / "version_rate.py"), "--record", str(dest / "cache")], env=env,
+                           capture_output=True, text=True, cwd=tempfile.gettempdir())
+        if r.returncode != 0:
+            raise SystemExit(f"{commit}: recording failed:\n{r.stderr[-3000:]}")
+        print(f"{commit}: {r.stdout.strip().splitlines()[-1]}")
+
+
+def time_versions(out: pathlib.Path, scenarios: list[str], worlds: list[int], steps: int):
+    rows = []
+    for dest in sorted(p for p in out.iterdir() if (p / "pkg").is_dir()):
+        env = {**os.environ, "PYTHONPATH": str(dest / "pkg"), "WARP_CACHE_PATH": str(dest / "cache")}
+        for name in scenarios:
+            for n in worlds:
+                r = subprocess.run([sys.executable, str(out / "version_rate.py"), "--scenario", name, "--worlds",
+                                    str(n), "--steps", str(steps)], env=env, capture_output=True, text=True,
+                                   cwd=tempfile.gettempdir())
+                res = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else {"error": r.stderr[-300:]}
+                rows.append({"commit": dest.name, "scenario": name, "worlds": n, **res})
+                print(json.dumps(rows[-1]), flush=True)
+    print(f"{'commit':<10} {'scenario':<8} {'worlds':>7} {'steps/s':>12}")
+    for row in rows:
+        rate = f"{row['steps_per_s']:>12,.0f}" if "steps_per_s" in row else f"{'failed':>12}"
+        print(f"{row['commit']:<10} {row['scenario']:<8} {row['worlds']:>7} {rate}")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("prepare")
+    a.add_argument("--commits", required=True)
+    a.add_argument("--out", default=".dev-versions")
+    b = sub.add_parser("time")
+    b.add_argument("--out", default=".dev-versions")
+    b.add_argument("--scenario", default="stand,fall")
+    b.add_argument("--worlds", default="4096,8192,32768")
+    b.add_argument("--steps", type=int, default=100)
+    args = p.parse_args()
+    if args.cmd == "prepare":
+        prepare(args.commits.split(","), pathlib.Path(args.out))
+    else:
+        time_versions(pathlib.Path(args.out), args.scenario.split(","), [int(v) for v in args.worlds.split(",")],
+                      args.steps)
+
+
+if __name__ == "__main__":
+    main()
