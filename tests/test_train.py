@@ -400,3 +400,35 @@ def test_configuration_of_an_earlier_version_still_loads():
     # the walk policy shipped until 2026-12-22, a version-1 file
     old_policy = pathlib.Path(__file__).parent / "data" / "walk_v1.pt"
     assert evaluate(old_policy, episodes=2, seconds=0.2)["obs"] == "deepmimic"
+
+
+def test_eval_on_several_clips_writes_a_table(tmp_path, capsys):
+    """wmimic eval --motion: the policy evaluated on each clip in turn (a folder, or names), a row per clip equal to
+    evaluate() on that clip, their mean, as JSON and CSV; a folder without clips is refused."""
+    import csv
+
+    from wmimic.cli import main
+    from wmimic.motion import motion_path
+
+    folder = tmp_path / "clips"
+    folder.mkdir()
+    for name in ("humanoid3d_walk", "walk"):
+        shutil.copy(motion_path(name), folder / f"{name}.npz")
+    (folder / "notes.md").write_text("not a clip")
+    out = tmp_path / "table.json"
+    assert main(["eval", "--checkpoint", "walk", "--motion", str(folder), "--episodes", "2", "--seconds", "0.3",
+                 "--device", DEVICE, "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "humanoid3d_walk.npz" in printed and "mean" in printed
+    table = json.loads(out.read_text())
+    assert [r["clip"] for r in table["rows"]] == ["humanoid3d_walk.npz", "walk.npz"]
+    single = evaluate("walk", episodes=2, seconds=0.3, device=DEVICE, motion=str(folder / "walk.npz"))
+    assert table["rows"][1]["normalized_return"] == pytest.approx(single["normalized_return"], abs=1e-12)
+    assert table["mean"]["normalized_return"] == pytest.approx(
+        (table["rows"][0]["normalized_return"] + single["normalized_return"]) / 2)
+    rows = list(csv.DictReader(open(out.with_suffix(".csv"))))
+    assert [r["clip"] for r in rows] == ["humanoid3d_walk.npz", "walk.npz", "mean"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["eval", "--checkpoint", "walk", "--motion", str(empty)]) == 2
+    assert "no clips (.npz, .txt, .json) in the folder" in capsys.readouterr().err

@@ -376,10 +376,28 @@ def _version() -> str:
 
 
 def eval_cmd(args: argparse.Namespace) -> int:
+    import csv
     import json
 
-    from wmimic.evaluation import evaluate
+    from wmimic.evaluation import CLIP_COLUMNS, clip_files, evaluate, evaluate_clips
 
+    if args.motion is not None:
+        table = evaluate_clips(args.checkpoint, clip_files(args.motion), episodes=args.episodes, device=args.device,
+                               seconds=args.seconds, physics=args.physics)
+        out = pathlib.Path(args.json or pathlib.Path(args.checkpoint).with_suffix(".clips.json"))
+        out.write_text(json.dumps(table, indent=2))
+        with open(out.with_suffix(".csv"), "w", newline="") as f:
+            writer = csv.DictWriter(f, CLIP_COLUMNS)
+            writer.writeheader()
+            writer.writerows([*table["rows"], table["mean"]])
+        print(f"{'clip':<28} {'episodes':>8} {'falls':>6} {'norm. return':>12} {'body err heading':>16} "
+              f"{'body err world':>14} {'root drift end':>14}")
+        for r in [*table["rows"], table["mean"]]:
+            print(f"{r['clip']:<28} {r['episodes']:>8} {r['falls']:>6} {r['normalized_return']:>12.3f} "
+                  f"{r['body_pos_err_heading']:>14.3f} m {r['body_pos_err_world']:>12.3f} m "
+                  f"{r['root_pos_err_final']:>12.3f} m")
+        print(f"written to {out} and {out.with_suffix('.csv')}")
+        return 0
     res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds,
                    physics=args.physics)
     out = args.json or str(pathlib.Path(args.checkpoint).with_suffix(".eval.json"))
@@ -541,6 +559,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="output file (default: CHECKPOINT.eval.json)")
     p.add_argument("--physics", choices=("auto", "warp", "mujoco"), default=None,
                    help="who steps the physics (default: the run's; auto is MuJoCo C on the CPU)")
+    p.add_argument("--motion", default=None, metavar="CLIPS",
+                   help="evaluate on these clips instead of the run's, one after another, as a table: a folder of "
+                        "clips, or clip files and shipped names separated by commas (written as JSON and CSV)")
     p.set_defaults(func=eval_cmd)
 
     p = command("plot", "plot the learning curves of one or more run directories (their metrics.csv)")

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import pathlib
 import sys
 
 import numpy as np
@@ -204,7 +205,7 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
 
 def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | None = None,
              seconds: float | None = None, deterministic: bool = True, seed: int = 12345,
-             physics: str | None = None) -> dict:
+             physics: str | None = None, motion: str | None = None) -> dict:
     """Runs the checkpoint's policy (its mean action, or sampled when not ``deterministic``), one episode per world,
     and returns the imitation metrics: mean root-relative body position error [m] (``body_pos_err``; in each root's
     heading frame ``body_pos_err_heading``, which heading drift does not enter; in world axes
@@ -213,10 +214,12 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
     at each episode's last step) and heading error [rad], fall rate, mean episode length [steps and s] and the
     normalized return (module docstring). ``physics`` overrides the run's (EnvConfig.physics): a policy trained on
     CUDA replays on the CPU in MuJoCo C by default. ``seed`` seeds the restarts of finished worlds, which the
-    metrics do not count."""
+    metrics do not count. ``motion`` (a clip file or shipped name of the same character) replaces the run's clip."""
     overrides = {"num_envs": episodes} if seconds is None else {"num_envs": episodes, "time_limit": seconds}
     if physics is not None:
         overrides["physics"] = physics
+    if motion is not None:
+        overrides["motion"] = os.fspath(motion)
     cfg, env, model = load_policy(checkpoint, device, seed=seed, **overrides)
     return {"checkpoint": str(checkpoint), "motion": cfg.env.motion, "obs": cfg.env.obs, "task": cfg.env.task,
             **run_episodes(env, model, deterministic)}
@@ -306,3 +309,40 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
                goals={k: np.stack(v) for k, v in goals.items()})
     out.update(visuals=env.task.visuals(out["goals"], out["xpos"]), visuals_text=env.task.describe_visuals())
     return out
+
+
+CLIP_COLUMNS = ("clip", "episodes", "falls", "fall_rate", "normalized_return", "body_pos_err_heading",
+                "body_pos_err_world", "root_pos_err_final")
+"""The columns of :func:`evaluate_clips`' table."""
+
+
+def clip_files(spec: str) -> list[str]:
+    """The clips of ``spec``: a folder (its ``.npz``, ``.txt`` and ``.json`` clips, sorted by name) or one or more
+    clip files or shipped names separated by commas.
+
+    Raises:
+      FileNotFoundError: a folder with no clips in it.
+    """
+    if os.path.isdir(spec):
+        clips = sorted(str(p) for p in pathlib.Path(spec).iterdir()
+                       if p.suffix in (".npz", ".txt", ".json") and not p.name.endswith(".retarget.json"))
+        if not clips:
+            raise FileNotFoundError(f"{spec}: no clips (.npz, .txt, .json) in the folder")
+        return clips
+    return [c.strip() for c in spec.split(",") if c.strip()]
+
+
+def evaluate_clips(checkpoint: str | os.PathLike, clips: list[str], episodes: int = 16, device: str | None = None,
+                   seconds: float | None = None, physics: str | None = None) -> dict:
+    """:func:`evaluate` of the checkpoint's policy on each of ``clips`` in turn (clips of its character; the
+    tracking observation follows any clip). Returns ``rows`` (a dict per clip with :data:`CLIP_COLUMNS`) and
+    ``mean`` (their means; ``falls`` summed)."""
+    rows = []
+    for clip in clips:
+        res = evaluate(checkpoint, episodes=episodes, device=device, seconds=seconds, physics=physics, motion=clip)
+        rows.append({"clip": os.path.basename(clip), "episodes": res["episodes"],
+                     "falls": int(round(res["fall_rate"] * res["episodes"])),
+                     **{k: res[k] for k in CLIP_COLUMNS[3:]}})
+    mean = {"clip": "mean", "episodes": sum(r["episodes"] for r in rows), "falls": sum(r["falls"] for r in rows),
+            **{k: float(np.mean([r[k] for r in rows])) for k in CLIP_COLUMNS[3:]}}
+    return {"checkpoint": str(checkpoint), "rows": rows, "mean": mean}
