@@ -89,11 +89,11 @@ def main():
     b.add_argument("--worlds", default="4096,8192,32768")
     b.add_argument("--steps", type=int, default=100)
     args = p.parse_args()
+    out = pathlib.Path(args.out).resolve()  # the subprocesses run elsewhere
     if args.cmd == "prepare":
-        prepare(args.commits.split(","), pathlib.Path(args.out))
+        prepare(args.commits.split(","), out)
     else:
-        time_versions(pathlib.Path(args.out), args.scenario.split(","), [int(v) for v in args.worlds.split(",")],
-                      args.steps)
+        time_versions(out, args.scenario.split(","), [int(v) for v in args.worlds.split(",")], args.steps)
 
 
 if __name__ == "__main__":

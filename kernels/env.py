@@ -153,7 +153,8 @@ def termination(
     reference root's (DeepMimic's CheckRootRotFail; ``root_angle`` [rad] is that angle, in every world). Otherwise
     it times out at ``time_limit`` (the learner bootstraps it), or, for clips that do not loop (``clip_end`` > 0), it
     ends at the clip's end (``clip_done``: a terminal state, as in DeepMimic, where nothing follows). ``end_kind``
-    says which (END_*, in that order of precedence). Launch dim: nworld."""
+    says which, by precedence: a state not finite, a contact, the root rotation, the clip's end, the time limit.
+    Launch dim: nworld."""
     worldid = wp.tid()
     kind = int(END_NONE)
     body = int(-1)

@@ -87,3 +87,24 @@ def test_play_prints_why_each_world_ended(checkpoint, monkeypatch, tmp_path, cap
     assert lines[0].startswith("world 0: contact of ") and lines[2].startswith("world 2: state not finite at 0.23")
     assert lines[3] == "world 3: end of the clip at 0.50 s"
     assert lines == [line.strip() for line in evaluated.splitlines() if line.strip().startswith("world ")]
+
+
+def test_play_reports_a_fall_after_the_clip_s_end(checkpoint, monkeypatch):
+    """A world whose episode ended at the clip's end and that then falls as it plays on: its end stays the clip's
+    (not a fall, as in eval) and the later fall is reported beside it."""
+    substeps = env_mod.ImitationEnv._substeps
+
+    def late_drop(self):
+        substeps(self)
+        qpos = self.d.qpos.numpy().copy()
+        if self._steps.cpu().numpy()[0] == 20:  # after the 0.5 s clip's 15 steps
+            qpos[0, 2] = 0.05
+        self.d.qpos.assign(qpos)
+
+    monkeypatch.setattr(env_mod.ImitationEnv, "_substeps", late_drop)
+    play = rollout(checkpoint, num_envs=1, seconds=1.0, device=DEVICE)
+    assert play["ends"][0].kind == EndKind.CLIP_END and play["falls"] == 0
+    later = play["later_falls"][0]
+    assert later is not None and later.kind == EndKind.CONTACT
+    if DEVICE == "cpu":
+        assert later.time_s == pytest.approx(21 * DT)

@@ -492,3 +492,5 @@ def test_foot_lock_holds_standing_feet(humanoid):
         speeds[lock] = float(v[inner[1:]].mean())
         assert inner.sum() > 20
     assert speeds[True] < 0.02 and speeds[False] > 0.05, speeds
+    with pytest.raises(RetargetError, match="the foot lock is a term of the refinement, which is off"):
+        retarget(bvh, humanoid, jmap, refine=False, foot_lock=True)

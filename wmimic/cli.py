@@ -112,7 +112,7 @@ def _list_policies() -> int:
         c = load_checkpoint(name)
         env, ev = c["config"]["env"], c.get("eval") or {}
         figures = (f"normalized return {ev['normalized_return']:.3f}, falls {ev['fall_rate']:.0%} of "
-                   f"{c['config']['eval_envs']} episodes of {ev['episode_length_s']:.0f} s" if ev else "none")
+                   f"{c['config']['eval_envs']} episodes of up to {c['config']['eval_seconds']:g} s" if ev else "none")
         print(f"{name:<14} {env['motion']:<16} {env['task']:<8} {env['obs']:<9} {c['config']['device']:<10} "
               f"{c['env_steps'] / 1e6:>7.1f}M  {figures}")
     print("the 64-episode evaluations of each, in wmimic's and MuJoCo C's physics: README, bench/RESULTS.md")
@@ -132,9 +132,9 @@ def play_cmd(args: argparse.Namespace) -> int:
     res = rollout(args.checkpoint, num_envs=args.num_envs, seconds=args.seconds, device=args.device,
                   play_goals=_play_goals(args))
     print(f"played {args.checkpoint} for {args.seconds:g} s in {args.num_envs} worlds ({res['falls']} fell)")
-    for end in res["ends"]:
+    for end, later in zip(res["ends"], res["later_falls"]):
         if end.kind != EndKind.TIME_LIMIT:
-            print(f"  {end.describe()}")
+            print(f"  {end.describe()}" + (f"; then, playing on: {later.describe().split(': ', 1)[1]}" if later else ""))
     with tempfile.TemporaryDirectory() as tmp:
         usd = args.usd or str(pathlib.Path(tmp) / "rollout.usdc")
         out = write_usd(usd, res["mjm"], res["fps"], res["xpos"], res["xquat"], res["ref_xpos"], res["ref_xquat"],
@@ -385,8 +385,11 @@ def eval_cmd(args: argparse.Namespace) -> int:
         table = evaluate_clips(args.checkpoint, clip_files(args.motion), episodes=args.episodes, device=args.device,
                                seconds=args.seconds, physics=args.physics)
         out = pathlib.Path(args.json or pathlib.Path(args.checkpoint).with_suffix(".clips.json"))
+        if out.suffix == ".csv":
+            raise ValueError(f"--json {out}: the table's JSON file; its CSV goes beside it as {out.stem}.csv")
+        table_csv = out.with_name(out.stem + ".csv")
         out.write_text(json.dumps(table, indent=2))
-        with open(out.with_suffix(".csv"), "w", newline="") as f:
+        with open(table_csv, "w", newline="") as f:
             writer = csv.DictWriter(f, CLIP_COLUMNS)
             writer.writeheader()
             writer.writerows([*table["rows"], table["mean"]])
@@ -396,7 +399,7 @@ def eval_cmd(args: argparse.Namespace) -> int:
             print(f"{r['clip']:<28} {r['episodes']:>8} {r['falls']:>6} {r['normalized_return']:>12.3f} "
                   f"{r['body_pos_err_heading']:>14.3f} m {r['body_pos_err_world']:>12.3f} m "
                   f"{r['root_pos_err_final']:>12.3f} m")
-        print(f"written to {out} and {out.with_suffix('.csv')}")
+        print(f"written to {out} and {table_csv}")
         return 0
     res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds,
                    physics=args.physics)

@@ -81,19 +81,30 @@ class EndRecorder:
         self._dt = env.dt
         self._names = [env.mjm.body(b).name for b in range(env.m.nbody)]
         self.ends: list[EpisodeEnd | None] = [None] * env.num_envs
+        self.later_falls: list[EpisodeEnd | None] = [None] * env.num_envs
+        """With restarts off (playback): the first fall of a world whose episode had ended otherwise (the end of its
+        clip), as the world played on."""
+
+    def _end(self, info: dict, i: int) -> EpisodeEnd:
+        k = EndKind(int(info["end_kind"][i]))
+        return EpisodeEnd(int(i), k, float(info["episode_length"][i]) * self._dt,
+                          self._names[int(info["end_body"][i])] if k == EndKind.CONTACT else "",
+                          float(np.degrees(float(info["root_angle"][i]))))
 
     def update(self, info: dict, done: np.ndarray):
-        """Records the worlds ``done`` (N,) bool this step that had not ended yet."""
-        worlds = [i for i in np.flatnonzero(done) if self.ends[i] is None]
-        if not worlds:
+        """Records the worlds ``done`` (N,) bool this step that had not ended yet, and later falls of worlds whose
+        episode had ended without one."""
+        fall = info["fall"].cpu().numpy()
+        first = [i for i in np.flatnonzero(done) if self.ends[i] is None]
+        later = [i for i in np.flatnonzero(fall) if self.ends[i] is not None and not self.ends[i].fall
+                 and self.later_falls[i] is None]
+        if not first and not later:
             return
-        kind, body = info["end_kind"].cpu().numpy(), info["end_body"].cpu().numpy()
-        angle, steps = info["root_angle"].cpu().numpy(), info["episode_length"].cpu().numpy()
-        for i in worlds:
-            k = EndKind(int(kind[i]))
-            self.ends[i] = EpisodeEnd(int(i), k, float(steps[i]) * self._dt,
-                                      self._names[body[i]] if k == EndKind.CONTACT else "",
-                                      float(np.degrees(angle[i])))
+        host = {k: info[k].cpu().numpy() for k in ("end_kind", "end_body", "root_angle", "episode_length")}
+        for i in first:
+            self.ends[i] = self._end(host, i)
+        for i in later:
+            self.later_falls[i] = self._end(host, i)
 
     def finish(self, steps: np.ndarray) -> list[EpisodeEnd]:
         """The ends, the worlds that have not ended given the time limit's at ``steps`` (N,) control steps."""
@@ -220,8 +231,8 @@ def evaluate(checkpoint: str | os.PathLike, episodes: int = 16, device: str | No
         overrides["physics"] = physics
     if motion is not None:
         overrides["motion"] = os.fspath(motion)
-    cfg, env, model = load_policy(checkpoint, device, seed=seed, **overrides)
-    return {"checkpoint": str(checkpoint), "motion": cfg.env.motion, "obs": cfg.env.obs, "task": cfg.env.task,
+    _, env, model = load_policy(checkpoint, device, seed=seed, **overrides)
+    return {"checkpoint": str(checkpoint), "motion": env.cfg.motion, "obs": env.cfg.obs, "task": env.cfg.task,
             **run_episodes(env, model, deterministic)}
 
 
@@ -271,16 +282,17 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
     (frames, num_envs, ...), frames = the control steps in ``seconds`` plus the initial one (quaternions w, x, y,
     z); ``goals`` (name -> (frames, num_envs, ...)); ``visuals`` (the task's, for wmimic.usd.write_usd) and
     ``visuals_text`` (what they show); ``mjm``, ``character``, ``fps`` [1/s], ``ground`` (the ground height [m]),
-    ``ends`` (each world's first :class:`EpisodeEnd`) and ``falls`` (how many worlds fell)."""
+    ``ends`` (each world's first :class:`EpisodeEnd`), ``falls`` (how many episodes ended in a fall) and
+    ``later_falls`` (per world, a fall after an episode that ended otherwise, as the world played on, or None)."""
     _, env, model = load_policy(checkpoint, device, seed=seed, num_envs=num_envs, time_limit=seconds)
     given = {task: values for task, values in (play_goals or {}).items() if values}
     others = sorted(set(given) - {env.task.name})
     if others:
         from wmimic.tasks import TASKS
 
-        flags = sorted(flag for t in others for flag, kw in TASKS[t].play_arguments().items() if kw["dest"] in given[t])
-        raise ValueError(f"{checkpoint}: {', '.join(flags)} set goals for policies trained with --task {others[0]}; "
-                         f"this policy's task is {env.task.name!r}")
+        owned = [f"{', '.join(sorted(flag for flag, kw in TASKS[t].play_arguments().items() if kw['dest'] in given[t]))}"
+                 f" for policies trained with --task {t}" for t in others]
+        raise ValueError(f"{checkpoint}: {'; '.join(owned)}; this policy's task is {env.task.name!r}")
     env.task.play_goals(given.get(env.task.name, {}), seconds)
     obs = env.reset(start_times(env))
     env.restarts = False  # a world that ended plays on from where it ended
@@ -295,7 +307,7 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
         action = model.act(torch.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0), deterministic=True)[0]
         obs, _, done, info = env.step(action)
         ends.update(info, done.cpu().numpy())
-        lost = [e.world for e in ends.ends if e is not None and e.kind == EndKind.NOT_FINITE]
+        lost = ~np.isfinite(env.d.qpos.numpy()).all(axis=1)
         for k, a in sources.items():
             frame = a.numpy().copy()
             frame[lost] = frames[k][-1][lost]  # a world whose state is not finite stays at its last finite pose
@@ -304,7 +316,7 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
             goals[k].append(v.cpu().numpy())
     out = {k: np.stack(v) for k, v in frames.items()}
     out.update(mjm=env.mjm, character=env.cfg.character, fps=1.0 / env.dt, ground=env.m.ground_height,
-               ends=(episode_ends := ends.finish(np.full(num_envs, nstep))),
+               ends=(episode_ends := ends.finish(np.full(num_envs, nstep))), later_falls=ends.later_falls,
                falls=sum(e.fall for e in episode_ends),
                goals={k: np.stack(v) for k, v in goals.items()})
     out.update(visuals=env.task.visuals(out["goals"], out["xpos"]), visuals_text=env.task.describe_visuals())

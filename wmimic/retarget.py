@@ -177,6 +177,9 @@ def retarget(bvh: BVH, mjm: mujoco.MjModel, jmap: JointMap, start: float = 0.0, 
     Returns:
       the clip, in the character's qpos layout at ``fps``, with the scaled source's keypoints and what was done.
     """
+    if foot_lock and not (refine and jmap.keypoints):
+        raise RetargetError(f"{jmap.path}: the foot lock is a term of the refinement, which "
+                            f"{'is off' if not refine else 'needs the map to have keypoints'}")
     ch = Character(mjm)
     src = _source(bvh, jmap, start, end)
     scale = _leg_scale(src, ch, jmap)

@@ -89,7 +89,8 @@ class StrikeOptions:
                                    "root's heading, either side [rad]", low=0.0, high=math.pi)
     around_height: tuple[float, float] | None = option(
         None, "with placement around: the target's height [m] (default: 0.3 to 1.6 for a hand, 0.1 to 1.2 for a "
-        "foot)", low=0.0, metavar="LOW,HIGH")
+        "foot; a target is never lower than its radius, so that the sphere does not sink into the floor)", low=0.0,
+        metavar="LOW,HIGH")
 
 
 def _parse_target(text: str) -> tuple[float, float, float]:
@@ -276,7 +277,9 @@ class StrikeTask(Task):
     def play_arguments(cls) -> dict[str, dict]:
         return {"--target": dict(type=_parse_target, default=None, metavar="FWD,LEFT,UP", dest="target",
                                  help="strike task: one target for every world, FWD m ahead of the character's start, "
-                                      "LEFT m to its left and UP m above the ground (default: the evaluation's)")}
+                                      "LEFT m to its left and UP m above the ground (at least the target's radius; "
+                                      "with after_hit new, placed so again from where the reference is after each "
+                                      "hit; default: the evaluation's targets)")}
 
     def play_goals(self, given: dict, seconds: float):
         self.evaluation_goals(seconds)
