@@ -49,6 +49,12 @@ most this many worlds."""
 def _problem(scenario: str, nworld: int, seed: int = 0, model: str = "humanoid"):
     mjm = mujoco.MjModel.from_xml_path(wmimic.character_file(model))
     mjm.opt.disableflags |= SCENARIOS[scenario]
+    return (mjm, *initial_states(mjm, scenario, nworld, seed))
+
+
+def initial_states(mjm: mujoco.MjModel, scenario: str, nworld: int, seed: int = 0):
+    """The scenario's initial qpos, qvel and ctrl (nworld, ...) of ``mjm`` (any wmimic version's character: this
+    uses MuJoCo alone, for bench/version_rate.py)."""
     rng = np.random.default_rng(seed)
     qpos = np.tile(mjm.qpos0, (nworld, 1))
     qvel = rng.normal(size=(nworld, mjm.nv)) * 0.1
@@ -61,7 +67,7 @@ def _problem(scenario: str, nworld: int, seed: int = 0, model: str = "humanoid")
         qpos[:, 3:7] = [np.cos(0.15), np.sin(0.15), 0.0, 0.0]
         qvel *= 5
     ctrl = rng.uniform(-0.01, 0.01, size=(nworld, mjm.nu)) * mjm.actuator_ctrlrange[:, 1]
-    return mjm, qpos, qvel, ctrl
+    return qpos, qvel, ctrl
 
 
 def _state0(mjm, qpos, qvel) -> np.ndarray:
@@ -103,7 +109,7 @@ def _set_state(d, qpos, qvel, ctrl):
     d.time.zero_()
 
 
-def _timed(step, d, qpos, qvel, ctrl, nstep: int, device: str) -> tuple[float, np.ndarray]:
+def timed(step, d, qpos, qvel, ctrl, nstep: int, device: str) -> tuple[float, np.ndarray]:
     """Steps per second of ``step()`` over all worlds, and the worlds' qpos at the end. The first call compiles;
     on CUDA the nstep-step loop is then captured and replayed once untimed; the timed steps start from the initial
     state."""
@@ -137,7 +143,7 @@ def _wmimic_rate(mjm, qpos, qvel, ctrl, nstep: int, device: str) -> tuple[float,
     """Steps per second of wmimic.step over all worlds, and the final qpos."""
     m = wmimic.put_model(mjm, device=device)
     d = wmimic.make_data(m, len(qpos))
-    return _timed(lambda: wmimic.step(m, d), d, qpos, qvel, ctrl, nstep, device)
+    return timed(lambda: wmimic.step(m, d), d, qpos, qvel, ctrl, nstep, device)
 
 
 def _mjwarp_rate(mjw, mjm, qpos, qvel, ctrl, nstep: int, nconmax: int, njmax: int,
@@ -148,7 +154,7 @@ def _mjwarp_rate(mjw, mjm, qpos, qvel, ctrl, nstep: int, nconmax: int, njmax: in
     with wp.ScopedDevice(device):
         m = mjw.put_model(mjm)
         d = mjw.make_data(mjm, nworld=n, nconmax=nconmax, njmax=njmax)
-        rate, final = _timed(lambda: mjw.step(m, d), d, qpos, qvel, ctrl, nstep, device)
+        rate, final = timed(lambda: mjw.step(m, d), d, qpos, qvel, ctrl, nstep, device)
         overflow = d.overflow.numpy()
         if np.any(overflow != 0):
             bad = np.flatnonzero(overflow)

@@ -1,6 +1,7 @@
 """Steps per second of ``wmimic.step`` of whichever wmimic is on the path (any version since the stages took (m, d)):
-the humanoid standing or falling, as ``bench/step.py`` sets them up, timed as it times them (on CUDA the steps
-captured in one graph). Run by ``bench/versions.py`` for each prepared version; prints one JSON line.
+the humanoid standing or falling, with ``bench/step.py``'s initial states and timing (its functions, from this
+checkout's bench/step.py or the copy ``bench/versions.py`` puts beside this file). Run by ``bench/versions.py``
+for each prepared version; prints one JSON line.
 
     python bench/version_rate.py --scenario stand --worlds 8192 --steps 100 [--device cuda] [--record DIR]
 
@@ -15,7 +16,6 @@ import argparse
 import json
 import os
 import sys
-import time
 
 import mujoco
 import numpy as np
@@ -26,56 +26,18 @@ if wp.config.cuda_output is None:
 
 import wmimic  # noqa: E402
 
-
-def scenario(name: str, nworld: int, seed: int = 0):
-    """The humanoid's initial states: ``stand`` in its MJCF pose with small velocities, ``fall`` tipped 0.3 rad
-    from 10 cm up (bench/step.py's setups); small random controls."""
-    mjm = mujoco.MjModel.from_xml_path(wmimic.character_path("humanoid"))
-    rng = np.random.default_rng(seed)
-    qpos = np.tile(mjm.qpos0, (nworld, 1))
-    qvel = rng.normal(size=(nworld, mjm.nv)) * 0.1
-    if name == "stand":
-        qvel *= 0.2
-    else:
-        qpos[:, 2] += 0.1
-        qpos[:, 3:7] = [np.cos(0.15), np.sin(0.15), 0.0, 0.0]
-        qvel *= 5
-    ctrl = rng.uniform(-0.01, 0.01, size=(nworld, mjm.nu)) * mjm.actuator_ctrlrange[:, 1]
-    return mjm, qpos, qvel, ctrl
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # bench/step.py, or its copy beside this file
+import step  # noqa: E402
 
 
 def rate(name: str, nworld: int, nstep: int, device: str) -> dict:
-    mjm, qpos, qvel, ctrl = scenario(name, nworld)
+    """bench/step.py's wmimic column for one scenario and world count: its initial states and its timing."""
+    mjm = mujoco.MjModel.from_xml_path(wmimic.character_path("humanoid"))
+    qpos, qvel, ctrl = step.initial_states(mjm, name, nworld)
     m = wmimic.put_model(mjm, device=device)
     d = wmimic.make_data(m, nworld)
-
-    def reset():
-        d.qpos.assign(qpos)
-        d.qvel.assign(qvel)
-        d.ctrl.assign(ctrl)
-        d.qacc_warmstart.zero_()
-
-    reset()
-    wmimic.step(m, d)
-    wp.synchronize_device(device)
-    graph = None
-    if wp.get_device(device).is_cuda:
-        with wp.ScopedCapture(device=device) as capture:
-            for _ in range(nstep):
-                wmimic.step(m, d)
-        graph = capture.graph
-    reset()
-    wp.synchronize_device(device)
-    t = time.perf_counter()
-    if graph is not None:
-        wp.capture_launch(graph)
-    else:
-        for _ in range(nstep):
-            wmimic.step(m, d)
-    wp.synchronize_device(device)
-    elapsed = time.perf_counter() - t
-    final = d.qpos.numpy()
-    return {"scenario": name, "worlds": nworld, "steps": nstep, "device": device, "steps_per_s": nworld * nstep / elapsed,
+    steps_per_s, final = step.timed(lambda: wmimic.step(m, d), d, qpos, qvel, ctrl, nstep, device)
+    return {"scenario": name, "worlds": nworld, "steps": nstep, "device": device, "steps_per_s": steps_per_s,
             "finite": bool(np.isfinite(final).all()), "wmimic": os.path.dirname(wmimic.__file__)}
 
 
@@ -88,7 +50,6 @@ def main():
     p.add_argument("--record", default=None, metavar="DIR")
     args = p.parse_args()
     if args.record:
-        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
         from precompile_helper import compile_variants, recorded_launches
 
         with recorded_launches() as variants:

@@ -7,7 +7,8 @@ On the development machine (no GPU needed):
 
 writes, per commit, ``OUT/<commit>/pkg`` (its package laid out as installed: wmimic/ with kernels/, characters/,
 motions/ inside) and ``OUT/<commit>/cache`` (the CUDA binaries its step loads, from bench/version_rate.py
---record), and a copy of this checkout's bench/version_rate.py and its recorder beside them. On the GPU machine,
+--record), and copies of this checkout's bench/version_rate.py, bench/step.py (the states and timing) and
+wmimic/precompile.py (the recorder) beside them. On the GPU machine,
 with OUT carried (about 10 MB a commit) and warp-lang and mujoco installed:
 
     python OUT/version_rate.py ...            # one version, or all of them:
@@ -35,6 +36,7 @@ ROOT = HERE.parent
 def prepare(commits: list[str], out: pathlib.Path):
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(HERE / "version_rate.py", out / "version_rate.py")
+    shutil.copy(HERE / "step.py", out / "step.py")
     shutil.copy(ROOT / "wmimic" / "precompile.py", out / "precompile_helper.py")
     for commit in commits:
         dest = out / commit
