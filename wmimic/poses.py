@@ -62,20 +62,22 @@ def lowest_point(geom_type: np.ndarray, geom_size: np.ndarray, geom_xpos: np.nda
     return out.numpy().reshape(*lead, ngeom)
 
 
-def foot_tracks(mjm: mujoco.MjModel, qpos: np.ndarray, fps: float, bodies) -> tuple[np.ndarray, np.ndarray,
-                                                                                      np.ndarray]:
+def foot_tracks(mjm: mujoco.MjModel, qpos: np.ndarray, fps: float, bodies, poses: tuple | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per frame of ``qpos`` (nframe, nq) at ``fps`` and per body of ``bodies`` (indices): the lowest point of the
     body's geoms above the floor [m], the body's horizontal speed [m/s] (central differences) and its position [m].
+    ``poses``: :func:`character_poses` of ``qpos`` when the caller has them.
 
     Returns:
       heights (nframe, nbodies), speeds (nframe, nbodies), positions (nframe, nbodies, 3).
     """
-    xpos, _, gpos, gmat = character_poses(mjm, qpos)
-    g = body_geoms(mjm)
-    low = lowest_point(np.asarray(mjm.geom_type)[g], np.asarray(mjm.geom_size)[g], gpos[:, g], gmat[:, g])
+    xpos, _, gpos, gmat = character_poses(mjm, qpos) if poses is None else poses
     bodies = [int(b) for b in bodies]
-    height = np.stack([low[:, [i for i, gi in enumerate(g) if mjm.geom_bodyid[gi] == b]].min(axis=1)
-                       for b in bodies], axis=1)
+    height = []
+    for b in bodies:
+        g = np.flatnonzero(np.asarray(mjm.geom_bodyid) == b)
+        low = lowest_point(np.asarray(mjm.geom_type)[g], np.asarray(mjm.geom_size)[g], gpos[:, g], gmat[:, g])
+        height.append(low.min(axis=1))
     pos = xpos[:, bodies]
     speed = np.linalg.norm(np.gradient(pos[..., :2], 1.0 / fps, axis=0), axis=-1)
-    return height, speed, pos
+    return np.stack(height, axis=1), speed, pos

@@ -41,20 +41,14 @@ def report(result: Retargeted, mjm: mujoco.MjModel, feet: tuple[str, ...] | None
     low = lowest_point(gtype, gsize, gpos[:, g], gmat[:, g])
     if feet is None:
         feet = tuple(c1 for _, (_, c1) in result.legs)
-    heights, speeds, _ = foot_tracks(mjm, motion.qpos, fps, [ch.body(name, "feet") for name in feet])
-    skating, contact_frac, within = {}, {}, {}
-    for k, name in enumerate(feet):
-        height, speed = heights[:, k], speeds[:, k]
-        touching = height < CONTACT_HEIGHT
-        skating[name] = float(speed[touching].mean()) if touching.any() else 0.0
-        contact_frac[name] = float(touching.mean())
-        within[name] = float((height < 0.03).mean())
+    bodies = [ch.body(name, "feet") for name in feet]
+    heights, speeds, _ = foot_tracks(mjm, motion.qpos, fps, bodies, poses=(xpos, xmat, gpos, gmat))
+    skating = dict(zip(feet, _skating(heights, speeds)))
+    contact_frac = {name: float((heights[:, k] < CONTACT_HEIGHT).mean()) for k, name in enumerate(feet)}
+    within = {name: float((heights[:, k] < 0.03).mean()) for k, name in enumerate(feet)}
     unrefined = {}
     if result.unrefined_qpos is not None:
-        heights, speeds, _ = foot_tracks(mjm, result.unrefined_qpos, fps, [ch.body(name, "feet") for name in feet])
-        for k, name in enumerate(feet):
-            touching = heights[:, k] < CONTACT_HEIGHT
-            unrefined[name] = float(speeds[touching, k].mean()) if touching.any() else 0.0
+        unrefined = dict(zip(feet, _skating(*foot_tracks(mjm, result.unrefined_qpos, fps, bodies)[:2])))
     violations, worst = 0, 0.0
     for j in range(mjm.njnt):
         if not mjm.jnt_limited[j]:
@@ -93,6 +87,13 @@ def report(result: Retargeted, mjm: mujoco.MjModel, feet: tuple[str, ...] | None
         "source_root_speed_m_s": result.source_root_speed,
         "refine_loss": list(result.refine_loss) if result.refine_loss else None,
     }
+
+
+def _skating(heights: np.ndarray, speeds: np.ndarray) -> list[float]:
+    """Each foot's mean horizontal speed [m/s] over the frames it is within CONTACT_HEIGHT of the floor (0 if
+    none), from :func:`wmimic.poses.foot_tracks`' heights and speeds (nframe, nfoot)."""
+    touching = heights < CONTACT_HEIGHT
+    return [float(speeds[touching[:, k], k].mean()) if touching[:, k].any() else 0.0 for k in range(heights.shape[1])]
 
 
 def format_report(rep: dict) -> str:
