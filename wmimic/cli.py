@@ -171,6 +171,8 @@ def _on_off(text: str) -> bool:
 
 def _task_flags(tasks) -> list[tuple[str, str, str, dict]]:
     """``wmimic train``'s flags of every task's options: (task, option, flag, argparse keyword arguments)."""
+    if not tasks:
+        return []
     from wmimic.tasks.base import convert_option, option_fields
 
     out, seen = [], {}
@@ -437,7 +439,11 @@ def main(argv: list[str] | None = None) -> int:
     def command(name, help):
         return sub.add_parser(name, help=help, description=help, formatter_class=_HelpFormatter)
 
-    from wmimic.tasks import TASKS
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    # the tasks (and torch with them) only for the commands that take their flags: the others start without them
+    tasks = {}
+    if next((a for a in args_in if not a.startswith("-")), None) in ("train", "play"):
+        from wmimic.tasks import TASKS as tasks
 
     checkpoint_help = "RUN_DIR/best.pt or last.pt, an exported policy, or a shipped policy's name (walk)"
 
@@ -489,7 +495,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=COUNT, default=640, help="video width [pixels]")
     p.add_argument("--height", type=COUNT, default=480, help="video height [pixels]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar while rendering")
-    for cls in TASKS.values():
+    for cls in tasks.values():
         for flag, kw in cls.play_arguments().items():
             p.add_argument(flag, **{**kw, "default": argparse.SUPPRESS})
     p.set_defaults(func=play_cmd)
@@ -517,12 +523,12 @@ def main(argv: list[str] | None = None) -> int:
                         "DeepMimic clips get DeepMimic's per-skill set, others every body but the feet)")
     p.add_argument("--root-rot-fail", type=_on_off, default=None, metavar="{on,off}",
                    help="a fall when the root turns more than 90 degrees from the reference's (default: the clip's)")
-    p.add_argument("--task", default="none", choices=sorted(TASKS),
+    p.add_argument("--task", default="none", choices=sorted(tasks) or None,
                    help="goal on top of imitation (wmimic.tasks): none, heading (walk or run in a target "
                         "direction), strike (hit a target with a hand or foot), ...")
     p.add_argument("--task-weight", type=_number(float, 0.0), default=0.3,
                    help="w_G of the reward r = (1 - w_G) r_imitation + w_G r_task, with a task")
-    for _, _, flag, kw in _task_flags(TASKS):
+    for _, _, flag, kw in _task_flags(tasks):
         p.add_argument(flag, **kw)
     p.add_argument("--eval-every", type=INDEX, default=50,
                    help="iterations between the evaluations that pick best.pt (and after the last); 0: none")
@@ -607,8 +613,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="also write the report to this JSON file")
     p.set_defaults(func=check_cmd)
 
-    args = parser.parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(args_in)
+    args.argv = args_in
+
     from wmimic.render import RenderError
     from wmimic.checkpoint import TrainingError
 
