@@ -1,12 +1,14 @@
 """DeepMimic's skills side by side: train several clips at once on one GPU, evaluate each, and print the table of
 bench/RESULTS.md and the README.
 
+    python bench/skills.py --out runs/skills --budget-s 560 run spinkick backflip     # the shipped clips
     python bench/skills.py --clips DIR --out runs/skills --budget-s 560 run spinkick backflip
     python bench/skills.py --clips DIR --out runs/skills walk walk:--obs=deepmimic cartwheel
     python bench/skills.py --clips DIR --out runs/heading walk:--task=heading run:--task=heading
     python bench/skills.py --clips DIR --out runs/heading --resume --budget-s 500 walk:--task=heading ...
 
-Each skill is ``NAME`` (the clip ``DIR/humanoid3d_NAME.txt``, or ``DIR/NAME.npz``, e.g. a retargeted CMU take) or
+Each skill is ``NAME`` (the shipped clip ``humanoid3d_NAME``; with ``--clips DIR`` the clip
+``DIR/humanoid3d_NAME.txt``, or ``DIR/NAME.npz``, e.g. a retargeted CMU take) or
 ``NAME:ARG,ARG`` with extra ``wmimic train`` arguments (its run is then ``NAME-ARG...``). :func:`main` describes
 the budget, the evaluations and the outputs.
 """
@@ -34,9 +36,14 @@ def _wmimic(*args: str) -> list[str]:
     return [sys.executable, "-m", "wmimic", *args]
 
 
-def _clip(folder: str, name: str) -> str:
+def _clip(folder: str | None, name: str) -> str:
     """The clip of a skill: DeepMimic's ``humanoid3d_NAME.txt`` in ``folder``, else a wmimic clip ``NAME.npz``
-    there (``wmimic retarget``'s output)."""
+    there (``wmimic retarget``'s output); without a folder the shipped clip ``humanoid3d_NAME`` (or ``NAME``), so
+    that the checkpoints name a clip every install has."""
+    if folder is None:
+        from wmimic.motion import shipped_motions
+
+        return f"humanoid3d_{name}" if f"humanoid3d_{name}" in shipped_motions() else name
     txt = os.path.join(folder, f"humanoid3d_{name}.txt")
     return txt if os.path.isfile(txt) else os.path.join(folder, f"{name}.npz")
 
@@ -62,7 +69,8 @@ def main() -> int:
     ``OUT`` for the budget (no warm-up). Returns the exit status, 0."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("skills", nargs="+")
-    ap.add_argument("--clips", required=True, help="folder of DeepMimic humanoid3d_*.txt clips or wmimic .npz clips")
+    ap.add_argument("--clips", default=None,
+                    help="folder of DeepMimic humanoid3d_*.txt clips or wmimic .npz clips (default: the shipped clips)")
     ap.add_argument("--out", default="runs/skills")
     ap.add_argument("--budget-s", type=float, default=560.0, help="wall-clock for everything [s]")
     ap.add_argument("--eval-reserve-s", type=float, default=75.0, help="kept for the evaluations [s]")

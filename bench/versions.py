@@ -59,17 +59,21 @@ def prepare(commits: list[str], out: pathlib.Path):
         if r.returncode != 0:
             raise SystemExit(f"{commit}: recording failed:\n{r.stderr[-3000:]}")
         print(f"{commit}: {r.stdout.strip().splitlines()[-1]}")
+        order = (out / "commits.txt").read_text().split() if (out / "commits.txt").is_file() else []
+        (out / "commits.txt").write_text("\n".join([c for c in order if c != commit] + [commit]) + "\n")
 
 
-def time_versions(out: pathlib.Path, scenarios: list[str], worlds: list[int], steps: int):
+def time_versions(out: pathlib.Path, scenarios: list[str], worlds: list[int], steps: int, profile: int = 0):
     rows = []
-    for dest in sorted(p for p in out.iterdir() if (p / "pkg").is_dir()):
+    order = (out / "commits.txt").read_text().split() if (out / "commits.txt").is_file() else []
+    prepared = [p for p in out.iterdir() if (p / "pkg").is_dir()]
+    for dest in sorted(prepared, key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name)):
         env = {**os.environ, "PYTHONPATH": str(dest / "pkg"), "WARP_CACHE_PATH": str(dest / "cache")}
         for name in scenarios:
             for n in worlds:
-                r = subprocess.run([sys.executable, str(out / "version_rate.py"), "--scenario", name, "--worlds",
-                                    str(n), "--steps", str(steps)], env=env, capture_output=True, text=True,
-                                   cwd=tempfile.gettempdir())
+                cmd = [sys.executable, str(out / "version_rate.py"), "--scenario", name, "--worlds", str(n),
+                       "--steps", str(steps), "--profile", str(profile)]
+                r = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tempfile.gettempdir())
                 res = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else {"error": r.stderr[-300:]}
                 rows.append({"commit": dest.name, "scenario": name, "worlds": n, **res})
                 print(json.dumps(rows[-1]), flush=True)
@@ -77,6 +81,24 @@ def time_versions(out: pathlib.Path, scenarios: list[str], worlds: list[int], st
     for row in rows:
         rate = f"{row['steps_per_s']:>12,.0f}" if "steps_per_s" in row else f"{'failed':>12}"
         print(f"{row['commit']:<10} {row['scenario']:<8} {row['worlds']:>7} {rate}")
+    if profile:
+        _kernel_table(rows)
+
+
+def _kernel_table(rows: list[dict]):
+    """ms per step of each kernel (rows) in each version (columns), per scenario and world count."""
+    for name, n in dict.fromkeys((r["scenario"], r["worlds"]) for r in rows):
+        group = [r for r in rows if (r["scenario"], r["worlds"]) == (name, n) and "kernels" in r]
+        kernels = list(dict.fromkeys(k for r in group for k, _, _ in r["kernels"]))
+        print(f"\nms of kernel time per step, {name}, {n} worlds (launches per step in brackets)")
+        print("| kernel | " + " | ".join(r["commit"] for r in group) + " |")
+        print("|---|" + "---:|" * len(group))
+        for k in kernels:
+            cells = []
+            for r in group:
+                hit = [(c, t) for kk, c, t in r["kernels"] if kk == k]
+                cells.append(f"{hit[0][1]:.3f} ({hit[0][0]:g})" if hit else "-")
+            print(f"| {k} | " + " | ".join(cells) + " |")
 
 
 def main():
@@ -90,12 +112,15 @@ def main():
     b.add_argument("--scenario", default="stand,fall")
     b.add_argument("--worlds", default="4096,8192,32768")
     b.add_argument("--steps", type=int, default=100)
+    b.add_argument("--profile", type=int, default=0, metavar="N",
+                   help="also each version's N most costly kernels (ms per step, launched one by one)")
     args = p.parse_args()
     out = pathlib.Path(args.out).resolve()  # the subprocesses run elsewhere
     if args.cmd == "prepare":
         prepare(args.commits.split(","), out)
     else:
-        time_versions(out, args.scenario.split(","), [int(v) for v in args.worlds.split(",")], args.steps)
+        worlds = [int(v) for v in args.worlds.split(",")]
+        time_versions(out, args.scenario.split(","), worlds, args.steps, args.profile)
 
 
 if __name__ == "__main__":

@@ -251,23 +251,25 @@ def tendon_passive(
 ):
     """As mj_passive's tendon springs and dampers: the force -stiffness (L - lo) below the spring's dead band
     [lo, hi], -stiffness (L - hi) above it, minus damping times the tendon's velocity J qvel, added to qfrc_passive
-    through J. Launch dim: (nworld, ntendon), after the joints' (kernels/dynamics.passive)."""
-    worldid, t = wp.tid()
-    adr = ten_dofadr[t]
-    n = ten_dofnum[t]
-    vel = float(0.0)
-    for i in range(n):
-        dofid = ten_dof[adr + i]
-        vel += ten_J[worldid, t, dofid] * qvel[worldid, dofid]
-    length = ten_length[worldid, t]
-    band = tendon_lengthspring[t]
-    stretch = wp.where(length > band[1], length - band[1], wp.where(length < band[0], length - band[0], 0.0))
-    force = -float(spring) * tendon_stiffness[t] * stretch - float(damper) * tendon_damping[t] * vel
-    if force == 0.0:
-        return
-    for i in range(n):
-        dofid = ten_dof[adr + i]
-        wp.atomic_add(qfrc_passive, worldid, dofid, ten_J[worldid, t, dofid] * force)
+    through J, tendon after tendon by one thread per world (the same sums in every run). Launch dim: nworld, after
+    the joints' (kernels/dynamics.passive)."""
+    worldid = wp.tid()
+    for t in range(ten_dofnum.shape[0]):
+        adr = ten_dofadr[t]
+        n = ten_dofnum[t]
+        vel = float(0.0)
+        for i in range(n):
+            dofid = ten_dof[adr + i]
+            vel += ten_J[worldid, t, dofid] * qvel[worldid, dofid]
+        length = ten_length[worldid, t]
+        band = tendon_lengthspring[t]
+        stretch = wp.where(length > band[1], length - band[1], wp.where(length < band[0], length - band[0], 0.0))
+        force = -float(spring) * tendon_stiffness[t] * stretch - float(damper) * tendon_damping[t] * vel
+        if force == 0.0:
+            continue
+        for i in range(n):
+            dofid = ten_dof[adr + i]
+            wp.atomic_add(qfrc_passive, worldid, dofid, ten_J[worldid, t, dofid] * force)
 
 
 @wp.kernel

@@ -25,16 +25,20 @@ MAX_BODY_DOF = 12
 @wp.kernel
 def subtree_inertia(
     # Model:
-    pair_body: wp.array[int],
-    pair_ancestor: wp.array[int],
+    body_subtree_num: wp.array[int],
+    body_subtree_adr: wp.array[int],
+    body_subtree: wp.array[int],
     # Data in:
     cinert: wp.array2d[vec10],
     # Data out:
     crb: wp.array2d[vec10],
 ):
-    """Composite rigid-body inertias: crb[ancestor] += cinert[body]. Launch dim: (nworld, npair); crb zeroed."""
-    worldid, pairid = wp.tid()
-    wp.atomic_add(crb, worldid, pair_ancestor[pairid], cinert[worldid, pair_body[pairid]])
+    """Composite rigid-body inertias: crb[body] = the sum of cinert over its subtree, added in ascending body order
+    by one thread (so the sum is the same in every run, on CUDA too). Launch dim: (nworld, nbody); crb zeroed."""
+    worldid, bodyid = wp.tid()
+    adr = body_subtree_adr[bodyid]
+    for k in range(adr, adr + body_subtree_num[bodyid]):
+        wp.atomic_add(crb, worldid, bodyid, cinert[worldid, body_subtree[k]])
 
 
 @wp.kernel
@@ -129,8 +133,9 @@ def body_force(
 @wp.kernel
 def subtree_force(
     # Model:
-    pair_body: wp.array[int],
-    pair_ancestor: wp.array[int],
+    body_subtree_num: wp.array[int],
+    body_subtree_adr: wp.array[int],
+    body_subtree: wp.array[int],
     # Data in:
     cfrc_body: wp.array2d[wp.spatial_vector],
     cfrc_ext: wp.array2d[wp.spatial_vector],
@@ -138,12 +143,14 @@ def subtree_force(
     cfrc_int: wp.array2d[wp.spatial_vector],
     cfrc_xfrc: wp.array2d[wp.spatial_vector],
 ):
-    """Subtree sums of body forces. Launch dim: (nworld, npair); outputs zeroed."""
-    worldid, pairid = wp.tid()
-    a = pair_ancestor[pairid]
-    b = pair_body[pairid]
-    wp.atomic_add(cfrc_int, worldid, a, cfrc_body[worldid, b])
-    wp.atomic_add(cfrc_xfrc, worldid, a, cfrc_ext[worldid, b])
+    """Subtree sums of body forces, in ascending body order by one thread per body (the same in every run).
+    Launch dim: (nworld, nbody); outputs zeroed."""
+    worldid, bodyid = wp.tid()
+    adr = body_subtree_adr[bodyid]
+    for k in range(adr, adr + body_subtree_num[bodyid]):
+        b = body_subtree[k]
+        wp.atomic_add(cfrc_int, worldid, bodyid, cfrc_body[worldid, b])
+        wp.atomic_add(cfrc_xfrc, worldid, bodyid, cfrc_ext[worldid, b])
 
 
 @wp.kernel

@@ -1,8 +1,9 @@
 """The DeepMimic imitation reward, differentiable: per-joint and per-body error terms, then their exponentials.
 
 Inputs are a simulated state (``sim``, DeepMimic's 0) and a reference state (``ref_``, DeepMimic's 1) after
-kinematics, com_pos and com_vel. Error sums are accumulated with atomic adds into zeroed per-world arrays, so
-``wp.Tape`` differentiates them.
+kinematics, com_pos and com_vel. Error sums are accumulated with atomic adds into zeroed per-world arrays, one thread
+per world adding its terms in a fixed order (so a sum is the same in every run), and ``wp.Tape`` differentiates
+them.
 """
 
 from __future__ import annotations
@@ -41,56 +42,60 @@ def joint_errors(
     vel_err: wp.array[float],
     root_err: wp.array[float],
 ):
-    """Pose, velocity and (for the free root) root errors of one joint. Launch dim: (nworld, njnt)."""
-    worldid, jid = wp.tid()
-    jtype = jnt_type[jid]
-    qadr = jnt_qposadr[jid]
-    dadr = jnt_dofadr[jid]
-    w = float(1.0)
-    if preset == PRESET_DEEPMIMIC:
-        w = body_diffweight[jnt_bodyid[jid]] / diffweight_sum
-    if jtype == JNT_FREE:
-        q0 = qpos_quat(qpos, worldid, qadr + 3)
-        q1 = qpos_quat(ref_qpos, worldid, qadr + 3)
-        q0 = q0 / wp.length(q0)
-        q1 = q1 / wp.length(q1)
-        ang2 = quat_angle_sq(quat_diff(q0, q1))
-        w0 = wp.quat_rotate(q0, wp.vec3(qvel[worldid, dadr + 3], qvel[worldid, dadr + 4], qvel[worldid, dadr + 5]))
-        w1 = wp.quat_rotate(
-            q1, wp.vec3(ref_qvel[worldid, dadr + 3], ref_qvel[worldid, dadr + 4], ref_qvel[worldid, dadr + 5])
-        )
-        dw2 = wp.length_sq(w0 - w1)
-        wp.atomic_add(pose_err, worldid, w * ang2)
-        wp.atomic_add(vel_err, worldid, w * dw2)
+    """Pose, velocity and (for the free root) root errors of the joints, summed in joint order by one thread per
+    world (the same sum in every run, on CUDA too). Launch dim: nworld."""
+    worldid = wp.tid()
+    for jid in range(jnt_type.shape[0]):
+        jtype = jnt_type[jid]
+        qadr = jnt_qposadr[jid]
+        dadr = jnt_dofadr[jid]
+        w = float(1.0)
         if preset == PRESET_DEEPMIMIC:
-            dp = wp.vec3(
-                qpos[worldid, qadr] - ref_qpos[worldid, qadr],
-                qpos[worldid, qadr + 1] - ref_qpos[worldid, qadr + 1],
-                qpos[worldid, qadr + 2] - ref_qpos[worldid, qadr + 2],
+            w = body_diffweight[jnt_bodyid[jid]] / diffweight_sum
+        if jtype == JNT_FREE:
+            q0 = qpos_quat(qpos, worldid, qadr + 3)
+            q1 = qpos_quat(ref_qpos, worldid, qadr + 3)
+            q0 = q0 / wp.length(q0)
+            q1 = q1 / wp.length(q1)
+            ang2 = quat_angle_sq(quat_diff(q0, q1))
+            w0 = wp.quat_rotate(
+                q0, wp.vec3(qvel[worldid, dadr + 3], qvel[worldid, dadr + 4], qvel[worldid, dadr + 5])
             )
+            w1 = wp.quat_rotate(
+                q1, wp.vec3(ref_qvel[worldid, dadr + 3], ref_qvel[worldid, dadr + 4], ref_qvel[worldid, dadr + 5])
+            )
+            dw2 = wp.length_sq(w0 - w1)
+            wp.atomic_add(pose_err, worldid, w * ang2)
+            wp.atomic_add(vel_err, worldid, w * dw2)
+            if preset == PRESET_DEEPMIMIC:
+                dp = wp.vec3(
+                    qpos[worldid, qadr] - ref_qpos[worldid, qadr],
+                    qpos[worldid, qadr + 1] - ref_qpos[worldid, qadr + 1],
+                    qpos[worldid, qadr + 2] - ref_qpos[worldid, qadr + 2],
+                )
+                dv = wp.vec3(
+                    qvel[worldid, dadr] - ref_qvel[worldid, dadr],
+                    qvel[worldid, dadr + 1] - ref_qvel[worldid, dadr + 1],
+                    qvel[worldid, dadr + 2] - ref_qvel[worldid, dadr + 2],
+                )
+                wp.atomic_add(root_err, worldid, wp.length_sq(dp) + 0.1 * ang2 + 0.01 * wp.length_sq(dv) + 0.001 * dw2)
+        elif jtype == JNT_BALL:
+            q0 = qpos_quat(qpos, worldid, qadr)
+            q1 = qpos_quat(ref_qpos, worldid, qadr)
+            q0 = q0 / wp.length(q0)
+            q1 = q1 / wp.length(q1)
             dv = wp.vec3(
                 qvel[worldid, dadr] - ref_qvel[worldid, dadr],
                 qvel[worldid, dadr + 1] - ref_qvel[worldid, dadr + 1],
                 qvel[worldid, dadr + 2] - ref_qvel[worldid, dadr + 2],
             )
-            wp.atomic_add(root_err, worldid, wp.length_sq(dp) + 0.1 * ang2 + 0.01 * wp.length_sq(dv) + 0.001 * dw2)
-    elif jtype == JNT_BALL:
-        q0 = qpos_quat(qpos, worldid, qadr)
-        q1 = qpos_quat(ref_qpos, worldid, qadr)
-        q0 = q0 / wp.length(q0)
-        q1 = q1 / wp.length(q1)
-        dv = wp.vec3(
-            qvel[worldid, dadr] - ref_qvel[worldid, dadr],
-            qvel[worldid, dadr + 1] - ref_qvel[worldid, dadr + 1],
-            qvel[worldid, dadr + 2] - ref_qvel[worldid, dadr + 2],
-        )
-        wp.atomic_add(pose_err, worldid, w * quat_angle_sq(quat_diff(q0, q1)))
-        wp.atomic_add(vel_err, worldid, w * wp.length_sq(dv))
-    else:
-        da = qpos[worldid, qadr] - ref_qpos[worldid, qadr]
-        dv1 = qvel[worldid, dadr] - ref_qvel[worldid, dadr]
-        wp.atomic_add(pose_err, worldid, w * da * da)
-        wp.atomic_add(vel_err, worldid, w * dv1 * dv1)
+            wp.atomic_add(pose_err, worldid, w * quat_angle_sq(quat_diff(q0, q1)))
+            wp.atomic_add(vel_err, worldid, w * wp.length_sq(dv))
+        else:
+            da = qpos[worldid, qadr] - ref_qpos[worldid, qadr]
+            dv1 = qvel[worldid, dadr] - ref_qvel[worldid, dadr]
+            wp.atomic_add(pose_err, worldid, w * da * da)
+            wp.atomic_add(vel_err, worldid, w * dv1 * dv1)
 
 
 @wp.kernel
@@ -118,37 +123,37 @@ def body_errors(
     end_eff_err: wp.array[float],
     com_delta: wp.array[wp.vec3],
 ):
-    """End-effector errors of one body and its share of the centre-of-mass difference. Launch dim: (nworld, nbody).
+    """End-effector errors of the bodies and their shares of the centre-of-mass difference, summed in body order by
+    one thread per world (the same sum in every run). Launch dim: nworld.
 
     ``com_delta`` accumulates the difference of the centre-of-mass velocities (preset deepmimic) or positions
     (preset paper).
     """
-    worldid, bodyid = wp.tid()
-    if bodyid == 0:
-        return
-    if body_endeff[bodyid] != 0:
-        p0 = xpos[worldid, bodyid]
-        p1 = ref_xpos[worldid, bodyid]
+    worldid = wp.tid()
+    for bodyid in range(1, body_mass.shape[0]):
+        if body_endeff[bodyid] != 0:
+            p0 = xpos[worldid, bodyid]
+            p1 = ref_xpos[worldid, bodyid]
+            if preset == PRESET_DEEPMIMIC:
+                r0 = xpos[worldid, root_body]
+                r1 = ref_xpos[worldid, root_body]
+                h0 = heading_quat_inv(quat_from_wxyz(xquat[worldid, root_body]))
+                h1 = heading_quat_inv(quat_from_wxyz(ref_xquat[worldid, root_body]))
+                rel0 = wp.quat_rotate(h0, wp.vec3(p0[0] - r0[0], p0[1] - r0[1], 0.0))
+                rel1 = wp.quat_rotate(h1, wp.vec3(p1[0] - r1[0], p1[1] - r1[1], 0.0))
+                rel0 = wp.vec3(rel0[0], rel0[1], p0[2] - ground_height)
+                rel1 = wp.vec3(rel1[0], rel1[1], p1[2] - ground_height)
+                wp.atomic_add(end_eff_err, worldid, wp.length_sq(rel0 - rel1))
+            else:
+                wp.atomic_add(end_eff_err, worldid, wp.length_sq(p0 - p1))
+        share = body_mass[bodyid] / mass_sum
+        rootid = body_rootid[bodyid]
         if preset == PRESET_DEEPMIMIC:
-            r0 = xpos[worldid, root_body]
-            r1 = ref_xpos[worldid, root_body]
-            h0 = heading_quat_inv(quat_from_wxyz(xquat[worldid, root_body]))
-            h1 = heading_quat_inv(quat_from_wxyz(ref_xquat[worldid, root_body]))
-            rel0 = wp.quat_rotate(h0, wp.vec3(p0[0] - r0[0], p0[1] - r0[1], 0.0))
-            rel1 = wp.quat_rotate(h1, wp.vec3(p1[0] - r1[0], p1[1] - r1[1], 0.0))
-            rel0 = wp.vec3(rel0[0], rel0[1], p0[2] - ground_height)
-            rel1 = wp.vec3(rel1[0], rel1[1], p1[2] - ground_height)
-            wp.atomic_add(end_eff_err, worldid, wp.length_sq(rel0 - rel1))
+            v0 = body_com_vel(cvel[worldid, bodyid], xipos[worldid, bodyid], subtree_com[worldid, rootid])
+            v1 = body_com_vel(ref_cvel[worldid, bodyid], ref_xipos[worldid, bodyid], ref_subtree_com[worldid, rootid])
+            wp.atomic_add(com_delta, worldid, share * (v0 - v1))
         else:
-            wp.atomic_add(end_eff_err, worldid, wp.length_sq(p0 - p1))
-    share = body_mass[bodyid] / mass_sum
-    rootid = body_rootid[bodyid]
-    if preset == PRESET_DEEPMIMIC:
-        v0 = body_com_vel(cvel[worldid, bodyid], xipos[worldid, bodyid], subtree_com[worldid, rootid])
-        v1 = body_com_vel(ref_cvel[worldid, bodyid], ref_xipos[worldid, bodyid], ref_subtree_com[worldid, rootid])
-        wp.atomic_add(com_delta, worldid, share * (v0 - v1))
-    else:
-        wp.atomic_add(com_delta, worldid, share * (xipos[worldid, bodyid] - ref_xipos[worldid, bodyid]))
+            wp.atomic_add(com_delta, worldid, share * (xipos[worldid, bodyid] - ref_xipos[worldid, bodyid]))
 
 
 @wp.kernel

@@ -24,9 +24,9 @@ def crb(m: Model, d: Data):
     """As mj_crb: composite inertias ``crb`` and the dense mass matrix ``qM``; needs :func:`com_pos`."""
     d.crb.zero_()
     d.qM.zero_()
-    npair = m.tree_pair_body.shape[0]
-    wp.launch(_dyn.subtree_inertia, dim=(d.nworld, npair), inputs=[m.tree_pair_body, m.tree_pair_ancestor, d.cinert],
-              outputs=[d.crb], device=m.device)
+    wp.launch(_dyn.subtree_inertia, dim=(d.nworld, m.nbody),
+              inputs=[m.body_subtree_num, m.body_subtree_adr, m.body_subtree, d.cinert], outputs=[d.crb],
+              device=m.device)
     wp.launch(_dyn.mass_matrix, dim=(d.nworld, m.m_pair_i.shape[0]),
               inputs=[m.m_pair_i, m.m_pair_j, m.dof_bodyid, m.dof_armature, d.cdof, d.crb], outputs=[d.qM],
               device=m.device)
@@ -91,8 +91,8 @@ def rne(m: Model, d: Data):
               outputs=[d.cfrc_body, d.cfrc_ext], device=m.device)
     d.cfrc_int.zero_()
     d.cfrc_xfrc.zero_()
-    wp.launch(_dyn.subtree_force, dim=(d.nworld, m.tree_pair_body.shape[0]),
-              inputs=[m.tree_pair_body, m.tree_pair_ancestor, d.cfrc_body, d.cfrc_ext],
+    wp.launch(_dyn.subtree_force, dim=(d.nworld, m.nbody),
+              inputs=[m.body_subtree_num, m.body_subtree_adr, m.body_subtree, d.cfrc_body, d.cfrc_ext],
               outputs=[d.cfrc_int, d.cfrc_xfrc], device=m.device)
     wp.launch(_dyn.dof_force, dim=(d.nworld, m.nv), inputs=[m.dof_bodyid, d.cdof, d.cfrc_int, d.cfrc_xfrc],
               outputs=[d.qfrc_bias, d.qfrc_xfrc], device=m.device)
@@ -105,7 +105,7 @@ def passive(m: Model, d: Data):
                       m.jnt_stiffness, m.qpos_spring, m.dof_damping, d.qpos, d.qvel],
               outputs=[d.qfrc_passive], device=m.device)
     if m.ntendon:
-        wp.launch(_c.tendon_passive, dim=(d.nworld, m.ntendon),
+        wp.launch(_c.tendon_passive, dim=d.nworld,
                   inputs=[int(not m.disable_spring), int(not m.disable_damper), m.tendon_stiffness,
                           m.tendon_lengthspring, m.tendon_damping, m.ten_dofadr, m.ten_dofnum, m.ten_dof, d.qvel,
                           d.ten_length, d.ten_J],

@@ -74,13 +74,13 @@ def _tree(mjm: mujoco.MjModel, mask: np.ndarray, device: str) -> dict:
         depth[b] = depth[parent[b]] + 1
     level = np.argsort(depth, kind="stable").astype(np.int32)
     levels = tuple((int(np.searchsorted(depth[level], k)), int(np.sum(depth == k))) for k in range(depth.max() + 1))
-    pair_body, pair_anc = [], []
+    subtree = [[] for _ in range(mjm.nbody)]  # each body's subtree (itself included), ascending; none for the world
     for b in range(1, mjm.nbody):
         a = b
         while a > 0:
-            pair_body.append(b)
-            pair_anc.append(a)
+            subtree[a].append(b)
             a = parent[a]
+    subtree_num = np.array([len(x) for x in subtree], dtype=np.int32)
     m_pairs = dof_pairs(mjm)
     return {
         "qpos0": farray(mjm.qpos0, device),
@@ -120,8 +120,9 @@ def _tree(mjm: mujoco.MjModel, mask: np.ndarray, device: str) -> dict:
         "geom_pos": farray(mjm.geom_pos, device, wp.vec3),
         "geom_quat": farray(_quat_xyzw(mjm.geom_quat), device, wp.quat),
         "geom_size": farray(mjm.geom_size, device, wp.vec3),
-        "tree_pair_body": iarray(pair_body, device),
-        "tree_pair_ancestor": iarray(pair_anc, device),
+        "body_subtree_num": iarray(subtree_num, device),
+        "body_subtree_adr": iarray(np.cumsum(subtree_num) - subtree_num, device),
+        "body_subtree": iarray([b for x in subtree for b in x], device),
         "m_pair_i": iarray([i for i, _ in m_pairs], device),
         "m_pair_j": iarray([j for _, j in m_pairs], device),
     }

@@ -74,7 +74,7 @@ def imitation_reward(
         wsum = float(weights[1:].sum())
     wp.launch(
         _reward.joint_errors,
-        dim=(d.nworld, m.njnt),
+        dim=d.nworld,
         inputs=[
             code, m.jnt_type, m.jnt_qposadr, m.jnt_dofadr, m.jnt_bodyid, m.body_diffweight, max(wsum, 1e-12),
             d.qpos, d.qvel, d_ref.qpos, d_ref.qvel,
@@ -84,7 +84,7 @@ def imitation_reward(
     )
     wp.launch(
         _reward.body_errors,
-        dim=(d.nworld, m.nbody),
+        dim=d.nworld,
         inputs=[
             code, root_body(m), m.ground_height, m.body_rootid, m.body_mass, m.body_endeff,
             float(m.host["body_mass"].sum()), d.xpos, d.xquat, d.xipos, d.subtree_com, d.cvel,

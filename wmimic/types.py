@@ -117,10 +117,12 @@ class Model:
     """Armature inertia added to the mass-matrix diagonal (nv,)."""
     dof_damping: wp.array
     """Joint damping (nv,)."""
-    tree_pair_body: wp.array
-    """(body, ancestor) pairs for subtree sums: the body of each pair (npair,); ancestors include the body."""
-    tree_pair_ancestor: wp.array
-    """The ancestor of each (body, ancestor) pair (npair,)."""
+    body_subtree_num: wp.array
+    """Bodies in each body's subtree, itself included (nbody,); 0 for the world body."""
+    body_subtree_adr: wp.array
+    """First entry of each body's subtree in ``body_subtree`` (nbody,)."""
+    body_subtree: wp.array
+    """The bodies of each subtree in ascending order, one subtree after another (sum of body_subtree_num,)."""
     m_pair_i: wp.array
     """(dof, ancestor dof) pairs of the mass matrix's nonzeros: the dof (nmpair,); ancestors include the dof."""
     m_pair_j: wp.array
