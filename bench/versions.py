@@ -68,7 +68,9 @@ def time_versions(out: pathlib.Path, scenarios: list[str], worlds: list[int], st
     order = (out / "commits.txt").read_text().split() if (out / "commits.txt").is_file() else []
     prepared = [p for p in out.iterdir() if (p / "pkg").is_dir()]
     for dest in sorted(prepared, key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name)):
-        env = {**os.environ, "PYTHONPATH": str(dest / "pkg"), "WARP_CACHE_PATH": str(dest / "cache")}
+        path = os.pathsep.join([str(dest / "pkg")] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep)
+                                                      if p and not p.rstrip("/").endswith("pkg")])
+        env = {**os.environ, "PYTHONPATH": path, "WARP_CACHE_PATH": str(dest / "cache")}
         for name in scenarios:
             for n in worlds:
                 cmd = [sys.executable, str(out / "version_rate.py"), "--scenario", name, "--worlds", str(n),

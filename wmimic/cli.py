@@ -106,14 +106,14 @@ def retarget_cmd(args: argparse.Namespace) -> int:
 def _list_policies() -> int:
     from wmimic.checkpoint import load_checkpoint, shipped_policies
 
-    print(f"{'policy':<14} {'clip':<16} {'task':<8} {'obs':<9} {'trained on':<10} {'samples':>8}  last evaluation "
+    print(f"{'policy':<14} {'clip':<20} {'task':<8} {'obs':<9} {'trained on':<10} {'samples':>8}  last evaluation "
           "in training")
     for name in shipped_policies():
         c = load_checkpoint(name)
         env, ev = c["config"]["env"], c.get("eval") or {}
         figures = (f"normalized return {ev['normalized_return']:.3f}, falls {ev['fall_rate']:.0%} of "
                    f"{c['config']['eval_envs']} episodes of up to {c['config']['eval_seconds']:g} s" if ev else "none")
-        print(f"{name:<14} {env['motion']:<16} {env['task']:<8} {env['obs']:<9} {c['config']['device']:<10} "
+        print(f"{name:<14} {env['motion']:<20} {env['task']:<8} {env['obs']:<9} {c['config']['device']:<10} "
               f"{c['env_steps'] / 1e6:>7.1f}M  {figures}")
     print("the 64-episode evaluations of each, in wmimic's and MuJoCo C's physics: README, bench/RESULTS.md")
     return 0
