@@ -254,3 +254,7 @@ def test_play_lists_the_shipped_policies(capsys):
     walk = next(line for line in lines if line.startswith("walk "))
     assert "humanoid3d_walk" in walk and "cuda" in walk and "23.3M" in walk and "normalized return 0.953" in walk
     assert any(line.startswith("walk_heading ") and " heading " in line and " cpu " in line for line in lines)
+    spinkick = next(line for line in lines if line.startswith("spinkick "))
+    assert "humanoid3d_spinkick" in spinkick and "cuda" in spinkick and "50.3M" in spinkick
+    run = next(line for line in lines if line.startswith("run "))
+    assert "humanoid3d_run" in run and "cuda" in run and "52.4M" in run

@@ -189,25 +189,39 @@ class Runner:
     def save(self, path: pathlib.Path):
         """Writes a resumable checkpoint (rank 0; every rank writes its worlds' state beside it)."""
         if self.distributed is not None:
-            atomic_save({"env_state": self.env.state_dict(), "torch": torch.get_rng_state(),
+            atomic_save({"env_state": self.env.state_dict(), **self._rng_state(),
                          "iteration": self.iteration}, self.out / f"env_state.rank{self.rank}.pt")
             if not self.rank0:
                 return
         env = self.env
         atomic_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": KIND_RUN,
                      "model": self.model.state_dict(), "ppo": self.ppo.state_dict(),
-                     "rng": {"torch": torch.get_rng_state()}, "iteration": self.iteration, "best": self.best,
+                     "rng": self._rng_state(), "iteration": self.iteration, "best": self.best,
                      "eval": self.last_eval, "env_steps": self.env_steps, "wall_s": self.wall,
                      "config": self.cfg.to_dict(), "obs_dim": env.obs_dim, "action_dim": env.action_dim,
                      "character": env.m.body_names, "env_state": env.state_dict(),
                      "ep_return": self.storage.ep_return.cpu().clone()}, path)
+
+    def _rng_state(self) -> dict:
+        """torch's random state: the CPU generator's, and on CUDA the device's, which samples the actions there."""
+        td = torch.device(self.env.torch_device)
+        state = {"torch": torch.get_rng_state()}
+        if td.type == "cuda":
+            state["cuda"] = torch.cuda.get_rng_state(td)
+        return state
+
+    def _set_rng_state(self, state: dict):
+        td = torch.device(self.env.torch_device)
+        torch.set_rng_state(state["torch"])
+        if td.type == "cuda" and "cuda" in state:
+            torch.cuda.set_rng_state(state["cuda"], td)
 
     def _load(self, path: pathlib.Path):
         ckpt = load_checkpoint(path, resumable=True)
         check_compatible(ckpt, self.env, path)
         self.model.load_state_dict(ckpt["model"])
         self.ppo.load_state_dict(ckpt["ppo"])
-        torch.set_rng_state(ckpt["rng"]["torch"])
+        self._set_rng_state(ckpt["rng"])
         self.iteration, self.best, self.env_steps = ckpt["iteration"], ckpt["best"], ckpt["env_steps"]
         self.wall, self.last_eval = ckpt["wall_s"], ckpt["eval"]
         self.storage.ep_return.copy_(ckpt["ep_return"])
@@ -216,7 +230,7 @@ class Runner:
         else:
             mine = read_data(self.out / f"env_state.rank{self.rank}.pt")
             self.env.load_state_dict(mine["env_state"])
-            torch.set_rng_state(mine["torch"])
+            self._set_rng_state(mine)
         self.obs = self.env.obs
 
     # -- one iteration -------------------------------------------------------------------------------------
