@@ -23,7 +23,7 @@ import wmimic
 from wmimic import quat
 from wmimic.bvh import read_bvh, write_bvh
 from wmimic.cli import main
-from wmimic.jointmap import RetargetError, load_joint_map
+from wmimic.jointmap import RetargetError, guess_joint_map, load_joint_map
 from wmimic.poses import lowest_point
 from wmimic.retarget import retarget
 from wmimic.retarget_report import report
@@ -398,6 +398,35 @@ def test_joint_map_errors(tmp_path, humanoid):
         load_joint_map("nope")
 
 
+def test_joint_map_guessed_from_the_joint_names(tmp_path, humanoid, capsys):
+    """--map auto (the default) takes the shipped map whose source joints the file has: mixamo for a Mixamo
+    skeleton (with or without its namespace prefix), cmu for the names of CMU's cgspeed files, the hinge map for
+    wmimic's own export onto humanoid_hinge; a skeleton no map fits is refused naming the file and what each map
+    lacks."""
+    bvh = str(tmp_path / "mixamo.bvh")
+    write_mixamo_bvh(bvh, humanoid, np.tile(humanoid.qpos0, (3, 1)), 1 / 30)
+    names = read_bvh(bvh).names
+    assert os.path.basename(guess_joint_map(names, "humanoid", bvh).path) == "mixamo.json"
+    prefixed = [f"mixamorig:{n}" for n in names]
+    assert os.path.basename(guess_joint_map(prefixed, "humanoid", bvh).path) == "mixamo.json"
+    cmu = ["Hips", "LHipJoint", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LeftToeBase_End", "RHipJoint",
+           "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase", "RightToeBase_End", "LowerBack", "Spine", "Spine1",
+           "Neck", "Neck1", "Head", "Head_End", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand",
+           "RightShoulder", "RightArm", "RightForeArm", "RightHand"]  # cgspeed's CMU skeleton (fingers left out)
+    assert os.path.basename(guess_joint_map(cmu, "humanoid", "take.bvh").path) == "cmu.json"
+    exported = str(tmp_path / "export.bvh")
+    assert main(["export-bvh", "--motion", "walk", "--out", exported]) == 0
+    hinge = guess_joint_map(read_bvh(exported).names, "humanoid_hinge", exported)
+    assert os.path.basename(hinge.path) == "humanoid_hinge.json"
+    with pytest.raises(RetargetError, match=r"odd\.bvh: no shipped joint map for character 'humanoid' fits its "
+                                            r"joints \(cmu lacks .*; mixamo lacks .*\); give one with --map"):
+        guess_joint_map(["pelvis", "thigh_l"], "humanoid", "odd.bvh")
+    clip = str(tmp_path / "m.npz")
+    capsys.readouterr()
+    assert main(["retarget", "--bvh", bvh, "--out", clip, "--no-refine", "--device", "cpu"]) == 0
+    assert "joint map: mixamo.json" in capsys.readouterr().out and os.path.isfile(clip)
+
+
 def test_cli_retarget_then_play_and_train(tmp_path, humanoid, capsys):
     motion = wmimic.load_motion("walk", wmimic.put_model(humanoid, device="cpu"))
     bvh = str(tmp_path / "walk.bvh")
@@ -444,8 +473,9 @@ def test_retarget_a_folder_of_takes(tmp_path, capsys):
     out = tmp_path / "clips"
     assert main(["retarget", "--bvh", str(src), "--out", str(out), "--iterations", "20", "--device", "cpu"]) == 1
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0].startswith("08_02.bvh: 78 frames, 2.57 s; keypoint error ")
-    assert printed[2].startswith("broken.bvh: failed: ") and "line 2: expected 'ROOT'" in printed[2]
+    assert printed[0].startswith("joint map: cmu.json, the shipped map for 'humanoid' whose joints 08_02.bvh has")
+    assert printed[1].startswith("08_02.bvh: 78 frames, 2.57 s; keypoint error ")
+    assert printed[3].startswith("broken.bvh: failed: ") and "line 2: expected 'ROOT'" in printed[3]
     assert printed[-1].endswith("report.csv; 1 failed: broken.bvh")
     rows = list(csv.DictReader(open(out / "report.csv")))
     assert [(r["take"], r["status"]) for r in rows] == [("08_02.bvh", "ok"), ("16_45.bvh", "ok"),

@@ -74,13 +74,24 @@ def play_motion(args: argparse.Namespace) -> int:
 
 def retarget_cmd(args: argparse.Namespace) -> int:
     import wmimic
-    from wmimic.jointmap import load_joint_map
+    from wmimic.bvh import read_bvh
+    from wmimic.jointmap import guess_joint_map, load_joint_map
+    from wmimic.mjcf import model_name
     from wmimic.retarget_batch import RetargetOptions, retarget_file, retarget_folder
     from wmimic.retarget_report import format_report
 
-    jmap = load_joint_map(args.map)
     model = wmimic.character_file(args.model or "")
     mjm = wmimic.load_mjcf(model)
+    if args.map == "auto":
+        take = args.bvh if not os.path.isdir(args.bvh) else next(
+            (os.path.join(args.bvh, f) for f in sorted(os.listdir(args.bvh)) if f.lower().endswith(".bvh")), None)
+        if take is None:
+            raise FileNotFoundError(f"{args.bvh}: no .bvh files in the folder")
+        jmap = guess_joint_map(read_bvh(take).names, model_name(mjm), take)
+        print(f"joint map: {os.path.basename(jmap.path)}, the shipped map for {model_name(mjm)!r} whose joints "
+              f"{os.path.basename(take)} has (--map names another)")
+    else:
+        jmap = load_joint_map(args.map)
     opts = RetargetOptions(units=args.units, start=args.start, end=args.end, fps=args.fps, loop=args.loop,
                            cycle=args.cycle, refine=not args.no_refine, iterations=args.iterations,
                            foot_lock=args.foot_lock, device=args.device)
@@ -462,7 +473,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bvh", required=True, help="the BVH file, or a folder: every .bvh take in it")
     p.add_argument("--out", required=True, help="output clip (.npz; the report goes beside it as .retarget.json), or "
                    "with a folder as --bvh the output folder (a clip and report per take, and report.csv)")
-    p.add_argument("--map", default="cmu", help="joint map: a shipped one (cmu, mixamo) or a JSON file")
+    p.add_argument("--map", default="auto",
+                   help="joint map: a shipped one (cmu, mixamo), a JSON file, or auto: the shipped map for the "
+                        "character whose source joints the BVH file (a folder's first take) all has")
     p.add_argument("--units", default=None, help="metres per BVH unit, or m, cm, mm, inch, cmu (default: the map's)")
     p.add_argument("--model", default=None, help="MJCF character (default: the shipped humanoid)")
     p.add_argument("--start", type=_number(float, 0.0), default=0.0, help="start of the range [s]")

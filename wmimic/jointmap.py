@@ -82,6 +82,47 @@ def shipped_maps() -> list[str]:
     return sorted(p.name[:-5] for p in importlib.resources.files("wmimic.maps").iterdir() if p.name.endswith(".json"))
 
 
+def source_joints(jmap: JointMap) -> list[str]:
+    """Every source joint the map names (root point, legs, bodies' joints and directions, keypoints), sorted."""
+    names = set(jmap.root_point)
+    for source, _ in jmap.legs:
+        names.update(source)
+    for b in jmap.bodies.values():
+        names.add(b.joint)
+        names.update(b.aim)
+        if b.side is not None:
+            names.update(b.side)
+    names.update(k.joint for k in jmap.keypoints)
+    return sorted(names)
+
+
+def guess_joint_map(joint_names: list[str], character: str, where: str) -> JointMap:
+    """The shipped map for ``character`` (its MJCF model name) whose source joints are all among ``joint_names``
+    (a BVH's, compared after a namespace prefix such as ``mixamorig:``); where several are, the one naming the most
+    of them.
+
+    Raises:
+      RetargetError: naming ``where`` (the BVH file), when no shipped map for the character fits, with each map's
+        missing joints.
+    """
+    have = set(joint_names) | {n.rsplit(":", 1)[-1] for n in joint_names}
+    fits, misses = [], {}
+    for name in shipped_maps():
+        jmap = load_joint_map(name)
+        if jmap.character != character:
+            continue
+        missing = [j for j in source_joints(jmap) if j not in have]
+        if missing:
+            misses[name] = missing
+        else:
+            fits.append((len(source_joints(jmap)), name, jmap))
+    if not fits:
+        detail = "; ".join(f"{n} lacks {', '.join(m[:6])}{' ...' if len(m) > 6 else ''}" for n, m in misses.items())
+        raise RetargetError(f"{where}: no shipped joint map for character {character!r} fits its joints "
+                            f"({detail or 'there is none for that character'}); give one with --map FILE.json")
+    return max(fits, key=lambda f: (f[0], f[1]))[2]
+
+
 def _axis(text, where: str, key: str) -> np.ndarray:
     if not (isinstance(text, str) and len(text) == 2 and text[0] in "+-" and text[1] in "xyz"):
         raise RetargetError(f"{where}: field {key!r} is {text!r}, expected an axis such as '+y' or '-z'")
