@@ -130,7 +130,7 @@ def termination(
     nq: int,
     root: int,
     time_limit: float,
-    clip_end: float,
+    clip_end: wp.array[float],
     root_rot_fail: int,
     body_fall: wp.array[int],
     # Data in:
@@ -151,7 +151,8 @@ def termination(
     """A world falls when its state is not finite, when a body flagged in ``body_fall`` touches the ground (the
     first such body is ``end_body``), or when (``root_rot_fail``) its root's rotation is more than pi/2 from the
     reference root's (DeepMimic's CheckRootRotFail; ``root_angle`` [rad] is that angle, in every world). Otherwise
-    it times out at ``time_limit`` (the learner bootstraps it), or, for clips that do not loop (``clip_end`` > 0), it
+    it times out at ``time_limit`` (the learner bootstraps it), or, for clips that do not loop (the world's
+    ``clip_end`` > 0), it
     ends at the clip's end (``clip_done``: a terminal state, as in DeepMimic, where nothing follows). ``end_kind``
     says which, by precedence: a state not finite, a contact, the root rotation, the clip's end, the time limit.
     Launch dim: nworld."""
@@ -171,7 +172,8 @@ def termination(
     for i in range(nq):
         if not wp.isfinite(qpos[worldid, i]):
             kind = END_NOT_FINITE
-    if kind == END_NONE and clip_end > 0.0 and clip_time[worldid] >= clip_end - 1.0e-6:
+    end = clip_end[worldid]
+    if kind == END_NONE and end > 0.0 and clip_time[worldid] >= end - 1.0e-6:
         kind = END_CLIP
     if kind == END_NONE and episode_time[worldid] >= time_limit - 1.0e-6:
         kind = END_TIME_LIMIT

@@ -14,29 +14,38 @@ def reference_state(
     jnt_type: wp.array[int],
     jnt_qposadr: wp.array[int],
     jnt_dofadr: wp.array[int],
-    # Motion:
-    nframe: int,
-    wrap: int,
-    free_root: int,
-    frame_qpos: wp.array2d[float],
-    frame_qvel: wp.array2d[float],
-    frame_times: wp.array[float],
-    cycle: wp.vec4,
+    # Clips (one after another: a library, or one clip):
+    clip_adr: wp.array[int],
+    clip_nframe: wp.array[int],
+    clip_wrap: wp.array[int],
+    clip_free_root: wp.array[int],
+    clip_cycle: wp.array[wp.vec4],
+    all_qpos: wp.array2d[float],
+    all_qvel: wp.array2d[float],
+    all_times: wp.array[float],
     # Data in:
+    clip: wp.array[int],
     time: wp.array[float],
     # Data out:
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
 ):
-    """Reference state at ``time[worldid]``. Launch dim: nworld.
+    """Reference state of clip ``clip[worldid]`` at ``time[worldid]``. Launch dim: nworld.
 
-    Positions and hinge/slide angles are interpolated linearly, quaternions by slerp on the short arc, velocities
-    linearly between per-frame values. ``wrap`` clips repeat with the cycle transform ``cycle`` = (cos yaw, sin yaw,
-    tx, ty) applied once per cycle to the root's horizontal position, heading and world linear velocity; other
-    clips hold their first or last frame outside [0, duration] with zero velocity.
+    The clips' frames lie one after another in ``all_*``: clip c's are rows ``clip_adr[c]`` on, ``clip_nframe[c]``
+    of them, their times from 0. Positions and hinge/slide angles are interpolated linearly, quaternions by slerp on
+    the short arc, velocities linearly between per-frame values. ``wrap`` clips repeat with the cycle transform
+    ``clip_cycle`` = (cos yaw, sin yaw, tx, ty) applied once per cycle to the root's horizontal position, heading
+    and world linear velocity; other clips hold their first or last frame outside [0, duration] with zero velocity.
     """
     worldid = wp.tid()
-    duration = frame_times[nframe - 1]
+    cid = clip[worldid]
+    adr = clip_adr[cid]
+    nframe = clip_nframe[cid]
+    wrap = clip_wrap[cid]
+    free_root = clip_free_root[cid]
+    cycle = clip_cycle[cid]
+    duration = all_times[adr + nframe - 1]
     t = time[worldid]
     ncycle = int(0)
     vscale = float(1.0)
@@ -53,15 +62,15 @@ def reference_state(
     hi = nframe - 1
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if frame_times[mid] <= t:
+        if all_times[adr + mid] <= t:
             lo = mid
         else:
             hi = mid
-    i0 = lo
-    i1 = wp.min(lo + 1, nframe - 1)
     alpha = float(0.0)
-    if i1 > i0:
-        alpha = wp.clamp((t - frame_times[i0]) / (frame_times[i1] - frame_times[i0]), 0.0, 1.0)
+    if wp.min(lo + 1, nframe - 1) > lo:
+        alpha = wp.clamp((t - all_times[adr + lo]) / (all_times[adr + lo + 1] - all_times[adr + lo]), 0.0, 1.0)
+    i0 = adr + lo  # rows of all_*
+    i1 = adr + wp.min(lo + 1, nframe - 1)
 
     for jid in range(njnt):
         jtype = jnt_type[jid]
@@ -72,19 +81,19 @@ def reference_state(
         if jtype == JNT_FREE:
             nqj = 3
             nvj = 6
-            qa = quat_normalize(qpos_quat(frame_qpos, i0, qadr + 3))
-            qb = quat_normalize(qpos_quat(frame_qpos, i1, qadr + 3))
+            qa = quat_normalize(qpos_quat(all_qpos, i0, qadr + 3))
+            qb = quat_normalize(qpos_quat(all_qpos, i1, qadr + 3))
             store_qpos_quat(qpos, worldid, qadr + 3, quat_slerp(qa, qb, alpha))
         elif jtype == JNT_BALL:
             nqj = 0
             nvj = 3
-            qa = quat_normalize(qpos_quat(frame_qpos, i0, qadr))
-            qb = quat_normalize(qpos_quat(frame_qpos, i1, qadr))
+            qa = quat_normalize(qpos_quat(all_qpos, i0, qadr))
+            qb = quat_normalize(qpos_quat(all_qpos, i1, qadr))
             store_qpos_quat(qpos, worldid, qadr, quat_slerp(qa, qb, alpha))
         for k in range(nqj):
-            qpos[worldid, qadr + k] = (1.0 - alpha) * frame_qpos[i0, qadr + k] + alpha * frame_qpos[i1, qadr + k]
+            qpos[worldid, qadr + k] = (1.0 - alpha) * all_qpos[i0, qadr + k] + alpha * all_qpos[i1, qadr + k]
         for k in range(nvj):
-            vk = (1.0 - alpha) * frame_qvel[i0, dadr + k] + alpha * frame_qvel[i1, dadr + k]
+            vk = (1.0 - alpha) * all_qvel[i0, dadr + k] + alpha * all_qvel[i1, dadr + k]
             qvel[worldid, dadr + k] = vscale * vk
 
     if free_root != 0 and ncycle != 0:

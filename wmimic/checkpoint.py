@@ -130,8 +130,20 @@ def export_policy(checkpoint: str | os.PathLike, out: str | os.PathLike) -> dict
             "bytes": out.stat().st_size}
 
 
-def check_compatible(ckpt: dict, env, path):
-    """Raises TrainingError when the checkpoint's policy does not fit ``env`` (observation, action, character)."""
+def check_compatible(ckpt: dict, env, path, same_clips: bool = False):
+    """Raises TrainingError when the checkpoint's policy does not fit ``env`` (observation, action, character);
+    with ``same_clips`` (a resume) also when ``env``'s clips are not the ones it was trained on (names and frames,
+    :func:`wmimic.motion.clip_hashes`; checkpoints before the library have no record and are not checked)."""
     for key, ours in (("obs_dim", env.obs_dim), ("action_dim", env.action_dim), ("character", env.m.body_names)):
         if ckpt[key] != ours:
             raise TrainingError(f"checkpoint {path}: {key} {ckpt[key]!r} does not match this environment's {ours!r}")
+    if same_clips and "clips" in ckpt:
+        from wmimic.motion import clip_hashes
+
+        ours = clip_hashes(env.clips)
+        if [list(c) for c in ckpt["clips"]] != ours:
+            theirs = [c[0] for c in ckpt["clips"]]
+            changed = [n for (n, h), (n2, h2) in zip(ckpt["clips"], ours) if n == n2 and h != h2]
+            raise TrainingError(f"checkpoint {path}: trained on the clips {theirs}; --motion "
+                                f"{env.cfg.motion} now gives {[c[0] for c in ours]}"
+                                + (f" (other frames under the names {changed})" if changed else ""))

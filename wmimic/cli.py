@@ -392,10 +392,17 @@ def eval_cmd(args: argparse.Namespace) -> int:
     import csv
     import json
 
-    from wmimic.evaluation import CLIP_COLUMNS, clip_files, evaluate, evaluate_clips
+    from wmimic.checkpoint import load_checkpoint
+    from wmimic.evaluation import CLIP_COLUMNS, evaluate, evaluate_clips
+    from wmimic.motion import clip_files
 
-    if args.motion is not None:
-        table = evaluate_clips(args.checkpoint, clip_files(args.motion), episodes=args.episodes, device=args.device,
+    motion = args.motion
+    if motion is None:  # a policy of a library: the table of its clips
+        spec = load_checkpoint(args.checkpoint)["config"]["env"]["motion"]
+        if os.path.isdir(spec) or len(clip_files(spec)) > 1:
+            motion = spec
+    if motion is not None:
+        table = evaluate_clips(args.checkpoint, clip_files(motion), episodes=args.episodes, device=args.device,
                                seconds=args.seconds, physics=args.physics)
         out = pathlib.Path(args.json or pathlib.Path(args.checkpoint).with_suffix(".clips.json"))
         if out.suffix == ".csv":
@@ -515,7 +522,8 @@ def main(argv: list[str] | None = None) -> int:
 
     p = command("train", "train a policy to imitate a clip with PPO")
     p.add_argument("--motion", default=None, help="shipped clip name or a clip file (default: the character's shipped "
-                   "clip, the walk for the humanoid)")
+                   "clip, the walk for the humanoid); or a library for one policy: a folder of clips, or clips "
+                   "separated by commas (each world draws a clip, those that fail more more often)")
     p.add_argument("--model", default=None, help="MJCF character: a file or a shipped character's name (humanoid, "
                    "humanoid_hinge; default: the humanoid)")
     p.add_argument("--num-envs", type=COUNT, default=None, help="worlds (default: 64 on CPU, 4096 on CUDA)")
@@ -583,7 +591,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="who steps the physics (default: the run's; auto is MuJoCo C on the CPU)")
     p.add_argument("--motion", default=None, metavar="CLIPS",
                    help="evaluate on these clips instead of the run's, one after another, as a table: a folder of "
-                        "clips, or clip files and shipped names separated by commas (written as JSON and CSV)")
+                        "clips, or clip files and shipped names separated by commas (written as JSON and CSV); a "
+                        "policy trained on a library gets the table of its clips without it")
     p.set_defaults(func=eval_cmd)
 
     p = command("plot", "plot the learning curves of one or more run directories (their metrics.csv)")

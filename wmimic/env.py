@@ -24,7 +24,7 @@ from wmimic.character import character_file
 from wmimic.io import make_data, put_model
 from wmimic.mjcf import load_mjcf
 from wmimic.kernels import env as _env
-from wmimic.motion import Termination, load_motion
+from wmimic.motion import Motion, MotionLibrary, Termination, load_clips
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
@@ -160,7 +160,9 @@ class ImitationEnv:
         self.m = m = put_model(mjm, device=device)
         self.device = m.device
         self.torch_device = wp.device_to_torch(m.device)
-        self.motion = load_motion(cfg.motion, m)
+        self.clips: Motion | MotionLibrary = load_clips(cfg.motion, m)
+        """The reference: one clip, or a library of clips each world draws one of (:meth:`clip_weights`)."""
+        self.nclip = len(self.clips.clips)
         if m.nact == 0 or m.pd_missing:
             raise ValueError(f"{mjm.names[:40]!r}...: the character needs PD-driven joints ({m.pd_missing})")
         n = self.num_envs = cfg.num_envs
@@ -179,14 +181,23 @@ class ImitationEnv:
         self.d_target = [make_data(m, n) for _ in targets]
         self._target_steps = tuple(targets)
         self._root = root_body(m)
-        self._clip_end = 0.0 if self.motion.loop == "wrap" else float(self.motion.duration)
         self._gen = torch.Generator(device=self.torch_device).manual_seed(seed)
         td = self.torch_device
+        self._clip_dur = torch.tensor([c.duration for c in self.clips.clips], dtype=torch.float32, device=td)
+        self._clip_loops = torch.tensor([c.loop == "wrap" for c in self.clips.clips], device=td)
+        self._clip_id = torch.zeros(n, dtype=torch.int32, device=td)
+        self._clip_end = torch.zeros(n, device=td)
+        """Per world: the clip time its episode ends at (its clip's duration), 0 for a looping clip."""
+        self._clip_episodes = torch.zeros(self.nclip, dtype=torch.float64, device=td)
+        self._clip_falls = torch.zeros(self.nclip, dtype=torch.float64, device=td)
         self._t0 = torch.zeros(n, device=td)
         self._episode_time = torch.zeros(n, device=td)
         if min(cfg.imitation_weight, cfg.task_weight) < 0 or not cfg.imitation_weight + cfg.task_weight > 0:
             raise ValueError(f"imitation_weight {cfg.imitation_weight} and task_weight {cfg.task_weight} must not be "
                              f"negative, and not both 0")
+        if self.nclip > 1 and cfg.task != "none":
+            raise ValueError(f"task {cfg.task}: a task trains on one clip; --motion {cfg.motion} is a library of "
+                             f"{self.nclip} clips")
         self.task = make_task(cfg.task, TaskView(self), cfg.task_options)
         """The goal (wmimic.tasks); the task ``none`` is imitation alone."""
         self.obs_dim = self._goal_col + self.task.goal_dim
@@ -218,7 +229,8 @@ class ImitationEnv:
             ("action", self._action), ("policy_action", self._policy_action), ("obs", self._obs),
             ("final_obs", self._final_obs), ("done", self._done), ("fall", self._fall_flag),
             ("timeout", self._timeout), ("clip_done", self._clip_done), ("target_time", self._target_time),
-            ("end_kind", self._end_kind), ("end_body", self._end_body), ("root_angle", self._root_angle))}
+            ("end_kind", self._end_kind), ("end_body", self._end_body), ("root_angle", self._root_angle),
+            ("clip_id", self._clip_id), ("clip_end", self._clip_end))}
         self.restarts = True
         """Finished worlds restart (RSI) at once; False: they play on from where they ended (``wmimic play``)."""
         self._reward = reward_buffers(m, n)
@@ -233,12 +245,36 @@ class ImitationEnv:
                 raise ValueError(f"physics='mujoco' steps on the CPU; the env's device is {self.device}")
             self._mj_init()
 
+    @property
+    def motion(self) -> Motion:
+        """The reference clip; for a library, an error (its clips are ``clips.clips``)."""
+        if self.nclip > 1:
+            raise ValueError(f"--motion {self.cfg.motion} is a library of {self.nclip} clips "
+                             f"({', '.join(self.clips.names)}), not one clip")
+        return self.clips.clips[0]
+
+    def clip_weights(self) -> torch.Tensor:
+        """The chance of each clip being drawn at a restart (nclip,): proportional to its failure rate so far,
+        (falls + 1) / (episodes + 2) over the episodes that ended (each count decaying by ``CLIP_DECAY`` per
+        control step), so that clips which fail more are drawn more (adaptive sampling, as mjlab's tracking command
+        and PHC's hard-negative mining), and never less than half of uniform."""
+        rate = (self._clip_falls + 1.0) / (self._clip_episodes + 2.0)
+        return 0.5 / self.nclip + 0.5 * rate / rate.sum()
+
+    CLIP_DECAY = 0.99
+    """Decay of the clips' episode and fall counts per control step (about the last hundred steps' episode ends
+    count: a few iterations)."""
+
+    def clip_of_worlds(self) -> torch.Tensor:
+        """Each world's clip in ``clips.clips`` (num_envs,) int32, a copy."""
+        return self._clip_id.clone()
+
     # -- helpers -------------------------------------------------------------------------------------------
 
     def _termination(self, cfg: EnvConfig, m) -> Termination:
         """The clip's termination settings with the task's and the config's overrides, fall bodies resolved to
         names."""
-        clip = self.motion.termination
+        clip = self.clips.clips[0].termination  # a library's clips share theirs
         contacts = cfg.fall_contacts if cfg.fall_contacts is not None else clip.fall_contacts
         names = m.body_names
         if contacts is None:
@@ -254,17 +290,22 @@ class ImitationEnv:
 
     def _set_clip_time(self):
         self._clip_time.copy_(self._t0 + self._episode_time)
-        dur = float(self.motion.duration)
-        if self.motion.loop == "wrap":
-            self._phase.copy_(torch.remainder(self._clip_time, dur) / dur)
+        if self.nclip == 1:
+            dur = float(self.motion.duration)
+            if self.motion.loop == "wrap":
+                self._phase.copy_(torch.remainder(self._clip_time, dur) / dur)
+            else:
+                self._phase.copy_(torch.clamp(self._clip_time / dur, 0.0, 1.0))
         else:
-            self._phase.copy_(torch.clamp(self._clip_time / dur, 0.0, 1.0))
-        reference_state(self.m, self.d_ref, self.motion, self._wp["clip_time"])
+            dur = self._clip_dur[self._clip_id]
+            self._phase.copy_(torch.where(self._clip_loops[self._clip_id], torch.remainder(self._clip_time, dur) / dur,
+                                          torch.clamp(self._clip_time / dur, 0.0, 1.0)))
+        reference_state(self.m, self.d_ref, self.clips, self._wp["clip_time"], self._wp["clip_id"])
         self.task.adjust_reference(self.d_ref, current=True)
         kinematics(self.m, self.d_ref)
         for k, d_target in zip(self._target_steps, self.d_target):
             torch.add(self._clip_time, k * self.dt, out=self._target_time)
-            reference_state(self.m, d_target, self.motion, self._wp["target_time"])
+            reference_state(self.m, d_target, self.clips, self._wp["target_time"], self._wp["clip_id"])
             self.task.adjust_reference(d_target, current=False)
             kinematics(self.m, d_target)
 
@@ -287,15 +328,22 @@ class ImitationEnv:
                       outputs=[self._wp[out]], device=m.device)
         self.task.observe(self._wp[out], self._goal_col)
 
-    def _restart(self, mask: torch.Tensor, start_times: torch.Tensor | None = None):
-        """RSI for the worlds in ``mask`` (N,) bool; ``start_times`` (N,) [s] replaces the random draw."""
+    def _restart(self, mask: torch.Tensor, start_times: torch.Tensor | None = None, clips: torch.Tensor | None = None):
+        """RSI for the worlds in ``mask`` (N,) bool; ``start_times`` (N,) [s] replaces the random draw, and for a
+        library ``clips`` (N,) the draw of each world's clip (:meth:`clip_weights`)."""
+        if self.nclip > 1:
+            if clips is None:
+                clips = torch.multinomial(self.clip_weights(), self.num_envs, replacement=True, generator=self._gen)
+            self._clip_id.copy_(torch.where(mask, clips.to(self.torch_device, torch.int32), self._clip_id))
+        dur = self._clip_dur[self._clip_id]
+        self._clip_end.copy_(torch.where(self._clip_loops[self._clip_id], torch.zeros_like(dur), dur))
         if start_times is None:
             draw = torch.rand(self.num_envs, generator=self._gen, device=self.torch_device)
-            draw *= float(self.motion.duration)
+            draw *= dur if self.nclip > 1 else float(self.motion.duration)
         else:
             draw = start_times.to(self.torch_device, torch.float32)
-        if self._clip_end > 0.0:  # a clip that does not loop: leave at least one control step
-            draw = draw.clamp(max=max(0.0, self._clip_end - self.dt))
+        # a clip that does not loop: leave at least one control step
+        draw = torch.where(self._clip_end > 0.0, torch.minimum(draw, (self._clip_end - self.dt).clamp(min=0.0)), draw)
         limit = self.task.start_limit()
         if limit is not None:
             draw = draw.clamp(max=limit)
@@ -368,10 +416,11 @@ class ImitationEnv:
 
     # -- interface -----------------------------------------------------------------------------------------
 
-    def reset(self, start_times: torch.Tensor | None = None) -> torch.Tensor:
-        """Restarts every world, at random clip times or at ``start_times`` (N,) [s]; returns the observations
-        (N, obs_dim). Later restarts (after a fall or a timeout) draw at random."""
-        self._restart(torch.ones(self.num_envs, dtype=torch.bool, device=self.torch_device), start_times)
+    def reset(self, start_times: torch.Tensor | None = None, clips: torch.Tensor | None = None) -> torch.Tensor:
+        """Restarts every world, at random clip times or at ``start_times`` (N,) [s], on a library's clips drawn
+        or given (``clips`` (N,)); returns the observations (N, obs_dim). Later restarts (after a fall or a
+        timeout) draw at random."""
+        self._restart(torch.ones(self.num_envs, dtype=torch.bool, device=self.torch_device), start_times, clips)
         self._observe("obs")
         return self._obs.clone()
 
@@ -398,7 +447,8 @@ class ImitationEnv:
                 "qacc_warmstart": d.qacc_warmstart.numpy().copy(), "time": d.time.numpy().copy(),
                 "t0": self._t0.cpu().clone(), "episode_time": self._episode_time.cpu().clone(),
                 "steps": self._steps.cpu().clone(), "generator": self._gen.get_state(),
-                "task": self.task.state_dict()}
+                "task": self.task.state_dict(), "clip_id": self._clip_id.cpu().clone(),
+                "clip_episodes": self._clip_episodes.cpu().clone(), "clip_falls": self._clip_falls.cpu().clone()}
 
     def load_state_dict(self, state: dict):
         """Restores a :meth:`state_dict` of an environment of the same configuration."""
@@ -415,6 +465,15 @@ class ImitationEnv:
         self._steps.copy_(state["steps"])
         self._gen.set_state(state["generator"])
         self.task.load_state_dict(state.get("task", {}))
+        if "clip_id" in state:
+            if tuple(state["clip_episodes"].shape) != (self.nclip,):
+                raise ValueError(f"environment state: {tuple(state['clip_episodes'].shape)[0]} clips, this environment "
+                                 f"has {self.nclip}")
+            self._clip_id.copy_(state["clip_id"])
+            self._clip_episodes.copy_(state["clip_episodes"])
+            self._clip_falls.copy_(state["clip_falls"])
+        dur = self._clip_dur[self._clip_id]
+        self._clip_end.copy_(torch.where(self._clip_loops[self._clip_id], torch.zeros_like(dur), dur))
         self._set_clip_time()
         self._observe("obs")
 
@@ -443,7 +502,7 @@ class ImitationEnv:
         r_imitation = self._reward_t["total"]
         r_task = self.task.reward()
         wp.launch(_env.termination, dim=self.num_envs,
-                  inputs=[m.nbody, m.nq, self._root, float(self.cfg.time_limit), self._clip_end,
+                  inputs=[m.nbody, m.nq, self._root, float(self.cfg.time_limit), self._wp["clip_end"],
                           int(self.termination.root_rot_fail), self._fall, d.body_contact, d.qpos, d.xquat,
                           self.d_ref.xquat, self._wp["episode_time"], self._wp["clip_time"]],
                   outputs=[self._wp["fall"], self._wp["timeout"], self._wp["clip_done"], self._wp["end_kind"],
@@ -475,6 +534,11 @@ class ImitationEnv:
             "terms": terms,
         }
         self.task.update()
+        if self.nclip > 1:  # the library's failure counts, for the clips' weights (sums of 0 and 1: exact in any
+            # order, and no host synchronization)
+            ids = self._clip_id.long()
+            self._clip_episodes.mul_(self.CLIP_DECAY).scatter_add_(0, ids, done.double())
+            self._clip_falls.mul_(self.CLIP_DECAY).scatter_add_(0, ids, fall.double())
         if self.restarts:
             self._restart(done)
         self._observe("obs")

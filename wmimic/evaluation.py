@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import pathlib
 import sys
 
 import numpy as np
@@ -120,21 +119,32 @@ def end_summary(ends: list[EpisodeEnd]) -> dict[str, int]:
     return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
+def start_clips(env: ImitationEnv) -> torch.Tensor:
+    """Each world's clip in an evaluation (num_envs,): world i follows clip i mod the library's size (0 for one
+    clip)."""
+    return torch.arange(env.num_envs) % env.nclip
+
+
 def start_times(env: ImitationEnv) -> torch.Tensor:
     """Returns the fixed start times [s] (num_envs,) of an evaluation: spread over a looping clip, 0 for one that
-    does not loop."""
-    n, motion = env.num_envs, env.motion
-    if motion.loop == "wrap":
-        return torch.arange(n, dtype=torch.float32) * (float(motion.duration) / n)
-    return torch.zeros(n)
+    does not loop; in a library, over each clip among the worlds that follow it (:func:`start_clips`)."""
+    ids = start_clips(env)
+    t0 = torch.zeros(env.num_envs)
+    for c, clip in enumerate(env.clips.clips):
+        worlds = torch.nonzero(ids == c).flatten()
+        if clip.loop == "wrap" and len(worlds):
+            t0[worlds] = torch.arange(len(worlds), dtype=torch.float32) * (float(clip.duration) / len(worlds))
+    return t0
 
 
 def episode_steps(env: ImitationEnv, t0: torch.Tensor) -> np.ndarray:
-    """Returns the most control steps each world's episode can last from clip time ``t0`` (num_envs,)."""
+    """Returns the most control steps each world's episode can last from clip time ``t0`` (num_envs,), each world
+    on its clip of :func:`start_clips`."""
     limit = int(round(env.cfg.time_limit / env.dt))
-    if env.motion.loop == "wrap":
-        return np.full(env.num_envs, limit)
-    to_end = np.ceil((float(env.motion.duration) - t0.cpu().numpy().astype(np.float64)) / env.dt - 1e-6)
+    clips = [env.clips.clips[c] for c in start_clips(env).tolist()]
+    t = t0.cpu().numpy().astype(np.float64)
+    to_end = np.array([np.inf if c.loop == "wrap" else np.ceil((float(c.duration) - t[i]) / env.dt - 1e-6)
+                       for i, c in enumerate(clips)])
     return np.minimum(limit, np.maximum(to_end, 1)).astype(int)
 
 
@@ -144,7 +154,7 @@ def run_episodes(env: ImitationEnv, model: ActorCritic, deterministic: bool = Tr
     metrics (see :func:`evaluate`)."""
     t0 = start_times(env)
     env.task.evaluation_goals(env.cfg.time_limit)
-    obs = env.reset(t0)
+    obs = env.reset(t0, start_clips(env))
     max_steps = episode_steps(env, t0)
     n = env.num_envs
     joints = [j for j in range(env.m.njnt) if env.m.host["jnt_type"][j] != JointType.FREE]
@@ -294,7 +304,7 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
                  f" for policies trained with --task {t}" for t in others]
         raise ValueError(f"{checkpoint}: {'; '.join(owned)}; this policy's task is {env.task.name!r}")
     env.task.play_goals(given.get(env.task.name, {}), seconds)
-    obs = env.reset(start_times(env))
+    obs = env.reset(start_times(env), start_clips(env))
     env.restarts = False  # a world that ended plays on from where it ended
     ends = EndRecorder(env)
     sources = {"qpos": env.d.qpos, "xpos": env.d.xpos, "xquat": env.d.xquat, "ref_qpos": env.d_ref.qpos,
@@ -326,22 +336,6 @@ def rollout(checkpoint: str | os.PathLike, num_envs: int = 1, seconds: float = 5
 CLIP_COLUMNS = ("clip", "episodes", "falls", "fall_rate", "normalized_return", "body_pos_err_heading",
                 "body_pos_err_world", "root_pos_err_final")
 """The columns of :func:`evaluate_clips`' table."""
-
-
-def clip_files(spec: str) -> list[str]:
-    """The clips of ``spec``: a folder (its ``.npz``, ``.txt`` and ``.json`` clips, sorted by name) or one or more
-    clip files or shipped names separated by commas.
-
-    Raises:
-      FileNotFoundError: a folder with no clips in it.
-    """
-    if os.path.isdir(spec):
-        clips = sorted(str(p) for p in pathlib.Path(spec).iterdir()
-                       if p.suffix in (".npz", ".txt", ".json") and not p.name.endswith(".retarget.json"))
-        if not clips:
-            raise FileNotFoundError(f"{spec}: no clips (.npz, .txt, .json) in the folder")
-        return clips
-    return [c.strip() for c in spec.split(",") if c.strip()]
 
 
 def evaluate_clips(checkpoint: str | os.PathLike, clips: list[str], episodes: int = 16, device: str | None = None,

@@ -35,9 +35,11 @@ linear velocity and body-frame angular velocity for the free joint, body-frame a
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib.resources
 import json
 import os
+import pathlib
 import tempfile
 
 import mujoco
@@ -162,16 +164,66 @@ class Motion:
         rot = np.array([[c, -s], [s, c]])
         return dyaw, self.qpos[-1, :2] - rot @ self.qpos[0, :2]
 
+    @property
+    def clips(self) -> tuple[Motion, ...]:
+        """The clip as a library of one (:class:`MotionLibrary` has the same)."""
+        return (self,)
+
     def device_arrays(self, device: str) -> dict[str, wp.array]:
-        """The clip's arrays on a Warp device (cached)."""
+        """The clip's arrays on a Warp device, as a library of one (cached; :func:`clip_arrays`)."""
         if device not in self._device:
-            dyaw, trans = self.cycle_transform()
-            self._device[device] = {
-                "qpos": wp.array(self.qpos, dtype=float, device=device),
-                "qvel": wp.array(self.qvel, dtype=float, device=device),
-                "frame_times": wp.array(self.frame_times, dtype=float, device=device),
-                "cycle": wp.vec4(np.cos(dyaw), np.sin(dyaw), trans[0], trans[1]),
-            }
+            self._device[device] = clip_arrays(self.clips, device)
+        return self._device[device]
+
+
+def clip_arrays(clips: tuple[Motion, ...], device: str) -> dict[str, wp.array]:
+    """The clips' frames one after another and each clip's first row, frame count, loop, free root and cycle
+    transform (cos yaw, sin yaw, tx, ty), on ``device``: what kernels/reference.reference_state reads."""
+    cycles = []
+    for c in clips:
+        dyaw, trans = c.cycle_transform()
+        cycles.append((np.cos(dyaw), np.sin(dyaw), trans[0], trans[1]))
+    nframe = np.array([c.nframe for c in clips], dtype=np.int32)
+    return {
+        "clip_adr": wp.array(np.cumsum(nframe) - nframe, dtype=int, device=device),
+        "clip_nframe": wp.array(nframe, dtype=int, device=device),
+        "clip_wrap": wp.array([int(c.loop == "wrap") for c in clips], dtype=int, device=device),
+        "clip_free_root": wp.array([int(c.free_root) for c in clips], dtype=int, device=device),
+        "clip_cycle": wp.array(np.array(cycles, dtype=np.float32), dtype=wp.vec4, device=device),
+        "qpos": wp.array(np.concatenate([c.qpos for c in clips]), dtype=float, device=device),
+        "qvel": wp.array(np.concatenate([c.qvel for c in clips]), dtype=float, device=device),
+        "frame_times": wp.array(np.concatenate([c.frame_times for c in clips]), dtype=float, device=device),
+    }
+
+
+@dataclasses.dataclass
+class MotionLibrary:
+    """Several clips of one character that one policy imitates (``wmimic train --motion DIR``): each world follows
+    one of them (:func:`wmimic.reference_state` with ``clip``)."""
+
+    clips: tuple[Motion, ...]
+    _device: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        if not self.clips:
+            raise MotionError("a motion library needs at least one clip")
+        chars = {c.character for c in self.clips}
+        if len(chars) > 1:
+            raise MotionError(f"a motion library's clips are for one character; these are for {sorted(chars)}: "
+                              + ", ".join(f"{c.name} ({c.character})" for c in self.clips))
+        terms = {c.termination for c in self.clips}
+        if len(terms) > 1:
+            raise MotionError("a motion library's clips share one termination (fall set, root-rotation failure); "
+                              "these differ: " + ", ".join(f"{c.name}: {c.termination}" for c in self.clips))
+
+    @property
+    def names(self) -> list[str]:
+        return [c.name for c in self.clips]
+
+    def device_arrays(self, device: str) -> dict[str, wp.array]:
+        """The library's arrays on a Warp device (cached; :func:`clip_arrays`)."""
+        if device not in self._device:
+            self._device[device] = clip_arrays(self.clips, device)
         return self._device[device]
 
 
@@ -424,6 +476,44 @@ def motion_path(path_or_name: str | os.PathLike) -> str:
     if s not in shipped:
         raise FileNotFoundError(f"unknown motion {s!r}: not a file, and the shipped clips are {shipped}")
     return str(importlib.resources.files("wmimic.motions") / f"{s}.npz")
+
+
+def clip_hashes(clips: Motion | MotionLibrary) -> list[list[str]]:
+    """[name, sha256 of its frames, times and loop] per clip: what a checkpoint records of the clips it learned,
+    so that resuming or evaluating on other frames under the same names is refused."""
+    out = []
+    for c in clips.clips:
+        h = hashlib.sha256()
+        for a in (np.ascontiguousarray(c.qpos, dtype=np.float64), np.ascontiguousarray(c.frame_times, np.float64)):
+            h.update(a.tobytes())
+        h.update(c.loop.encode())
+        out.append([c.name, h.hexdigest()])
+    return out
+
+
+def clip_files(spec: str) -> list[str]:
+    """The clips of ``spec``: a folder (its ``.npz``, ``.txt`` and ``.json`` clips, sorted by name) or one or more
+    clip files or shipped names separated by commas.
+
+    Raises:
+      FileNotFoundError: a folder with no clips in it.
+    """
+    if os.path.isdir(spec):
+        clips = sorted(str(p) for p in pathlib.Path(spec).iterdir()
+                       if p.suffix in (".npz", ".txt", ".json") and not p.name.endswith(".retarget.json"))
+        if not clips:
+            raise FileNotFoundError(f"{spec}: no clips (.npz, .txt, .json) in the folder")
+        return clips
+    return [c.strip() for c in spec.split(",") if c.strip()]
+
+
+def load_clips(spec: str, m: Model) -> Motion | MotionLibrary:
+    """One clip (a shipped name or a file: :func:`load_motion`), or a library of several (a folder, or names and
+    files separated by commas: :func:`clip_files`) of the model ``m``."""
+    files = clip_files(os.fspath(spec))
+    if len(files) == 1 and not os.path.isdir(os.fspath(spec)):
+        return load_motion(files[0], m)
+    return MotionLibrary(tuple(load_motion(f, m) for f in files))
 
 
 def load_motion(path_or_name: str | os.PathLike, m: Model) -> Motion:

@@ -34,6 +34,7 @@ from wmimic.checkpoint import (
 from wmimic.config import TrainConfig
 from wmimic.env import ImitationEnv
 from wmimic.evaluation import run_episodes
+from wmimic.motion import clip_hashes
 from wmimic.ppo import PPO, ActorCritic, explained_variance
 from wmimic.reward import REWARD_TERMS
 from wmimic.storage import RolloutStorage
@@ -198,9 +199,17 @@ class Runner:
                      "model": self.model.state_dict(), "ppo": self.ppo.state_dict(),
                      "rng": self._rng_state(), "iteration": self.iteration, "best": self.best,
                      "eval": self.last_eval, "env_steps": self.env_steps, "wall_s": self.wall,
-                     "config": self.cfg.to_dict(), "obs_dim": env.obs_dim, "action_dim": env.action_dim,
+                     "config": self.cfg.to_dict(), "clips": clip_hashes(env.clips), "obs_dim": env.obs_dim,
+                     "action_dim": env.action_dim,
                      "character": env.m.body_names, "env_state": env.state_dict(),
                      "ep_return": self.storage.ep_return.cpu().clone()}, path)
+
+    def _clip_columns(self) -> dict:
+        """A library's sampling weights, ``clip_weight/<clip>`` (none for one clip)."""
+        env = self.env
+        if env.nclip == 1:
+            return {}
+        return {f"clip_weight/{name}": float(w) for name, w in zip(env.clips.names, env.clip_weights().tolist())}
 
     def _rng_state(self) -> dict:
         """torch's random state: the CPU generator's, and on CUDA the device's, which samples the actions there."""
@@ -218,7 +227,7 @@ class Runner:
 
     def _load(self, path: pathlib.Path):
         ckpt = load_checkpoint(path, resumable=True)
-        check_compatible(ckpt, self.env, path)
+        check_compatible(ckpt, self.env, path, same_clips=True)
         self.model.load_state_dict(ckpt["model"])
         self.ppo.load_state_dict(ckpt["ppo"])
         self._set_rng_state(ckpt["rng"])
@@ -325,7 +334,7 @@ class Runner:
                 self.wall += time.time() - t_start
                 metrics = {"iteration": self.iteration, "env_steps": self.env_steps,
                            "steps_per_s": batch / (time.time() - t_start), "wall_s": self.wall,
-                           **self.storage.metrics(), **losses}
+                           **self.storage.metrics(), **losses, **self._clip_columns()}
                 if self.eval_env is not None and (self.iteration % cfg.eval_every == 0
                                                   or (finished() and not stop.requested)):
                     self._select(metrics)

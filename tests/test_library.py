@@ -1,0 +1,131 @@
+"""A motion library: one policy, several clips of one character (``wmimic train --motion DIR`` or a comma list);
+each world follows its own clip, drawn more often the more that clip fails, and training resumes exactly."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import shutil
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+from conftest import DEVICE
+
+import wmimic
+from wmimic.checkpoint import TrainingError, load_checkpoint
+from wmimic.cli import main
+from wmimic.config import TrainConfig
+from wmimic.env import EnvConfig, ImitationEnv
+from wmimic.motion import MotionError, MotionLibrary, load_clips, motion_path
+from wmimic.ppo import PPOConfig
+from wmimic.train import train
+
+LIBRARY = "humanoid3d_walk,humanoid3d_run"
+
+
+def test_library_reference_follows_each_worlds_clip():
+    """World i of a library gets clip clip[i]'s reference, as that clip alone gives it (whose interpolation
+    tests/test_reference.py checks against numpy), wraps and cycle transforms included."""
+    m = wmimic.put_model(wmimic.load_mjcf(wmimic.character_file("")), device=DEVICE)
+    lib = load_clips(LIBRARY, m)
+    assert isinstance(lib, MotionLibrary) and lib.names == ["humanoid3d_walk", "humanoid3d_run"]
+    clip = np.array([0, 1, 1, 0, 1], dtype=np.int32)
+    time = np.array([0.1, 0.3, 1.7, 2.9, 5.05], dtype=np.float32)  # the last three past a cycle's end
+    d = wmimic.make_data(m, len(clip))
+    wmimic.reference_state(m, d, lib, wp.array(time, dtype=float, device=DEVICE),
+                           wp.array(clip, dtype=int, device=DEVICE))
+    for c, motion in enumerate(lib.clips):
+        one = wmimic.make_data(m, len(clip))
+        wmimic.reference_state(m, one, motion, wp.array(time, dtype=float, device=DEVICE))
+        rows = clip == c
+        np.testing.assert_allclose(d.qpos.numpy()[rows], one.qpos.numpy()[rows], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(d.qvel.numpy()[rows], one.qvel.numpy()[rows], rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match="a library of 2 clips needs each world's clip"):
+        wmimic.reference_state(m, d, lib, wp.array(time, dtype=float, device=DEVICE))
+
+
+def test_library_refuses_mixed_clips(tmp_path):
+    """The clips of a library are of one character and share one termination; else the error names them."""
+    m = wmimic.put_model(wmimic.load_mjcf(wmimic.character_file("")), device=DEVICE)
+    shutil.copy(motion_path("humanoid3d_walk"), tmp_path / "walk.npz")
+    with np.load(motion_path("humanoid3d_walk")) as z:
+        doc = {k: z[k] for k in z.files}
+    np.savez(tmp_path / "flip.npz", **{**doc, "root_rot_fail": np.array(False)})
+    with pytest.raises(MotionError, match=r"share one termination .*flip: Termination\(.*root_rot_fail=False"):
+        load_clips(str(tmp_path), m)
+    walk = load_clips("humanoid3d_walk", m)
+    with pytest.raises(MotionError, match=r"one character; these are for \['humanoid', 'other'\]"):
+        MotionLibrary((walk, dataclasses.replace(walk, character="other")))
+
+
+def test_library_draws_clips_by_their_failures():
+    """A restart draws each world's clip with chance 1/2 uniform + 1/2 the clip's share of (falls + 1) /
+    (episodes + 2); the counts come from the episodes that end, per clip."""
+    env = ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=400), device=DEVICE, seed=3)
+    env.reset()
+    env._clip_episodes.copy_(torch.tensor([10.0, 10.0], dtype=torch.float64))
+    env._clip_falls.copy_(torch.tensor([0.0, 8.0], dtype=torch.float64))
+    # by hand: rates 1/12 and 9/12, shares 0.1 and 0.9, weights 0.25 + 0.05 and 0.25 + 0.45
+    np.testing.assert_allclose(env.clip_weights().cpu().numpy(), [0.3, 0.7], rtol=1e-12)
+    env.reset()
+    share = float((env.clip_of_worlds() == 1).double().mean())
+    assert abs(share - 0.7) < 0.07, share  # 400 draws: 3 standard deviations
+    env._clip_episodes.zero_()
+    env._clip_falls.zero_()
+    rng = np.random.default_rng(0)
+    ended = np.zeros(2)
+    fell = np.zeros(2)
+    for _ in range(40):  # large random actions: worlds fall
+        clips = env.clip_of_worlds().cpu().numpy()
+        _, _, done, info = env.step(torch.as_tensor(rng.normal(size=(400, env.action_dim)) * 3, dtype=torch.float32,
+                                                    device=env.torch_device))
+        ended = ended * env.CLIP_DECAY + np.bincount(clips[done.cpu().numpy()], minlength=2)
+        fell = fell * env.CLIP_DECAY + np.bincount(clips[info["fall"].cpu().numpy()], minlength=2)
+    assert fell.sum() > 10
+    np.testing.assert_allclose(env._clip_episodes.cpu().numpy(), ended, rtol=1e-12)
+    np.testing.assert_allclose(env._clip_falls.cpu().numpy(), fell, rtol=1e-12)
+
+
+def test_library_needs_task_none():
+    with pytest.raises(ValueError, match="task heading: a task trains on one clip; --motion .* is a library of 2"):
+        ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=2, task="heading"), device=DEVICE)
+
+
+def _cfg(out, motion, iterations):
+    return TrainConfig(env=EnvConfig(motion=motion, num_envs=6, time_limit=1.0),
+                       ppo=PPOConfig(num_steps=4, num_minibatches=2, num_epochs=2, hidden=(32, 32)),
+                       iterations=iterations, device=DEVICE, out=str(out), seed=5, eval_every=2, eval_envs=4,
+                       eval_seconds=0.3)
+
+
+@pytest.mark.slow
+def test_library_training_resumes_exactly_and_evaluates_per_clip(tmp_path, capsys):
+    """Training on a folder of two clips logs each clip's weight, records the clips (names and frames) in its
+    checkpoints, resumes to the same parameters as a run without a break, refuses to resume once a clip's frames
+    changed, and `wmimic eval` of its policy prints a row per clip."""
+    lib = tmp_path / "clips"
+    lib.mkdir()
+    for name in ("humanoid3d_walk", "humanoid3d_run"):
+        shutil.copy(motion_path(name), lib / f"{name}.npz")
+    train(_cfg(tmp_path / "a", str(lib), 3), progress=False)
+    train(_cfg(tmp_path / "b", str(lib), 2), progress=False)
+    train(_cfg(tmp_path / "b", str(lib), 3), resume=True, progress=False)
+    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k} after resume")
+    assert [c[0] for c in a["clips"]] == ["humanoid3d_run", "humanoid3d_walk"]
+    with open(tmp_path / "a" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    weights = [float(rows[-1][f"clip_weight/{n}"]) for n in ("humanoid3d_run", "humanoid3d_walk")]
+    assert all(w >= 0.25 for w in weights) and sum(weights) == pytest.approx(1.0)
+    shutil.copy(motion_path("humanoid3d_spinkick"), lib / "humanoid3d_walk.npz")
+    with pytest.raises(TrainingError, match=r"other frames under the names \['humanoid3d_walk'\]"):
+        train(_cfg(tmp_path / "b", str(lib), 4), resume=True, progress=False)
+    shutil.copy(motion_path("humanoid3d_walk"), lib / "humanoid3d_walk.npz")
+    capsys.readouterr()
+    assert main(["eval", "--checkpoint", str(tmp_path / "a" / "last.pt"), "--episodes", "2", "--seconds", "0.3",
+                 "--json", str(tmp_path / "lib.json")]) == 0
+    out = capsys.readouterr().out
+    assert "humanoid3d_run.npz" in out and "humanoid3d_walk.npz" in out and "mean" in out
