@@ -93,6 +93,15 @@ def test_library_needs_task_none():
         ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=2, task="heading"), device=DEVICE)
 
 
+def test_library_trains_from_the_command_line(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--motion", LIBRARY, "--iterations", "1", "--num-envs", "4", "--device", DEVICE,
+                 "--eval-every", "0", "--out", str(run), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "library of 2 clips: humanoid3d_walk (1.27 s, loop wrap), humanoid3d_run (0.80 s, loop wrap)" in out
+    assert [c[0] for c in load_checkpoint(run / "last.pt")["clips"]] == ["humanoid3d_walk", "humanoid3d_run"]
+
+
 def _cfg(out, motion, iterations):
     return TrainConfig(env=EnvConfig(motion=motion, num_envs=6, time_limit=1.0),
                        ppo=PPOConfig(num_steps=4, num_minibatches=2, num_epochs=2, hidden=(32, 32)),

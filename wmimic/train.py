@@ -180,7 +180,9 @@ class Runner:
               f"{self.cfg.eval_every} iterations" if self.eval_env is not None else "no evaluations, no best.pt")
         blend = "" if env.cfg.task == "none" else \
             f"; reward {env.cfg.imitation_weight:g} imitation + {env.cfg.task_weight:g} task"
-        return (f"  clip {env.motion.name} ({env.motion.duration:.2f} s, loop {env.motion.loop}); {falls}; "
+        clips = ", ".join(f"{c.name} ({c.duration:.2f} s, loop {c.loop})" for c in env.clips.clips)
+        clips = f"clip {clips}" if env.nclip == 1 else f"library of {env.nclip} clips: {clips}"
+        return (f"  {clips}; {falls}; "
                 f"root-rotation failure {'on' if term.root_rot_fail else 'off'}\n"
                 f"  {env.task.describe()}{blend}\n"
                 f"  observation {env.cfg.obs} ({env.obs_dim} values); {ev}")
