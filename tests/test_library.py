@@ -60,32 +60,72 @@ def test_library_refuses_mixed_clips(tmp_path):
         MotionLibrary((walk, dataclasses.replace(walk, character="other")))
 
 
-def test_library_draws_clips_by_their_failures():
-    """A restart draws each world's clip with chance 1/2 uniform + 1/2 the clip's share of (falls + 1) /
-    (episodes + 2); the counts come from the episodes that end, per clip."""
+def test_library_draws_clips_and_phases_by_their_failures():
+    """A restart draws each world's (clip, start phase bin) with chance half uniform over the bins and half in
+    proportion to the failure rate (falls + 1) / (episodes + 2) of the episodes that started there; the counts come
+    from the episodes that end, per clip and bin."""
     env = ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=400), device=DEVICE, seed=3)
+    nbin = env.PHASE_BINS
+    assert nbin == 8
     env.reset()
-    env._clip_episodes.copy_(torch.tensor([10.0, 10.0], dtype=torch.float64))
-    env._clip_falls.copy_(torch.tensor([0.0, 8.0], dtype=torch.float64))
-    # by hand: rates 1/12 and 9/12, shares 0.1 and 0.9, weights 0.25 + 0.05 and 0.25 + 0.45
+    env._clip_episodes.fill_(10.0)
+    falls = torch.zeros(2, nbin, dtype=torch.float64)
+    falls[1] = 8.0
+    env._clip_falls.copy_(falls.flatten())
+    # by hand: rates 1/12 (walk's bins) and 9/12 (run's), shares 0.1 and 0.9, clip weights 0.25 + 0.05, 0.25 + 0.45
     np.testing.assert_allclose(env.clip_weights().cpu().numpy(), [0.3, 0.7], rtol=1e-12)
     env.reset()
     share = float((env.clip_of_worlds() == 1).double().mean())
     assert abs(share - 0.7) < 0.07, share  # 400 draws: 3 standard deviations
+    falls.zero_()
+    falls[0, 3] = 10.0
+    env._clip_falls.copy_(falls.flatten())
+    # by hand: 15 bins at 1/12 and one (walk's bin 3) at 11/12; that one's chance 0.5 / 16 + 0.5 (11/12) / (26/12)
+    expect = 0.5 / 16 + 0.5 * 11 / 26
+    assert float(env.cell_weights()[3]) == pytest.approx(expect, rel=1e-12)
+    env.reset()
+    walk = env.clip_of_worlds().cpu().numpy() == 0
+    t0 = env._t0.cpu().numpy()
+    duration = env.clips.clips[0].duration
+    in_bin3 = walk & (t0 >= 3 / 8 * duration) & (t0 < 4 / 8 * duration)
+    assert abs(in_bin3.mean() - expect) < 0.065, in_bin3.mean()
     env._clip_episodes.zero_()
     env._clip_falls.zero_()
     rng = np.random.default_rng(0)
-    ended = np.zeros(2)
-    fell = np.zeros(2)
+    ended = np.zeros(2 * nbin)
+    fell = np.zeros(2 * nbin)
     for _ in range(40):  # large random actions: worlds fall
         clips = env.clip_of_worlds().cpu().numpy()
+        start_bin = np.minimum((env._t0.cpu().numpy() / np.array([c.duration for c in env.clips.clips])[clips]
+                                * nbin).astype(int), nbin - 1)
+        cells = clips * nbin + start_bin
         _, _, done, info = env.step(torch.as_tensor(rng.normal(size=(400, env.action_dim)) * 3, dtype=torch.float32,
                                                     device=env.torch_device))
-        ended = ended * env.CLIP_DECAY + np.bincount(clips[done.cpu().numpy()], minlength=2)
-        fell = fell * env.CLIP_DECAY + np.bincount(clips[info["fall"].cpu().numpy()], minlength=2)
+        ended = ended * env.CLIP_DECAY + np.bincount(cells[done.cpu().numpy()], minlength=2 * nbin)
+        fell = fell * env.CLIP_DECAY + np.bincount(cells[info["fall"].cpu().numpy()], minlength=2 * nbin)
     assert fell.sum() > 10
     np.testing.assert_allclose(env._clip_episodes.cpu().numpy(), ended, rtol=1e-12)
     np.testing.assert_allclose(env._clip_falls.cpu().numpy(), fell, rtol=1e-12)
+
+
+def test_library_manifest(tmp_path):
+    """A TOML manifest names the clips (files beside it or shipped names) and their base weights: with no
+    failures counted yet, the draw's chances are the weights' shares; bad entries are refused by field."""
+    shutil.copy(motion_path("humanoid3d_walk"), tmp_path / "walk.npz")
+    manifest = tmp_path / "lib.toml"
+    manifest.write_text('[[clip]]\nfile = "walk.npz"\n\n[[clip]]\nfile = "humanoid3d_run"\nweight = 3\n')
+    env = ImitationEnv(EnvConfig(motion=str(manifest), num_envs=4), device=DEVICE)
+    assert env.clips.names == ["walk", "humanoid3d_run"]
+    np.testing.assert_allclose(env.clip_weights().cpu().numpy(), [0.25, 0.75], rtol=1e-12)
+    m = env.m
+    for text, error in (('[[clip]]\nweight = 2\n', r"lib\.toml: clip 1: field 'file' is missing"),
+                        ('[[clip]]\nfile = "walk.npz"\nweight = -1\n', r"clip 1: field 'weight' is -1, expected a "
+                                                                            r"positive finite number"),
+                        ('[[clip]]\nfile = "walk.npz"\nspeed = 1\n', r"clip 1: unknown fields \['speed'\]"),
+                        ('clips = 3\n', r"expected \[\[clip\]\] tables"), ('[[clip\n', r"not a TOML manifest")):
+        manifest.write_text(text)
+        with pytest.raises(MotionError, match=error):
+            load_clips(str(manifest), m)
 
 
 def test_library_needs_task_none():

@@ -399,7 +399,7 @@ def eval_cmd(args: argparse.Namespace) -> int:
     motion = args.motion
     if motion is None:  # a policy of a library: the table of its clips
         spec = load_checkpoint(args.checkpoint)["config"]["env"]["motion"]
-        if os.path.isdir(spec) or len(clip_files(spec)) > 1:
+        if os.path.isdir(spec) or spec.endswith(".toml") or len(clip_files(spec)) > 1:
             motion = spec
     if motion is not None:
         table = evaluate_clips(args.checkpoint, clip_files(motion), episodes=args.episodes, device=args.device,

@@ -188,8 +188,12 @@ class ImitationEnv:
         self._clip_id = torch.zeros(n, dtype=torch.int32, device=td)
         self._clip_end = torch.zeros(n, device=td)
         """Per world: the clip time its episode ends at (its clip's duration), 0 for a looping clip."""
-        self._clip_episodes = torch.zeros(self.nclip, dtype=torch.float64, device=td)
-        self._clip_falls = torch.zeros(self.nclip, dtype=torch.float64, device=td)
+        self._cell = torch.zeros(n, dtype=torch.int64, device=td)
+        """Per world: its clip and start phase bin, clip * PHASE_BINS + bin (a library's draw)."""
+        self._clip_episodes = torch.zeros(self.nclip * self.PHASE_BINS, dtype=torch.float64, device=td)
+        self._clip_falls = torch.zeros(self.nclip * self.PHASE_BINS, dtype=torch.float64, device=td)
+        base = torch.tensor(getattr(self.clips, "weights", (1.0,)), dtype=torch.float64, device=td)
+        self._clip_base = (base / base.sum()).repeat_interleave(self.PHASE_BINS)
         self._t0 = torch.zeros(n, device=td)
         self._episode_time = torch.zeros(n, device=td)
         if min(cfg.imitation_weight, cfg.task_weight) < 0 or not cfg.imitation_weight + cfg.task_weight > 0:
@@ -253,13 +257,22 @@ class ImitationEnv:
                              f"({', '.join(self.clips.names)}), not one clip")
         return self.clips.clips[0]
 
+    def cell_weights(self) -> torch.Tensor:
+        """The chance of each (clip, start phase bin) being drawn at a restart of a library (nclip * PHASE_BINS,):
+        half the clips' base weights (a manifest's ``weight``, else equal) spread over their bins, half in
+        proportion to the base weight times the failure rate of the episodes that started there, (falls + 1) /
+        (episodes + 2) (each count decaying by ``CLIP_DECAY`` per control step), so that the clips and phases
+        which fail more are drawn more (adaptive sampling, as mjlab's tracking command and PHC's hard-negative
+        mining do)."""
+        rate = self._clip_base * (self._clip_falls + 1.0) / (self._clip_episodes + 2.0)
+        return 0.5 * self._clip_base / self.PHASE_BINS + 0.5 * rate / rate.sum()
+
     def clip_weights(self) -> torch.Tensor:
-        """The chance of each clip being drawn at a restart (nclip,): proportional to its failure rate so far,
-        (falls + 1) / (episodes + 2) over the episodes that ended (each count decaying by ``CLIP_DECAY`` per
-        control step), so that clips which fail more are drawn more (adaptive sampling, as mjlab's tracking command
-        and PHC's hard-negative mining), and never less than half of uniform."""
-        rate = (self._clip_falls + 1.0) / (self._clip_episodes + 2.0)
-        return 0.5 / self.nclip + 0.5 * rate / rate.sum()
+        """The chance of each clip being drawn at a restart (nclip,): :meth:`cell_weights` summed over its bins."""
+        return self.cell_weights().reshape(self.nclip, self.PHASE_BINS).sum(1)
+
+    PHASE_BINS = 8
+    """Start phase bins per clip of a library's adaptive draw."""
 
     CLIP_DECAY = 0.99
     """Decay of the clips' episode and fall counts per control step (about the last hundred steps' episode ends
@@ -331,15 +344,20 @@ class ImitationEnv:
     def _restart(self, mask: torch.Tensor, start_times: torch.Tensor | None = None, clips: torch.Tensor | None = None):
         """RSI for the worlds in ``mask`` (N,) bool; ``start_times`` (N,) [s] replaces the random draw, and for a
         library ``clips`` (N,) the draw of each world's clip (:meth:`clip_weights`)."""
+        bins = None
         if self.nclip > 1:
             if clips is None:
-                clips = torch.multinomial(self.clip_weights(), self.num_envs, replacement=True, generator=self._gen)
+                cells = torch.multinomial(self.cell_weights(), self.num_envs, replacement=True, generator=self._gen)
+                clips, bins = cells // self.PHASE_BINS, cells % self.PHASE_BINS
             self._clip_id.copy_(torch.where(mask, clips.to(self.torch_device, torch.int32), self._clip_id))
         dur = self._clip_dur[self._clip_id]
         self._clip_end.copy_(torch.where(self._clip_loops[self._clip_id], torch.zeros_like(dur), dur))
         if start_times is None:
             draw = torch.rand(self.num_envs, generator=self._gen, device=self.torch_device)
-            draw *= dur if self.nclip > 1 else float(self.motion.duration)
+            if self.nclip == 1:
+                draw *= float(self.motion.duration)
+            else:
+                draw = (draw + (bins if bins is not None else 0)) / (1 if bins is None else self.PHASE_BINS) * dur
         else:
             draw = start_times.to(self.torch_device, torch.float32)
         # a clip that does not loop: leave at least one control step
@@ -348,6 +366,10 @@ class ImitationEnv:
         if limit is not None:
             draw = draw.clamp(max=limit)
         self._t0.copy_(torch.where(mask, draw, self._t0))
+        if self.nclip > 1:
+            phase = torch.clamp(self._t0 / self._clip_dur[self._clip_id], 0.0, 1.0)
+            start_bin = torch.clamp((phase * self.PHASE_BINS).long(), max=self.PHASE_BINS - 1)
+            self._cell.copy_(self._clip_id.long() * self.PHASE_BINS + start_bin)
         self._episode_time.masked_fill_(mask, 0.0)
         self._steps.masked_fill_(mask, 0)
         self.task.reset(mask)
@@ -448,6 +470,7 @@ class ImitationEnv:
                 "t0": self._t0.cpu().clone(), "episode_time": self._episode_time.cpu().clone(),
                 "steps": self._steps.cpu().clone(), "generator": self._gen.get_state(),
                 "task": self.task.state_dict(), "clip_id": self._clip_id.cpu().clone(),
+                "cell": self._cell.cpu().clone(),
                 "clip_episodes": self._clip_episodes.cpu().clone(), "clip_falls": self._clip_falls.cpu().clone()}
 
     def load_state_dict(self, state: dict):
@@ -466,10 +489,11 @@ class ImitationEnv:
         self._gen.set_state(state["generator"])
         self.task.load_state_dict(state.get("task", {}))
         if "clip_id" in state:
-            if tuple(state["clip_episodes"].shape) != (self.nclip,):
-                raise ValueError(f"environment state: {tuple(state['clip_episodes'].shape)[0]} clips, this environment "
-                                 f"has {self.nclip}")
+            if tuple(state["clip_episodes"].shape) != tuple(self._clip_episodes.shape):
+                raise ValueError(f"environment state: {tuple(state['clip_episodes'].shape)[0]} clip phase bins, this "
+                                 f"environment has {self._clip_episodes.shape[0]}")
             self._clip_id.copy_(state["clip_id"])
+            self._cell.copy_(state["cell"])
             self._clip_episodes.copy_(state["clip_episodes"])
             self._clip_falls.copy_(state["clip_falls"])
         dur = self._clip_dur[self._clip_id]
@@ -536,9 +560,8 @@ class ImitationEnv:
         self.task.update()
         if self.nclip > 1:  # the library's failure counts, for the clips' weights (sums of 0 and 1: exact in any
             # order, and no host synchronization)
-            ids = self._clip_id.long()
-            self._clip_episodes.mul_(self.CLIP_DECAY).scatter_add_(0, ids, done.double())
-            self._clip_falls.mul_(self.CLIP_DECAY).scatter_add_(0, ids, fall.double())
+            self._clip_episodes.mul_(self.CLIP_DECAY).scatter_add_(0, self._cell, done.double())
+            self._clip_falls.mul_(self.CLIP_DECAY).scatter_add_(0, self._cell, fall.double())
         if self.restarts:
             self._restart(done)
         self._observe("obs")

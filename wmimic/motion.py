@@ -202,11 +202,15 @@ class MotionLibrary:
     one of them (:func:`wmimic.reference_state` with ``clip``)."""
 
     clips: tuple[Motion, ...]
+    weights: tuple[float, ...] | None = None
+    """Each clip's base weight in the draw (a manifest's ``weight``; None: equal)."""
     _device: dict = dataclasses.field(default_factory=dict, repr=False)
 
     def __post_init__(self):
         if not self.clips:
             raise MotionError("a motion library needs at least one clip")
+        if self.weights is None:
+            self.weights = (1.0,) * len(self.clips)
         chars = {c.character for c in self.clips}
         if len(chars) > 1:
             raise MotionError(f"a motion library's clips are for one character; these are for {sorted(chars)}: "
@@ -491,13 +495,58 @@ def clip_hashes(clips: Motion | MotionLibrary) -> list[list[str]]:
     return out
 
 
+def read_manifest(path: str) -> list[tuple[str, float]]:
+    """A library's manifest, a TOML file of ``[[clip]]`` tables, each with ``file`` (a clip file, relative to the
+    manifest's folder, or a shipped name) and optionally ``weight`` (its base weight in the draw, positive; 1)::
+
+        [[clip]]
+        file = "walk.npz"
+        [[clip]]
+        file = "humanoid3d_run"
+        weight = 2.0
+
+    Returns (file, weight) per clip. Raises MotionError naming the file, the clip and the field."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such manifest file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise MotionError(f"{path}: not a TOML manifest: {e}") from None
+    entries = doc.get("clip")
+    if not isinstance(entries, list) or not entries:
+        raise MotionError(f"{path}: expected [[clip]] tables, each with a 'file' (and optionally a 'weight')")
+    unknown = sorted(set(doc) - {"clip"})
+    if unknown:
+        raise MotionError(f"{path}: unknown keys {unknown}; a manifest has [[clip]] tables only")
+    out = []
+    for i, entry in enumerate(entries):
+        where = f"{path}: clip {i + 1}"
+        extra = sorted(set(entry) - {"file", "weight"})
+        if extra:
+            raise MotionError(f"{where}: unknown fields {extra}; expected 'file' and 'weight'")
+        if not isinstance(entry.get("file"), str):
+            raise MotionError(f"{where}: field 'file' is missing or not a string")
+        weight = entry.get("weight", 1.0)
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight > 0 or weight == float("inf"):
+            raise MotionError(f"{where}: field 'weight' is {weight!r}, expected a positive finite number")
+        file = entry["file"]
+        local = os.path.join(os.path.dirname(os.path.abspath(path)), file)
+        out.append((local if os.path.exists(local) else file, float(weight)))
+    return out
+
+
 def clip_files(spec: str) -> list[str]:
-    """The clips of ``spec``: a folder (its ``.npz``, ``.txt`` and ``.json`` clips, sorted by name) or one or more
-    clip files or shipped names separated by commas.
+    """The clips of ``spec``: a folder (its ``.npz``, ``.txt`` and ``.json`` clips, sorted by name), a ``.toml``
+    manifest (:func:`read_manifest`) or one or more clip files or shipped names separated by commas.
 
     Raises:
       FileNotFoundError: a folder with no clips in it.
     """
+    if spec.endswith(".toml"):
+        return [f for f, _ in read_manifest(spec)]
     if os.path.isdir(spec):
         clips = sorted(str(p) for p in pathlib.Path(spec).iterdir()
                        if p.suffix in (".npz", ".txt", ".json") and not p.name.endswith(".retarget.json"))
@@ -508,10 +557,15 @@ def clip_files(spec: str) -> list[str]:
 
 
 def load_clips(spec: str, m: Model) -> Motion | MotionLibrary:
-    """One clip (a shipped name or a file: :func:`load_motion`), or a library of several (a folder, or names and
-    files separated by commas: :func:`clip_files`) of the model ``m``."""
-    files = clip_files(os.fspath(spec))
-    if len(files) == 1 and not os.path.isdir(os.fspath(spec)):
+    """One clip (a shipped name or a file: :func:`load_motion`), or a library of several (a folder, a ``.toml``
+    manifest with per-clip weights, or names and files separated by commas: :func:`clip_files`) of the model
+    ``m``."""
+    spec = os.fspath(spec)
+    if spec.endswith(".toml"):
+        entries = read_manifest(spec)
+        return MotionLibrary(tuple(load_motion(f, m) for f, _ in entries), tuple(w for _, w in entries))
+    files = clip_files(spec)
+    if len(files) == 1 and not os.path.isdir(spec):
         return load_motion(files[0], m)
     return MotionLibrary(tuple(load_motion(f, m) for f in files))
 
