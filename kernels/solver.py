@@ -104,36 +104,35 @@ def _block_sync():
 def _active_list(
     worldid: int, lane: int, nthread: int, efc_rows: wp.array2d[int], nefc: wp.array[int],
     efc_state: wp.array2d[int], solver_active: wp.array2d[int], solver_nactive: wp.array[int],
-    solver_nquad: wp.array[int], solver_hstale: wp.array[int],
+    solver_quad: wp.array2d[int], solver_nquad: wp.array[int], solver_hstale: wp.array[int],
 ) -> int:
-    """Lists the world's active rows (``solver_active``, the first ``solver_nactive``): the quadratic ones first
-    (the first ``solver_nquad``, the rows of the Hessian), then the saturated friction-loss ones, each in row
-    order; raises ``solver_hstale`` where the quadratic rows differ from the previous list's (the Hessian and its
-    factor are then to be remade: they depend on nothing else during a solve). Returns the count to every thread
-    of the block. The block's last thread builds the list between two barriers: the last, so that the CPU's
-    cooperative blocks, which run their threads in order between barriers, would show a missing barrier."""
+    """Lists the world's active rows in row order (``solver_active``, the first ``solver_nactive``) and, apart,
+    its quadratic ones, the rows of the Hessian (``solver_quad``, the first ``solver_nquad``); raises
+    ``solver_hstale`` where the quadratic rows differ from the previous list's (the Hessian and its factor are then
+    to be remade: they depend on nothing else during a solve). Returns the active count to every thread of the
+    block. The block's last thread builds the lists between two barriers: the last, so that the CPU's cooperative
+    blocks, which run their threads in order between barriers, would show a missing barrier."""
     _block_sync()
     if lane == nthread - 1:
         n = int(0)
+        nq = int(0)
         changed = int(0)
         for k in range(nefc[worldid]):
             r = efc_rows[worldid, k]
-            if efc_state[worldid, r] == 1:
-                if solver_active[worldid, n] != r:
-                    changed = 1
+            state = efc_state[worldid, r]
+            if state != 0:
                 solver_active[worldid, n] = r
                 n += 1
-        if n != solver_nquad[worldid]:
+            if state == 1:
+                if solver_quad[worldid, nq] != r:
+                    changed = 1
+                solver_quad[worldid, nq] = r
+                nq += 1
+        if nq != solver_nquad[worldid]:
             changed = 1
-        solver_nquad[worldid] = n
+        solver_nquad[worldid] = nq
         if changed != 0:
             solver_hstale[worldid] = 1
-        for k in range(nefc[worldid]):
-            r = efc_rows[worldid, k]
-            state = efc_state[worldid, r]
-            if state != 0 and state != 1:
-                solver_active[worldid, n] = r
-                n += 1
         solver_nactive[worldid] = n
     _block_sync()
     return solver_nactive[worldid]
@@ -174,8 +173,8 @@ def _island_start(
     efc_aref: wp.array2d[float], dof_island: wp.array2d[int], efc_island: wp.array2d[int],
     solver_qacc: wp.array2d[f64], efc_Jaref: wp.array2d[f64], efc_Jp: wp.array2d[f64],
     efc_state: wp.array2d[int], solver_active: wp.array2d[int], solver_nactive: wp.array[int],
-    solver_nquad: wp.array[int], solver_hstale: wp.array[int], solver_Ma: wp.array2d[f64],
-    solver_grad: wp.array2d[f64],
+    solver_quad: wp.array2d[int], solver_nquad: wp.array[int], solver_hstale: wp.array[int],
+    solver_Ma: wp.array2d[f64], solver_grad: wp.array2d[f64],
 ) -> f64:
     """An island's starting point, as MuJoCo's solver takes it: the warm start (the previous step's qacc) when its
     cost over the island is lower than qacc_smooth's. The costs: the island's rows' (:func:`_row_cost`) at both
@@ -227,7 +226,7 @@ def _island_start(
         if not use_warm:
             solver_Ma[worldid, i] = _m_row_dot(worldid, i, nv, qM, qacc_smooth)
     nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive,
-                           solver_nquad, solver_hstale)
+                           solver_quad, solver_nquad, solver_hstale)
     if lane == 0:  # a new solve (or island): its Hessian is made afresh
         solver_hstale[worldid] = 1
     _gradient(worldid, lane, nthread, nv, island, dof_island, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J,
@@ -243,7 +242,7 @@ def solver_hessian(
     h_pair_j: wp.array[int],
     # Data in:
     qM: wp.array3d[float],
-    solver_active: wp.array2d[int],
+    solver_quad: wp.array2d[int],
     solver_nquad: wp.array[int],
     efc_J: wp.array3d[float],
     efc_D: wp.array2d[float],
@@ -255,7 +254,7 @@ def solver_hessian(
     """H = M + J' diag(D over the quadratic rows) J on the lower triangle's pairs (i, j) that can be nonzero
     (``h_pair``: the mass matrix's (dof, ancestor dof), the dof pairs of the two bodies of a contact between two
     moving bodies, of an equality constraint and of a tendon with limit or friction-loss rows), the rows the
-    quadratic ones of ``solver_active`` (its first ``solver_nquad``); the other entries stay 0 from allocation. For
+    quadratic ones (``solver_quad``, the first ``solver_nquad``); the other entries stay 0 from allocation. For
     CG (``cg``), H = M. Only where ``solver_hstale`` says the quadratic rows changed since H was made (or a solve
     starts): otherwise H, and the factor the Newton kernel keeps, are what they would be made again. Launch dim:
     (nworld, nhpair)."""
@@ -269,7 +268,7 @@ def solver_hessian(
         solver_H[worldid, i, j] = h
         return
     for k in range(solver_nquad[worldid]):
-        r = solver_active[worldid, k]
+        r = solver_quad[worldid, k]
         h += f64(efc_D[worldid, r]) * f64(efc_J[worldid, r, i]) * f64(efc_J[worldid, r, j])
     solver_H[worldid, i, j] = h
 
@@ -429,8 +428,9 @@ def _iterate(
     dof_island: wp.array2d[int], efc_island: wp.array2d[int], efc_Jp: wp.array2d[f64], efc_Jaref: wp.array2d[f64],
     solver_Ma: wp.array2d[f64], solver_qacc: wp.array2d[f64], solver_cost: wp.array[f64],
     solver_niter: wp.array[int], solver_island_niter: wp.array[int], efc_state: wp.array2d[int],
-    solver_active: wp.array2d[int], solver_nactive: wp.array[int], solver_nquad: wp.array[int],
-    solver_hstale: wp.array[int], solver_grad: wp.array2d[f64], solver_improvement: wp.array[f64],
+    solver_active: wp.array2d[int], solver_nactive: wp.array[int], solver_quad: wp.array2d[int],
+    solver_nquad: wp.array[int], solver_hstale: wp.array[int], solver_grad: wp.array2d[f64],
+    solver_improvement: wp.array[f64],
 ) -> int:
     """One Newton iteration on ``island`` (see :func:`solver_update`); returns 1 where the line search finds no
     step (the island's solve ends), else 0."""
@@ -548,7 +548,7 @@ def _iterate(
         cost += _row_cost(f64(efc_D[worldid, r]), efc_frictionloss[r], x)
     cost = _block_sum(cost)
     nactive = _active_list(worldid, lane, nthread, efc_rows, nefc, efc_state, solver_active, solver_nactive,
-                           solver_nquad, solver_hstale)
+                           solver_quad, solver_nquad, solver_hstale)
     _gradient(worldid, lane, nthread, nv, island, dof_island, nactive, qfrc_smooth, solver_Ma, solver_active, efc_J,
               efc_D, efc_frictionloss, efc_state, efc_Jaref, solver_grad)
     if lane == 0:
@@ -601,6 +601,7 @@ def solver_update(
     efc_state: wp.array2d[int],
     solver_active: wp.array2d[int],
     solver_nactive: wp.array[int],
+    solver_quad: wp.array2d[int],
     solver_nquad: wp.array[int],
     solver_hstale: wp.array[int],
     solver_grad: wp.array2d[f64],
@@ -630,7 +631,7 @@ def solver_update(
                          efc_frictionloss, qM, efc_rows, nefc, qfrc_smooth, qacc_smooth, efc_J, efc_D, solver_Mp,
                          solver_search, dof_island, efc_island, efc_Jp, efc_Jaref, solver_Ma, solver_qacc,
                          solver_cost, solver_niter, solver_island_niter, efc_state, solver_active, solver_nactive,
-                         solver_nquad, solver_hstale, solver_grad, solver_improvement)
+                         solver_quad, solver_nquad, solver_hstale, solver_grad, solver_improvement)
         if ended == 0:
             return
         if island + 1 >= nisland[worldid]:
@@ -641,7 +642,7 @@ def solver_update(
     cost = _island_start(worldid, lane, nthread, island, nv, warmstart, efc_dofadr, efc_dofnum, efc_dof, qM,
                          qfrc_smooth, qacc_smooth, qacc_warmstart, efc_rows, nefc, efc_J, efc_D, efc_frictionloss,
                          efc_aref, dof_island, efc_island, solver_qacc, efc_Jaref, efc_Jp, efc_state, solver_active,
-                         solver_nactive, solver_nquad, solver_hstale, solver_Ma, solver_grad)
+                         solver_nactive, solver_quad, solver_nquad, solver_hstale, solver_Ma, solver_grad)
     if lane == 0:
         solver_cost[worldid] = cost
         solver_island[worldid] = island

@@ -96,8 +96,9 @@ def test_library_draws_clips_and_phases_by_their_failures():
     fell = np.zeros(2 * nbin)
     for _ in range(40):  # large random actions: worlds fall
         clips = env.clip_of_worlds().cpu().numpy()
-        start_bin = np.minimum((env._t0.cpu().numpy() / np.array([c.duration for c in env.clips.clips])[clips]
-                                * nbin).astype(int), nbin - 1)
+        durations = np.array([c.duration for c in env.clips.clips], dtype=np.float32)[clips]
+        phase = np.clip(env._t0.cpu().numpy().astype(np.float32) / durations, 0, 1)  # float32, as the env's
+        start_bin = np.minimum((phase * np.float32(nbin)).astype(int), nbin - 1)
         cells = clips * nbin + start_bin
         _, _, done, info = env.step(torch.as_tensor(rng.normal(size=(400, env.action_dim)) * 3, dtype=torch.float32,
                                                     device=env.torch_device))
@@ -128,9 +129,23 @@ def test_library_manifest(tmp_path):
             load_clips(str(manifest), m)
 
 
-def test_library_needs_task_none():
+def test_library_needs_task_none_and_the_tracking_observation():
     with pytest.raises(ValueError, match="task heading: a task trains on one clip; --motion .* is a library of 2"):
         ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=2, task="heading"), device=DEVICE)
+    with pytest.raises(ValueError, match="obs deepmimic: a library of 2 clips needs the tracking observation"):
+        ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=2, obs="deepmimic"), device=DEVICE)
+
+
+def test_clip_that_does_not_loop_starts_a_step_before_its_end(tmp_path):
+    """A single clip that does not loop: a start time past its end is held at duration - dt, computed in double
+    precision as before the library (one clip draws as it always did)."""
+    with np.load(motion_path("humanoid3d_walk")) as z:
+        doc = {k: z[k] for k in z.files}
+    np.savez(tmp_path / "once.npz", **{**doc, "loop": np.array("none")})
+    env = ImitationEnv(EnvConfig(motion=str(tmp_path / "once.npz"), num_envs=3), device=DEVICE)
+    duration = float(doc["frame_times"][-1])
+    env.reset(torch.tensor([0.2, duration, 10.0]))
+    np.testing.assert_array_equal(env._t0.cpu().numpy(), np.float32([0.2, duration - env.dt, duration - env.dt]))
 
 
 def test_library_trains_from_the_command_line(tmp_path, capsys):

@@ -77,17 +77,25 @@ def retarget_cmd(args: argparse.Namespace) -> int:
     from wmimic.bvh import read_bvh
     from wmimic.jointmap import guess_joint_map, load_joint_map
     from wmimic.mjcf import model_name
-    from wmimic.retarget_batch import RetargetOptions, retarget_file, retarget_folder
+    from wmimic.retarget_batch import RetargetOptions, bvh_takes, retarget_file, retarget_folder
     from wmimic.retarget_report import format_report
 
     model = wmimic.character_file(args.model or "")
     mjm = wmimic.load_mjcf(model)
-    if args.map == "auto":
-        take = args.bvh if not os.path.isdir(args.bvh) else next(
-            (os.path.join(args.bvh, f) for f in sorted(os.listdir(args.bvh)) if f.lower().endswith(".bvh")), None)
-        if take is None:
-            raise FileNotFoundError(f"{args.bvh}: no .bvh files in the folder")
-        jmap = guess_joint_map(read_bvh(take).names, model_name(mjm), take)
+    if args.map == "auto":  # guessed once: from the file, or the first take of the folder that reads
+        takes = [args.bvh] if not os.path.isdir(args.bvh) else [str(t) for t in bvh_takes(args.bvh)]
+        bvh = None
+        for take in takes:
+            try:
+                bvh = read_bvh(take)
+                break
+            except ValueError:  # a broken take: retarget_folder reports it; the map comes from another
+                if len(takes) == 1:
+                    raise
+        if bvh is None:
+            raise ValueError(f"{args.bvh}: none of its {len(takes)} takes reads as BVH, so no joint map can be "
+                             f"guessed")
+        jmap = guess_joint_map(bvh.names, model_name(mjm), take)
         print(f"joint map: {os.path.basename(jmap.path)}, the shipped map for {model_name(mjm)!r} whose joints "
               f"{os.path.basename(take)} has (--map names another)")
     else:

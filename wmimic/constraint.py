@@ -82,7 +82,7 @@ def _solver_search(m: Model, d: Data):
     """The next direction of the worlds still running: the Hessian (M for CG), then its Cholesky solve (and CG's
     Polak-Ribiere step) with M p and J p."""
     wp.launch(_sol.solver_hessian, dim=(d.nworld, m.h_pair_i.shape[0]),
-              inputs=[int(m.solver_cg), m.h_pair_i, m.h_pair_j, d.qM, d.solver_active, d.solver_nquad, d.efc_J,
+              inputs=[int(m.solver_cg), m.h_pair_i, m.h_pair_j, d.qM, d.solver_quad, d.solver_nquad, d.efc_J,
                       d.efc_D, d.solver_done, d.solver_hstale],
               outputs=[d.solver_H], device=m.device)
     wp.launch_tiled(_sol.newton_kernel(m.nv), dim=d.nworld,
@@ -114,8 +114,8 @@ def _solver_pass(m: Model, d: Data):
                             d.efc_aref, d.solver_Mp, d.solver_search, d.nisland, d.dof_island, d.efc_island,
                             d.efc_Jp, d.efc_Jaref, d.solver_Ma, d.solver_qacc, d.solver_cost, d.solver_niter,
                             d.solver_island, d.solver_start, d.solver_island_niter, d.solver_done],
-                    outputs=[d.efc_state, d.solver_active, d.solver_nactive, d.solver_nquad, d.solver_hstale,
-                             d.solver_grad, d.solver_improvement],
+                    outputs=[d.efc_state, d.solver_active, d.solver_nactive, d.solver_quad, d.solver_nquad,
+                             d.solver_hstale, d.solver_grad, d.solver_improvement],
                     device=m.device)
     _solver_search(m, d)
     _solver_check(m, d)

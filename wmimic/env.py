@@ -199,6 +199,9 @@ class ImitationEnv:
         if min(cfg.imitation_weight, cfg.task_weight) < 0 or not cfg.imitation_weight + cfg.task_weight > 0:
             raise ValueError(f"imitation_weight {cfg.imitation_weight} and task_weight {cfg.task_weight} must not be "
                              f"negative, and not both 0")
+        if self.nclip > 1 and cfg.obs != "tracking":
+            raise ValueError(f"obs {cfg.obs}: a library of {self.nclip} clips needs the tracking observation, whose "
+                             f"targets tell the policy which clip to follow")
         if self.nclip > 1 and cfg.task != "none":
             raise ValueError(f"task {cfg.task}: a task trains on one clip; --motion {cfg.motion} is a library of "
                              f"{self.nclip} clips")
@@ -361,7 +364,12 @@ class ImitationEnv:
         else:
             draw = start_times.to(self.torch_device, torch.float32)
         # a clip that does not loop: leave at least one control step
-        draw = torch.where(self._clip_end > 0.0, torch.minimum(draw, (self._clip_end - self.dt).clamp(min=0.0)), draw)
+        if self.nclip == 1:
+            if self.motion.loop != "wrap":
+                draw = draw.clamp(max=max(0.0, float(self.motion.duration) - self.dt))
+        else:
+            draw = torch.where(self._clip_end > 0.0, torch.minimum(draw, (self._clip_end - self.dt).clamp(min=0.0)),
+                               draw)
         limit = self.task.start_limit()
         if limit is not None:
             draw = draw.clamp(max=limit)
@@ -490,8 +498,8 @@ class ImitationEnv:
         self.task.load_state_dict(state.get("task", {}))
         if "clip_id" in state:
             if tuple(state["clip_episodes"].shape) != tuple(self._clip_episodes.shape):
-                raise ValueError(f"environment state: {tuple(state['clip_episodes'].shape)[0]} clip phase bins, this "
-                                 f"environment has {self._clip_episodes.shape[0]}")
+                raise ValueError(f"environment state: {state['clip_episodes'].shape[0] // self.PHASE_BINS} clips, this "
+                                 f"environment has {self.nclip}")
             self._clip_id.copy_(state["clip_id"])
             self._cell.copy_(state["cell"])
             self._clip_episodes.copy_(state["clip_episodes"])

@@ -90,6 +90,18 @@ def summary_line(row: dict) -> str:
             f"point {row['lowest_point_m']:+.3f} m, root speed {row['root_speed_m_s']:.2f} m/s{loop}")
 
 
+def bvh_takes(bvh_dir: str | os.PathLike) -> list[pathlib.Path]:
+    """The ``*.bvh`` files of a folder, sorted by name.
+
+    Raises:
+      FileNotFoundError: the folder holds none.
+    """
+    takes = sorted(p for p in pathlib.Path(bvh_dir).iterdir() if p.suffix.lower() == ".bvh" and p.is_file())
+    if not takes:
+        raise FileNotFoundError(f"{bvh_dir}: no .bvh files in the folder")
+    return takes
+
+
 def retarget_folder(bvh_dir: str | os.PathLike, out_dir: str | os.PathLike, jmap: JointMap, mjm: mujoco.MjModel,
                     model: str, opts: RetargetOptions, progress=print) -> list[dict]:
     """Retargets every ``*.bvh`` of ``bvh_dir`` (sorted by name) into ``out_dir`` (made if missing): ``<take>.npz``
@@ -99,9 +111,7 @@ def retarget_folder(bvh_dir: str | os.PathLike, out_dir: str | os.PathLike, jmap
     Raises:
       FileNotFoundError: ``bvh_dir`` holds no ``.bvh`` file.
     """
-    takes = sorted(p for p in pathlib.Path(bvh_dir).iterdir() if p.suffix.lower() == ".bvh" and p.is_file())
-    if not takes:
-        raise FileNotFoundError(f"{bvh_dir}: no .bvh files in the folder")
+    takes = bvh_takes(bvh_dir)
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = []

@@ -503,12 +503,15 @@ class Data:
     efc_force: wp.array
     """Constraint forces (nworld, njmax)."""
     solver_active: wp.array
-    """The rows active at the solver's iterate, the first ``solver_nactive`` valid: the quadratic ones, then the
-    saturated friction-loss ones, each in row order (nworld, njmax) (solver scratch)."""
+    """The rows active (quadratic or saturated friction loss) at the solver's iterate, in row order, the first
+    ``solver_nactive`` valid (nworld, njmax) (solver scratch)."""
     solver_nactive: wp.array
     """Number of active rows at the solver's iterate (nworld,) (solver scratch)."""
+    solver_quad: wp.array
+    """The quadratic rows at the solver's iterate (the Hessian's), in row order, the first ``solver_nquad`` valid
+    (nworld, njmax) (solver scratch)."""
     solver_nquad: wp.array
-    """Number of quadratic rows, the first of ``solver_active`` (nworld,) (solver scratch)."""
+    """Number of quadratic rows (nworld,) (solver scratch)."""
     solver_hstale: wp.array
     """1 where the Hessian is to be made and factored anew: a solve or island starts, or its quadratic rows changed
     (nworld,) (solver scratch)."""
@@ -634,6 +637,7 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "efc_force": ((nworld, m.njmax), float),
         "solver_active": ((nworld, m.njmax), int),
         "solver_nactive": ((nworld,), int),
+        "solver_quad": ((nworld, m.njmax), int),
         "solver_nquad": ((nworld,), int),
         "solver_hstale": ((nworld,), int),
         "solver_L": ((nworld, m.nv, m.nv), wp.float64),
