@@ -7,6 +7,7 @@ import enum
 
 import warp as wp
 
+from .geom import terrain_height
 from .math import (
     JNT_BALL, heading_quat_inv, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, quat_log, quat_normalize,
 )
@@ -236,3 +237,50 @@ def pose_targets(
             target[worldid, adr + k] = r[k] + scale * action[worldid, adr + k]
     else:
         target[worldid, adr] = qpos[worldid, jnt_qposadr[jntid]] + scale * action[worldid, adr]
+
+
+@wp.kernel
+def terrain_reference(
+    # Terrain:
+    nbox: int,
+    box_pos: wp.array[wp.vec3],
+    box_mat: wp.array[wp.mat33],
+    box_size: wp.array[wp.vec3],
+    ground: float,
+    # Data in/out:
+    qpos: wp.array2d[float],
+):
+    """The reference root over terrain: its height (qpos[2], above the flat floor in the clip) raised by the
+    terrain's height above the floor under it (:func:`terrain_height`). Launch dim: nworld."""
+    worldid = wp.tid()
+    h = terrain_height(nbox, box_pos, box_mat, box_size, ground, qpos[worldid, 0], qpos[worldid, 1])
+    qpos[worldid, 2] = qpos[worldid, 2] + (h - ground)
+
+
+@wp.kernel
+def scan_observation(
+    # Terrain:
+    nbox: int,
+    box_pos: wp.array[wp.vec3],
+    box_mat: wp.array[wp.mat33],
+    box_size: wp.array[wp.vec3],
+    ground: float,
+    # Model:
+    root: int,
+    col: int,
+    scan_points: wp.array[wp.vec2],
+    # Data in:
+    xpos: wp.array2d[wp.vec3],
+    xquat: wp.array2d[wp.vec4],
+    # Out:
+    obs: wp.array2d[float],
+):
+    """The height scan: at each of ``scan_points`` (x forward, y left [m], in the root's heading frame, about the
+    root), the root's height above the terrain there (:func:`terrain_height`), into ``obs[:, col + k]``. Launch
+    dim: (nworld, npoint)."""
+    worldid, k = wp.tid()
+    r = xpos[worldid, root]
+    turn = wp.quat_inverse(heading_quat_inv(quat_from_wxyz(xquat[worldid, root])))
+    off = wp.quat_rotate(turn, wp.vec3(scan_points[k][0], scan_points[k][1], 0.0))
+    h = terrain_height(nbox, box_pos, box_mat, box_size, ground, r[0] + off[0], r[1] + off[1])
+    obs[worldid, col + k] = r[2] - h

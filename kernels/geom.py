@@ -56,22 +56,13 @@ def lowest_point(
     geom_low[f, g] = geom_lowest(geom_type[g], geom_size[g], geom_xpos[f, g], geom_xmat[f, g])
 
 
-@wp.kernel
-def height_scan(
-    nbox: int,
-    box_pos: wp.array[wp.vec3],
-    box_mat: wp.array[wp.mat33],
-    box_size: wp.array[wp.vec3],
-    ground: float,
-    points: wp.array[wp.vec2],
-    # Out:
-    height: wp.array[float],
-):
-    """The highest point where a vertical ray at each of ``points`` (x, y) meets a box (centre, rotation, half
-    sizes), or ``ground``: a slab test in each box's frame. Launch dim: npoint."""
-    i = wp.tid()
+@wp.func
+def terrain_height(nbox: int, box_pos: wp.array[wp.vec3], box_mat: wp.array[wp.mat33], box_size: wp.array[wp.vec3],
+                   ground: float, x: float, y: float) -> float:
+    """The highest point where a vertical ray at (x, y) meets a box (centre, rotation, half sizes), or ``ground``:
+    a slab test in each box's frame."""
     top = float(50.0)  # the rays start here: terrain below 50 m, heights to float32's 4e-6 there
-    p = wp.vec3(points[i][0], points[i][1], top)
+    p = wp.vec3(x, y, top)
     best = ground
     for b in range(nbox):
         rt = wp.transpose(box_mat[b])
@@ -92,4 +83,20 @@ def height_scan(
                 tmax = wp.min(tmax, wp.max(t0, t1))
         if hit != 0 and tmax >= tmin and tmax >= 0.0:
             best = wp.max(best, top - wp.max(tmin, 0.0))
-    height[i] = best
+    return best
+
+
+@wp.kernel
+def height_scan(
+    nbox: int,
+    box_pos: wp.array[wp.vec3],
+    box_mat: wp.array[wp.mat33],
+    box_size: wp.array[wp.vec3],
+    ground: float,
+    points: wp.array[wp.vec2],
+    # Out:
+    height: wp.array[float],
+):
+    """:func:`terrain_height` at each of ``points`` (x, y). Launch dim: npoint."""
+    i = wp.tid()
+    height[i] = terrain_height(nbox, box_pos, box_mat, box_size, ground, points[i][0], points[i][1])

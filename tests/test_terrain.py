@@ -90,3 +90,78 @@ def test_a_character_falling_on_each_sub_terrain_moves_as_in_mujoco(kind):
     if err >= 1e-3:
         bound = 100 * _divergence(mjm, [state], 300)
         assert err < bound, f"{kind}: qpos {err:.2e} from MuJoCo's after 300 steps, 100 x its divergence {bound:.2e}"
+
+
+def _heading_rotation(xquat_wxyz: np.ndarray) -> np.ndarray:
+    """The 2x2 rotation of a body's heading (the yaw of its +x axis), in numpy."""
+    m9 = np.zeros(9)
+    mujoco.mju_quat2Mat(m9, np.asarray(xquat_wxyz, dtype=np.float64))
+    x = m9.reshape(3, 3)[:, 0]
+    yaw = np.arctan2(x[1], x[0])
+    return np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+
+
+def test_imitation_over_terrain_reference_and_scan():
+    """--terrain: the reference root stands on the terrain (the clip's root height plus MuJoCo's ray height under
+    it) and the observation's height scan is the root's height above mj_ray's terrain at each grid point in the
+    root's heading frame."""
+    import torch
+
+    from wmimic.env import EnvConfig, ImitationEnv
+    from wmimic.reward import root_body
+    from wmimic.terrain import scan_points
+
+    env = ImitationEnv(EnvConfig(motion="humanoid3d_walk", num_envs=5, terrain="stairs_up", terrain_levels=3),
+                       device=DEVICE, seed=2)
+    t0 = torch.tensor([0.3, 4.9, 5.6, 6.3, 8.0])  # the walk's root at x = 0.4 to 8 m: tile 1's stairs from 6 m
+    env.reset(t0)
+    flat = wmimic.make_data(env.m, 5)
+    wmimic.reference_state(env.m, flat, env.motion, env._wp["clip_time"])
+    ref = env.d_ref.qpos.numpy()
+    under = _mj_heights(env.mjm, ref[:, :2])
+    assert (under > 0.05).sum() >= 2  # some of the worlds do stand on steps
+    np.testing.assert_allclose(ref[:, 2], flat.qpos.numpy()[:, 2] + under, atol=2e-5)
+    np.testing.assert_allclose(ref[:, 3:], flat.qpos.numpy()[:, 3:], atol=0)
+    points = scan_points()
+    assert points.shape == (187, 2) and env.obs_dim == env._scan_col + 187 + env.task.goal_dim
+    obs = env.obs.cpu().numpy()
+    root = root_body(env.m)
+    xpos, xquat = env.d.xpos.numpy()[:, root], env.d.xquat.numpy()[:, root]
+    for w in range(5):
+        world_pts = xpos[w, :2] + points.astype(np.float64) @ _heading_rotation(xquat[w]).T
+        np.testing.assert_allclose(obs[w, env._scan_col:env._scan_col + 187], xpos[w, 2] - _mj_heights(env.mjm,
+                                   world_pts), atol=3e-5)
+
+
+@pytest.mark.slow
+def test_train_over_terrain_from_the_command_line(tmp_path):
+    from wmimic.checkpoint import load_checkpoint
+    from wmimic.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--motion", "humanoid3d_walk", "--terrain", "stairs_up,gaps", "--terrain-levels", "2",
+                 "--iterations", "1", "--num-envs", "4", "--device", DEVICE, "--eval-every", "0", "--out", str(run),
+                 "--no-progress"]) == 0
+    assert load_checkpoint(run / "last.pt")["config"]["env"]["terrain"] == "stairs_up,gaps"
+    assert main(["eval", "--checkpoint", str(run / "last.pt"), "--episodes", "2", "--seconds", "0.3"]) == 0
+    usd = tmp_path / "t.usda"
+    assert main(["play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "0.2",
+                 "--num-envs", "2", "--device", DEVICE]) == 0
+    from wmimic.render import read_usd
+
+    data = read_usd(usd)
+    mjm = add_terrain(wmimic.character_file(""), terrain_boxes(("stairs_up", "gaps"), levels=2))
+    boxes = [g for g in range(mjm.ngeom) if mjm.geom_bodyid[g] == 0 and mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+    assert len(data["terrain"]) == len(boxes) > 10
+    for (pos, mat, size), g in zip(data["terrain"], boxes):
+        np.testing.assert_allclose(pos, mjm.geom_pos[g], atol=1e-5)
+        np.testing.assert_allclose(size, mjm.geom_size[g], atol=1e-5)
+        np.testing.assert_allclose(mat, _quat_mat(mjm.geom_quat[g]),
+                                   atol=1e-5)
+    assert main(["train", "--terrain", "lava", "--iterations", "1", "--out", str(tmp_path / "x")]) == 2
+
+
+def _quat_mat(q) -> np.ndarray:
+    m9 = np.zeros(9)
+    mujoco.mju_quat2Mat(m9, np.asarray(q, dtype=np.float64))
+    return m9.reshape(3, 3)

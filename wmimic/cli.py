@@ -308,7 +308,7 @@ def train_cmd(args: argparse.Namespace) -> int:
         env = EnvConfig(motion=motion, character=args.model or "", num_envs=num_envs, time_limit=args.time_limit,
                         physics=args.physics, residual=not args.absolute_targets, obs=args.obs,
                         fall_contacts=args.fall_contacts, root_rot_fail=args.root_rot_fail, task=args.task,
-                        task_options=_task_options(args),
+                        task_options=_task_options(args), terrain=args.terrain, terrain_levels=args.terrain_levels,
                         imitation_weight=1.0 - args.task_weight, task_weight=args.task_weight)
         ppo = PPOConfig() if cuda else PPOConfig.cpu()
         iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
@@ -545,6 +545,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="PPO iterations to reach, counted from the run's start (default 40)")
     g.add_argument("--minutes", type=POSITIVE, default=None, help="wall-clock budget instead of iterations")
     p.add_argument("--time-limit", type=POSITIVE, default=20.0, help="longest episode [s]")
+    p.add_argument("--terrain", default="", metavar="KIND,KIND,...",
+                   help="imitate over terrain: sub-terrains (stairs_up, stairs_down, gaps, beam, stones, slope, "
+                        "rough), a row of tiles of rising difficulty each along the clip's way (default: the flat "
+                        "floor)")
+    p.add_argument("--terrain-levels", type=COUNT, default=5, help="tiles per sub-terrain (default: 5)")
     p.add_argument("--obs", choices=("tracking", "deepmimic"), default="tracking",
                    help="observation: DeepMimic's plus future reference frames as targets, or DeepMimic's alone")
     p.add_argument("--fall-contacts", type=_body_list, default=None, metavar="BODY,BODY,...",

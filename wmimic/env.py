@@ -25,6 +25,7 @@ from wmimic.io import make_data, put_model
 from wmimic.mjcf import load_mjcf
 from wmimic.kernels import env as _env
 from wmimic.motion import Motion, MotionLibrary, Termination, load_clips
+from wmimic.terrain import add_terrain, box_arrays, parse_terrain, scan_points, terrain_boxes
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
@@ -72,6 +73,12 @@ class EnvConfig:
     """w_I of DeepMimic's blend r = w_I r_imitation + w_G r_task, with a task (the task none uses r_imitation)."""
     task_weight: float = 0.3
     """w_G of the blend."""
+    terrain: str = ""
+    """Sub-terrains to imitate over (wmimic.terrain.SUBTERRAINS, comma-separated: a row of tiles each, along +x by
+    rising difficulty from the clip's start); empty: the flat floor. The reference root follows the terrain's
+    height, and the observation gains the height scan (wmimic.terrain.scan_points)."""
+    terrain_levels: int = 5
+    """Tiles per sub-terrain, difficulty 0 to 1."""
     physics: str = "auto"
     """Who integrates the substeps: "warp" (wmimic's kernels, any device), "mujoco" (MuJoCo C through
     mujoco.rollout on all CPU cores, CPU device only: the same MJCF, PD kernel and substeps, the simulator wmimic is
@@ -156,6 +163,11 @@ class ImitationEnv:
         self.base_seed = seed
         """The seed the environment was built with (tasks derive their generators' seeds from it)."""
         mjm = load_mjcf(character_file(cfg.character))
+        self.terrain_boxes = []
+        """The terrain's boxes (wmimic.terrain.Box), none on the flat floor."""
+        if cfg.terrain:
+            self.terrain_boxes = terrain_boxes(parse_terrain(cfg.terrain), cfg.terrain_levels)
+            mjm = add_terrain(character_file(cfg.character), self.terrain_boxes)
         self.mjm = mjm
         self.m = m = put_model(mjm, device=device)
         self.device = m.device
@@ -176,7 +188,18 @@ class ImitationEnv:
             raise ValueError(f"target_steps: {cfg.target_steps}, expected one or more positive step counts")
         targets = cfg.target_steps if cfg.obs == "tracking" else ()
         self._base_dim = 2 + 15 * (m.nbody - 1)
-        self._goal_col = self._base_dim + 9 * m.nbody * len(targets)
+        self._scan_col = self._base_dim + 9 * m.nbody * len(targets)
+        self._terrain = None
+        npoint = 0
+        if cfg.terrain:
+            if not all(c.free_root for c in self.clips.clips):
+                raise ValueError(f"terrain {cfg.terrain}: the reference follows the terrain through a free root; "
+                                 f"the clip has none")
+            points = scan_points()
+            npoint = len(points)
+            self._terrain = [*box_arrays(self.terrain_boxes, m.device), float(m.ground_height)]
+            self._scan_points = wp.array(points, dtype=wp.vec2, device=m.device)
+        self._goal_col = self._scan_col + npoint
         self.action_dim = m.nact
         self.d_target = [make_data(m, n) for _ in targets]
         self._target_steps = tuple(targets)
@@ -318,12 +341,20 @@ class ImitationEnv:
                                           torch.clamp(self._clip_time / dur, 0.0, 1.0)))
         reference_state(self.m, self.d_ref, self.clips, self._wp["clip_time"], self._wp["clip_id"])
         self.task.adjust_reference(self.d_ref, current=True)
+        self._over_terrain(self.d_ref)
         kinematics(self.m, self.d_ref)
         for k, d_target in zip(self._target_steps, self.d_target):
             torch.add(self._clip_time, k * self.dt, out=self._target_time)
             reference_state(self.m, d_target, self.clips, self._wp["target_time"], self._wp["clip_id"])
             self.task.adjust_reference(d_target, current=False)
+            self._over_terrain(d_target)
             kinematics(self.m, d_target)
+
+    def _over_terrain(self, d):
+        """The reference in ``d`` lifted onto the terrain (kernels/env.terrain_reference); nothing on a flat floor."""
+        if self._terrain is not None:
+            wp.launch(_env.terrain_reference, dim=self.num_envs, inputs=self._terrain, outputs=[d.qpos],
+                      device=self.m.device)
 
     def _observe(self, out: str, fresh: bool = False):
         """The observation into ``out``; ``fresh``: d's kinematics, com_pos and com_vel are of its current state
@@ -341,6 +372,10 @@ class ImitationEnv:
             wp.launch(_env.target_observation, dim=self.num_envs,
                       inputs=[m.nbody, self._root, self._base_dim + 9 * m.nbody * i, d.xpos, d.xquat,
                               d_target.xpos, d_target.xquat],
+                      outputs=[self._wp[out]], device=m.device)
+        if self._terrain is not None:
+            wp.launch(_env.scan_observation, dim=(self.num_envs, self._scan_points.shape[0]),
+                      inputs=[*self._terrain, self._root, self._scan_col, self._scan_points, d.xpos, d.xquat],
                       outputs=[self._wp[out]], device=m.device)
         self.task.observe(self._wp[out], self._goal_col)
 

@@ -127,6 +127,14 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
                     m4 = np.array(cache.GetLocalToWorldTransform(prim)).T  # USD row vectors -> column convention
                     pos[k, w, b], mat[k, w, b] = m4[:3, 3], m4[:3, :3]
         out[layer] = {"pos": pos, "mat": mat}
+    terrain = stage.GetPrimAtPath("/World/env_0/terrain")
+    if terrain.IsValid():  # static boxes, the same under every world: their world poses in world 0
+        boxes = []
+        for prim in terrain.GetChildren():
+            m4 = np.array(cache.GetLocalToWorldTransform(prim)).T
+            scale = np.linalg.norm(m4[:3, :3], axis=0)  # the Cube's half sizes (a cube of size 2, scaled)
+            boxes.append((m4[:3, 3] - out["offsets"][0], m4[:3, :3] / scale, scale))
+        out["terrain"] = boxes
     if stage.GetPrimAtPath("/World/env_0/target").IsValid():
         arrows = [stage.GetPrimAtPath(f"/World/env_{w}/target") for w in range(nworld)]
         pos, mat = np.zeros((nframe, nworld, 3)), np.zeros((nframe, nworld, 3, 3))
@@ -190,6 +198,16 @@ def _add_arrow(scene, pos, mat):
     scene.ngeom += 1
 
 
+def _add_box(scene, pos, mat, size):
+    """A terrain box (its world centre, rotation and half sizes)."""
+    import mujoco
+
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_BOX, np.asarray(size, dtype=np.float64),
+                        np.asarray(pos, dtype=np.float64), np.asarray(mat, dtype=np.float64).reshape(9),
+                        np.array([0.55, 0.5, 0.45, 1.0], dtype=np.float32))
+    scene.ngeom += 1
+
+
 def _add_sphere(scene, pos, radius: float, rgb):
     """Appends the strike target, a translucent sphere, to an MjvScene."""
     import mujoco
@@ -233,7 +251,8 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
     cam.distance, cam.azimuth, cam.elevation = 3.2 + 0.8 * span, 120.0, -15.0
     center = 0.5 * (xy.min(0) + xy.max(0))
     geoms = _body_geoms(mjm)
-    ngeom = (len(geoms) * (2 if "ref" in data else 1) + 2) * len(worlds) + 16
+    terrain = data.get("terrain", [])
+    ngeom = (len(geoms) * (2 if "ref" in data else 1) + 2 + len(terrain)) * len(worlds) + 16
     bar = None
     if progress:
         from tqdm import tqdm
@@ -244,6 +263,8 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
             cam.lookat[:] = (center[0], center[1], 0.9) if camera == "fixed" else (track[k, 0], track[k, 1], 0.9)
             renderer.update_scene(scene_data, camera=cam)
             for w in worlds:
+                for pos, mat, size in terrain:
+                    _add_box(renderer.scene, pos + data["offsets"][w] - shift, mat, size)
                 for layer, rgba in (("ref", REF_RGBA), ("sim", SIM_RGBA)):
                     if layer in data:
                         _add_character(renderer.scene, geoms, data[layer]["pos"][k, w] - shift,

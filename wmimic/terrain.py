@@ -155,11 +155,9 @@ def add_terrain(model: str | os.PathLike | mujoco.MjSpec, boxes: list[Box]) -> m
     return spec.compile()
 
 
-def height_scan(boxes: list[Box], points: np.ndarray, ground: float = 0.0, device: str = "cpu") -> np.ndarray:
-    """The terrain's height [m] under each of ``points`` (..., 2) [m]: the highest box surface a vertical ray
-    meets there, or ``ground`` (the floor). Returns (...) heights (the host side of ``kernels/geom.height_scan``)."""
-    pts = np.asarray(points, dtype=np.float32)
-    flat = pts.reshape(-1, 2)
+def box_arrays(boxes: list[Box], device: str) -> list:
+    """``[nbox, box_pos, box_mat, box_size]`` on ``device``: the terrain arguments of the height kernels
+    (kernels/geom.terrain_height); one unused box where there are none (a kernel argument needs an element)."""
     n = max(len(boxes), 1)
     pos = np.zeros((n, 3), np.float32)
     size = np.zeros((n, 3), np.float32)
@@ -169,10 +167,37 @@ def height_scan(boxes: list[Box], points: np.ndarray, ground: float = 0.0, devic
         m9 = np.zeros(9)
         mujoco.mju_quat2Mat(m9, np.asarray(b.quat, dtype=np.float64))
         mat[i] = m9.reshape(3, 3)
+    return [len(boxes), wp.array(pos, dtype=wp.vec3, device=device), wp.array(mat, dtype=wp.mat33, device=device),
+            wp.array(size, dtype=wp.vec3, device=device)]
+
+
+def scan_points(length: float = 1.6, width: float = 1.0, spacing: float = 0.1, behind: float = 0.6) -> np.ndarray:
+    """The height scan's grid in the root's heading frame (npoint, 2) [m]: x from ``-behind`` to ``length -
+    behind`` (forward), y across ``width`` centred on the root, every ``spacing`` (1.6 m x 1.0 m at 0.1 m: 187
+    points)."""
+    xs = np.linspace(-behind, length - behind, int(round(length / spacing)) + 1)
+    ys = np.linspace(-width / 2, width / 2, int(round(width / spacing)) + 1)
+    return np.array([(x, y) for x in xs for y in ys], dtype=np.float32)
+
+
+def height_scan(boxes: list[Box], points: np.ndarray, ground: float = 0.0, device: str = "cpu") -> np.ndarray:
+    """The terrain's height [m] under each of ``points`` (..., 2) [m]: the highest box surface a vertical ray
+    meets there, or ``ground`` (the floor). Returns (...) heights (the host side of ``kernels/geom.height_scan``)."""
+    pts = np.asarray(points, dtype=np.float32)
+    flat = pts.reshape(-1, 2)
     out = wp.zeros(len(flat), dtype=float, device=device)
     wp.launch(_geom.height_scan, dim=len(flat), device=device,
-              inputs=[len(boxes), wp.array(pos, dtype=wp.vec3, device=device),
-                      wp.array(mat, dtype=wp.mat33, device=device), wp.array(size, dtype=wp.vec3, device=device),
-                      float(ground), wp.array(flat, dtype=wp.vec2, device=device)],
+              inputs=[*box_arrays(boxes, device), float(ground), wp.array(flat, dtype=wp.vec2, device=device)],
               outputs=[out])
     return out.numpy().reshape(pts.shape[:-1])
+
+
+def parse_terrain(text: str) -> tuple[str, ...]:
+    """``stairs_up,gaps`` as sub-terrain names (the rows of :func:`terrain_boxes`); raises ValueError naming an
+    unknown one."""
+    kinds = tuple(k.strip() for k in text.split(",") if k.strip())
+    unknown = [k for k in kinds if k not in SUBTERRAINS]
+    if not kinds or unknown:
+        raise ValueError(f"terrain {text!r}: expected sub-terrains among {', '.join(SUBTERRAINS)} separated by "
+                         f"commas" + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
+    return kinds

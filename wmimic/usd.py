@@ -17,6 +17,7 @@ REF_COLOR = (0.35, 0.55, 0.95)
 REF_OPACITY = 0.35
 TARGET_COLOR = (0.2, 0.8, 0.3)
 UNHIT_COLOR = (0.9, 0.2, 0.2)
+TERRAIN_COLOR = (0.55, 0.5, 0.45)
 CHARACTER_KEY = "wmimic:character"
 """The stage's customLayerData entry naming the character (an MJCF path or a shipped name)."""
 ARROW_LENGTH = 0.8
@@ -59,10 +60,12 @@ def _prim_name(name: str, fallback: str) -> str:
 
 
 def _add_geoms(stage, parent, mjm: mujoco.MjModel, body: int, color, opacity):
+    """Prims of the geoms of ``body`` under ``parent``; of the world body (0), its boxes (terrain; the floor is
+    the stage's Ground)."""
     from pxr import Gf, UsdGeom, Vt
 
     for g in range(mjm.ngeom):
-        if mjm.geom_bodyid[g] != body:
+        if mjm.geom_bodyid[g] != body or (body == 0 and mjm.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX):
             continue
         t = int(mjm.geom_type[g])  # a plain int: numpy ints are not `in` a tuple of mjtGeom
         size = mjm.geom_size[g]
@@ -188,6 +191,7 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
                                     / Sphere of radius 1 (an ellipsoid), the box and ellipsoid scaled by their
                                     sizes, placed by the geom's pose in the body
             ref/<body>              the reference motion, translucent (displayOpacity), when a ghost is written
+            terrain/<geom>          the model's world-body boxes (its terrain, wmimic.terrain), static Cubes
             target                  an Arrow visual (the heading task's target direction): shaft Cube, head Cone,
                                     ARROW_HEIGHT over the ground, time-sampled translate and rotateZ (degrees
                                     from +x)
@@ -225,6 +229,7 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
     stage.SetDefaultPrim(world.GetPrim())
     lo = offsets.min(0) - 2.0
     hi = offsets.max(0) + 2.0
+    terrain = any(mjm.geom_bodyid[g] == 0 and mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX for g in range(mjm.ngeom))
     ground_mesh = UsdGeom.Mesh.Define(stage, "/World/Ground")
     pts = [Gf.Vec3f(float(lo[0]), float(lo[1]), ground), Gf.Vec3f(float(hi[0]), float(lo[1]), ground),
            Gf.Vec3f(float(hi[0]), float(hi[1]), ground), Gf.Vec3f(float(lo[0]), float(hi[1]), ground)]
@@ -237,6 +242,9 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
         env = UsdGeom.Xform.Define(stage, f"/World/env_{w}")
         env.AddTranslateOp().Set(Gf.Vec3d(*map(float, offsets[w])))
         _add_character(stage, Sdf.Path(f"/World/env_{w}/sim"), mjm, xpos[:, w], xquat[:, w], SIM_COLOR, 1.0)
+        if terrain:
+            boxes = UsdGeom.Xform.Define(stage, f"/World/env_{w}/terrain")
+            _add_geoms(stage, boxes.GetPrim(), mjm, 0, TERRAIN_COLOR, 1.0)
         if ref_xpos is not None:
             _add_character(stage, Sdf.Path(f"/World/env_{w}/ref"), mjm, np.asarray(ref_xpos)[:, w],
                            np.asarray(ref_xquat)[:, w], REF_COLOR, REF_OPACITY)
