@@ -247,12 +247,17 @@ def terrain_reference(
     box_mat: wp.array[wp.mat33],
     box_size: wp.array[wp.vec3],
     ground: float,
+    # Data in:
+    offset: wp.array[wp.vec2],
     # Data in/out:
     qpos: wp.array2d[float],
 ):
-    """The reference root over terrain: its height (qpos[2], above the flat floor in the clip) raised by the
-    terrain's height above the floor under it (:func:`terrain_height`). Launch dim: nworld."""
+    """The reference root over terrain: moved by the world's ``offset`` (x, y) [m] onto its tile, and its height
+    (qpos[2], above the flat floor in the clip) raised by the terrain's height above the floor under it
+    (:func:`terrain_height`). Launch dim: nworld."""
     worldid = wp.tid()
+    qpos[worldid, 0] = qpos[worldid, 0] + offset[worldid][0]
+    qpos[worldid, 1] = qpos[worldid, 1] + offset[worldid][1]
     h = terrain_height(nbox, box_pos, box_mat, box_size, ground, qpos[worldid, 0], qpos[worldid, 1])
     qpos[worldid, 2] = qpos[worldid, 2] + (h - ground)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+
 import mujoco
 import numpy as np
 import pytest
@@ -122,6 +124,9 @@ def test_imitation_over_terrain_reference_and_scan():
     assert (under > 0.05).sum() >= 2  # some of the worlds do stand on steps
     np.testing.assert_allclose(ref[:, 2], flat.qpos.numpy()[:, 2] + under, atol=2e-5)
     np.testing.assert_allclose(ref[:, 3:], flat.qpos.numpy()[:, 3:], atol=0)
+    # an evaluation's worlds take the levels in turn (one row here): tiles 0, 1, 2, 0, 1, each 6 m along x
+    np.testing.assert_allclose(ref[:, :2], flat.qpos.numpy()[:, :2] + np.array([[0, 0], [6, 0], [12, 0], [0, 0],
+                                                                                 [6, 0]]), atol=1e-5)
     points = scan_points()
     assert points.shape == (187, 2) and env.obs_dim == env._scan_col + 187 + env.task.goal_dim
     obs = env.obs.cpu().numpy()
@@ -140,9 +145,12 @@ def test_train_over_terrain_from_the_command_line(tmp_path):
 
     run = tmp_path / "run"
     assert main(["train", "--motion", "humanoid3d_walk", "--terrain", "stairs_up,gaps", "--terrain-levels", "2",
-                 "--iterations", "1", "--num-envs", "4", "--device", DEVICE, "--eval-every", "0", "--out", str(run),
-                 "--no-progress"]) == 0
-    assert load_checkpoint(run / "last.pt")["config"]["env"]["terrain"] == "stairs_up,gaps"
+                 "--terrain-curriculum", "--iterations", "1", "--num-envs", "4", "--device", DEVICE, "--eval-every",
+                 "0", "--out", str(run), "--no-progress"]) == 0
+    env_cfg = load_checkpoint(run / "last.pt")["config"]["env"]
+    assert env_cfg["terrain"] == "stairs_up,gaps" and env_cfg["terrain_curriculum"]
+    with open(run / "metrics.csv") as f:
+        assert 0.0 <= float(next(csv.DictReader(f))["terrain_level"]) <= 1.0
     assert main(["eval", "--checkpoint", str(run / "last.pt"), "--episodes", "2", "--seconds", "0.3"]) == 0
     usd = tmp_path / "t.usda"
     assert main(["play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "0.2",
@@ -165,3 +173,25 @@ def _quat_mat(q) -> np.ndarray:
     m9 = np.zeros(9)
     mujoco.mju_quat2Mat(m9, np.asarray(q, dtype=np.float64))
     return m9.reshape(3, 3)
+
+
+def test_terrain_curriculum_and_rows():
+    """Worlds spread over the rows (world i on sub-terrain i mod 2, at its row's middle) and, under the
+    curriculum, start at level 0 and move one harder after an episode that crossed its 6 m tile, one easier after
+    a fall, within the levels."""
+    import torch
+
+    from wmimic.env import EnvConfig, ImitationEnv
+
+    env = ImitationEnv(EnvConfig(motion="humanoid3d_walk", num_envs=6, terrain="stairs_up,gaps", terrain_levels=3,
+                                 terrain_curriculum=True), device=DEVICE, seed=1)
+    env.reset()
+    ref = env.d_ref.qpos.numpy()
+    np.testing.assert_allclose(ref[:, 1], np.array([-1.5, 1.5] * 3) + env.clips.clips[0].qpos[0, 1], atol=0.3)
+    assert env._level.tolist() == [0] * 6
+    env._level.copy_(torch.tensor([0, 1, 2, 2, 0, 1]))
+    done = torch.tensor([True, True, True, True, False, True])
+    fell = torch.tensor([False, True, False, True, False, False])
+    root_x = torch.tensor([6.5, 9.0, 18.5, 14.0, 7.0, 8.0], dtype=torch.float64)
+    # by hand: crossed (6.5 >= 6), fell, crossed at the top level (stays 2), fell, not done, ended short of 12 m
+    assert env.terrain_levels(done, fell, root_x).tolist() == [1, 0, 2, 1, 0, 1]

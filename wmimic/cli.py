@@ -309,6 +309,7 @@ def train_cmd(args: argparse.Namespace) -> int:
                         physics=args.physics, residual=not args.absolute_targets, obs=args.obs,
                         fall_contacts=args.fall_contacts, root_rot_fail=args.root_rot_fail, task=args.task,
                         task_options=_task_options(args), terrain=args.terrain, terrain_levels=args.terrain_levels,
+                        terrain_curriculum=args.terrain_curriculum,
                         imitation_weight=1.0 - args.task_weight, task_weight=args.task_weight)
         ppo = PPOConfig() if cuda else PPOConfig.cpu()
         iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
@@ -550,6 +551,10 @@ def main(argv: list[str] | None = None) -> int:
                         "rough), a row of tiles of rising difficulty each along the clip's way (default: the flat "
                         "floor)")
     p.add_argument("--terrain-levels", type=COUNT, default=5, help="tiles per sub-terrain (default: 5)")
+    p.add_argument("--terrain-curriculum", action="store_true",
+                   help="start every world on the easiest tile of its sub-terrain, one harder after an episode that "
+                        "crossed its tile, one easier after a fall (the mean level is logged as terrain_level); "
+                        "without it, each restart draws a tile at random")
     p.add_argument("--obs", choices=("tracking", "deepmimic"), default="tracking",
                    help="observation: DeepMimic's plus future reference frames as targets, or DeepMimic's alone")
     p.add_argument("--fall-contacts", type=_body_list, default=None, metavar="BODY,BODY,...",

@@ -26,6 +26,9 @@ from wmimic.mjcf import load_mjcf
 from wmimic.kernels import env as _env
 from wmimic.motion import Motion, MotionLibrary, Termination, load_clips
 from wmimic.terrain import add_terrain, box_arrays, parse_terrain, scan_points, terrain_boxes
+
+TILE = (6.0, 3.0)
+"""The terrain's tile size along x (a level) and y (a sub-terrain's row) [m]."""
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
@@ -79,6 +82,10 @@ class EnvConfig:
     height, and the observation gains the height scan (wmimic.terrain.scan_points)."""
     terrain_levels: int = 5
     """Tiles per sub-terrain, difficulty 0 to 1."""
+    terrain_curriculum: bool = False
+    """Each world starts on a tile of its row (world i on sub-terrain i mod their number): False, a level drawn at
+    random at every restart; True, level 0 first, then one harder after an episode that crossed its tile and one
+    easier after a fall (Isaac Lab's rule)."""
     physics: str = "auto"
     """Who integrates the substeps: "warp" (wmimic's kernels, any device), "mujoco" (MuJoCo C through
     mujoco.rollout on all CPU cores, CPU device only: the same MJCF, PD kernel and substeps, the simulator wmimic is
@@ -166,7 +173,7 @@ class ImitationEnv:
         self.terrain_boxes = []
         """The terrain's boxes (wmimic.terrain.Box), none on the flat floor."""
         if cfg.terrain:
-            self.terrain_boxes = terrain_boxes(parse_terrain(cfg.terrain), cfg.terrain_levels)
+            self.terrain_boxes = terrain_boxes(parse_terrain(cfg.terrain), cfg.terrain_levels, TILE)
             mjm = add_terrain(character_file(cfg.character), self.terrain_boxes)
         self.mjm = mjm
         self.m = m = put_model(mjm, device=device)
@@ -199,6 +206,16 @@ class ImitationEnv:
             npoint = len(points)
             self._terrain = [*box_arrays(self.terrain_boxes, m.device), float(m.ground_height)]
             self._scan_points = wp.array(points, dtype=wp.vec2, device=m.device)
+            if cfg.task != "none":
+                raise ValueError(f"task {cfg.task}: tasks over terrain are not done yet; train it on the flat floor")
+        self._nrow = len(parse_terrain(cfg.terrain)) if cfg.terrain else 1
+        td = wp.device_to_torch(m.device)
+        self._row = torch.arange(n, device=td) % self._nrow
+        """Per world: its sub-terrain (row of tiles)."""
+        self._level = torch.zeros(n, dtype=torch.int64, device=td)
+        """Per world: its tile's difficulty level (column)."""
+        self._offset = torch.zeros(n, 2, device=td)
+        """Per world: where its reference is moved to, the near middle of its tile [m]."""
         self._goal_col = self._scan_col + npoint
         self.action_dim = m.nact
         self.d_target = [make_data(m, n) for _ in targets]
@@ -261,6 +278,7 @@ class ImitationEnv:
             ("timeout", self._timeout), ("clip_done", self._clip_done), ("target_time", self._target_time),
             ("end_kind", self._end_kind), ("end_body", self._end_body), ("root_angle", self._root_angle),
             ("clip_id", self._clip_id), ("clip_end", self._clip_end))}
+        self._wp["offset"] = wp.from_torch(self._offset, dtype=wp.vec2)
         self.restarts = True
         """Finished worlds restart (RSI) at once; False: they play on from where they ended (``wmimic play``)."""
         self._reward = reward_buffers(m, n)
@@ -303,6 +321,17 @@ class ImitationEnv:
     CLIP_DECAY = 0.99
     """Decay of the clips' episode and fall counts per control step (about the last hundred steps' episode ends
     count: a few iterations)."""
+
+    def sampling_metrics(self) -> dict:
+        """What the adaptive starts are doing, for the training log: a library's clip chances
+        (``clip_weight/<clip>``) and the worlds' mean terrain level (``terrain_level``); empty for neither."""
+        out = {}
+        if self.nclip > 1:
+            out.update({f"clip_weight/{name}": float(w) for name, w in zip(self.clips.names,
+                                                                          self.clip_weights().tolist())})
+        if self._terrain is not None:
+            out["terrain_level"] = float(self._level.double().mean())
+        return out
 
     def clip_of_worlds(self) -> torch.Tensor:
         """Each world's clip in ``clips.clips`` (num_envs,) int32, a copy."""
@@ -353,8 +382,16 @@ class ImitationEnv:
     def _over_terrain(self, d):
         """The reference in ``d`` lifted onto the terrain (kernels/env.terrain_reference); nothing on a flat floor."""
         if self._terrain is not None:
-            wp.launch(_env.terrain_reference, dim=self.num_envs, inputs=self._terrain, outputs=[d.qpos],
-                      device=self.m.device)
+            wp.launch(_env.terrain_reference, dim=self.num_envs, inputs=[*self._terrain, self._wp["offset"]],
+                      outputs=[d.qpos], device=self.m.device)
+
+    def terrain_levels(self, done: torch.Tensor, fell: torch.Tensor, root_x: torch.Tensor) -> torch.Tensor:
+        """The worlds' next tile levels (num_envs,) under the curriculum: one harder where an episode ended
+        (``done``) having crossed its tile (root x from the tile's near edge beyond a tile's length), one easier
+        where it ended in a fall, within [0, levels - 1]."""
+        crossed = done & ~fell & (root_x - self._level.double() * TILE[0] >= TILE[0])
+        step = crossed.long() - (done & fell).long()
+        return (self._level + step).clamp(0, self.cfg.terrain_levels - 1)
 
     def _observe(self, out: str, fresh: bool = False):
         """The observation into ``out``; ``fresh``: d's kinematics, com_pos and com_vel are of its current state
@@ -409,6 +446,17 @@ class ImitationEnv:
         if limit is not None:
             draw = draw.clamp(max=limit)
         self._t0.copy_(torch.where(mask, draw, self._t0))
+        if self._terrain is not None:
+            if start_times is not None:  # an evaluation: rows, then levels, one after another over the worlds
+                level = torch.arange(self.num_envs, device=self.torch_device) // self._nrow % self.cfg.terrain_levels
+            elif self.cfg.terrain_curriculum:
+                level = self._level
+            else:
+                level = torch.randint(self.cfg.terrain_levels, (self.num_envs,), generator=self._gen,
+                                      device=self.torch_device)
+            self._level.copy_(torch.where(mask, level, self._level))
+            self._offset[:, 0] = self._level * TILE[0]
+            self._offset[:, 1] = (self._row - self._nrow / 2) * TILE[1] + TILE[1] / 2
         if self.nclip > 1:
             phase = torch.clamp(self._t0 / self._clip_dur[self._clip_id], 0.0, 1.0)
             start_bin = torch.clamp((phase * self.PHASE_BINS).long(), max=self.PHASE_BINS - 1)
@@ -513,7 +561,8 @@ class ImitationEnv:
                 "t0": self._t0.cpu().clone(), "episode_time": self._episode_time.cpu().clone(),
                 "steps": self._steps.cpu().clone(), "generator": self._gen.get_state(),
                 "task": self.task.state_dict(), "clip_id": self._clip_id.cpu().clone(),
-                "cell": self._cell.cpu().clone(),
+                "cell": self._cell.cpu().clone(), "level": self._level.cpu().clone(),
+                "offset": self._offset.cpu().clone(),
                 "clip_episodes": self._clip_episodes.cpu().clone(), "clip_falls": self._clip_falls.cpu().clone()}
 
     def load_state_dict(self, state: dict):
@@ -539,6 +588,9 @@ class ImitationEnv:
             self._cell.copy_(state["cell"])
             self._clip_episodes.copy_(state["clip_episodes"])
             self._clip_falls.copy_(state["clip_falls"])
+        if "level" in state:
+            self._level.copy_(state["level"])
+            self._offset.copy_(state["offset"])
         dur = self._clip_dur[self._clip_id]
         self._clip_end.copy_(torch.where(self._clip_loops[self._clip_id], torch.zeros_like(dur), dur))
         self._set_clip_time()
@@ -605,6 +657,8 @@ class ImitationEnv:
             # order, and no host synchronization)
             self._clip_episodes.mul_(self.CLIP_DECAY).scatter_add_(0, self._cell, done.double())
             self._clip_falls.mul_(self.CLIP_DECAY).scatter_add_(0, self._cell, fall.double())
+        if self._terrain is not None and self.cfg.terrain_curriculum:
+            self._level.copy_(self.terrain_levels(done, fall, wp.to_torch(d.qpos)[:, 0].double()))
         if self.restarts:
             self._restart(done)
         self._observe("obs")

@@ -206,13 +206,6 @@ class Runner:
                      "character": env.m.body_names, "env_state": env.state_dict(),
                      "ep_return": self.storage.ep_return.cpu().clone()}, path)
 
-    def _clip_columns(self) -> dict:
-        """A library's sampling weights, ``clip_weight/<clip>`` (none for one clip)."""
-        env = self.env
-        if env.nclip == 1:
-            return {}
-        return {f"clip_weight/{name}": float(w) for name, w in zip(env.clips.names, env.clip_weights().tolist())}
-
     def _rng_state(self) -> dict:
         """torch's random state: the CPU generator's, and on CUDA the device's, which samples the actions there."""
         td = torch.device(self.env.torch_device)
@@ -336,7 +329,7 @@ class Runner:
                 self.wall += time.time() - t_start
                 metrics = {"iteration": self.iteration, "env_steps": self.env_steps,
                            "steps_per_s": batch / (time.time() - t_start), "wall_s": self.wall,
-                           **self.storage.metrics(), **losses, **self._clip_columns()}
+                           **self.storage.metrics(), **losses, **self.env.sampling_metrics()}
                 if self.eval_env is not None and (self.iteration % cfg.eval_every == 0
                                                   or (finished() and not stop.requested)):
                     self._select(metrics)
