@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from conftest import DEVICE
 
@@ -303,10 +304,14 @@ def test_clip_that_does_not_loop_ends_at_its_end(tmp_path):
     assert not bool(info["fall"].any()) and not bool(info["timeout"].any())
 
 
-def test_state_dict_continues_exactly():
+@pytest.mark.parametrize("extra", [{}, {"motion": "humanoid3d_walk,humanoid3d_run"},
+                                   {"motion": "humanoid3d_walk", "terrain": "stairs_up,gaps", "terrain_levels": 2,
+                                    "terrain_curriculum": True}], ids=["clip", "library", "terrain"])
+def test_state_dict_continues_exactly(extra):
     """An environment restored from another's state_dict steps identically (same observations, rewards and
-    restarts), including the random restarts after timeouts."""
-    a, b = _env(time_limit=3 / 30), _env(time_limit=3 / 30)
+    restarts), including the random restarts after timeouts: of one clip, of a library (clip draws and their
+    counts) and over terrain (levels and tiles)."""
+    a, b = _env(time_limit=3 / 30, **extra), _env(time_limit=3 / 30, **extra)
     a.reset()
     b.reset()
     gen = torch.Generator().manual_seed(0)
