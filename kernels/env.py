@@ -253,12 +253,19 @@ def terrain_reference(
     qpos: wp.array2d[float],
 ):
     """The reference root over terrain: moved by the world's ``offset`` (x, y) [m] onto its tile, and its height
-    (qpos[2], above the flat floor in the clip) raised by the terrain's height above the floor under it
-    (:func:`terrain_height`). Launch dim: nworld."""
+    (qpos[2], above the flat floor in the clip) raised by the terrain's height above the floor under it: the
+    highest :func:`terrain_height` of a 0.5 m square of 9 points about the root, the ground the feet can stand on
+    (over a gap between platforms, the platforms'). Launch dim: nworld."""
     worldid = wp.tid()
-    qpos[worldid, 0] = qpos[worldid, 0] + offset[worldid][0]
-    qpos[worldid, 1] = qpos[worldid, 1] + offset[worldid][1]
-    h = terrain_height(nbox, box_pos, box_mat, box_size, ground, qpos[worldid, 0], qpos[worldid, 1])
+    x = qpos[worldid, 0] + offset[worldid][0]
+    y = qpos[worldid, 1] + offset[worldid][1]
+    qpos[worldid, 0] = x
+    qpos[worldid, 1] = y
+    h = ground
+    for i in range(3):
+        for j in range(3):
+            h = wp.max(h, terrain_height(nbox, box_pos, box_mat, box_size, ground, x + 0.25 * float(i - 1),
+                                         y + 0.25 * float(j - 1)))
     qpos[worldid, 2] = qpos[worldid, 2] + (h - ground)
 
 

@@ -305,8 +305,8 @@ def test_clip_that_does_not_loop_ends_at_its_end(tmp_path):
 
 
 @pytest.mark.parametrize("extra", [{}, {"motion": "humanoid3d_walk,humanoid3d_run"},
-                                   {"motion": "humanoid3d_walk", "terrain": "stairs_up,gaps", "terrain_levels": 2,
-                                    "terrain_curriculum": True}], ids=["clip", "library", "terrain"])
+                                   {"motion": "humanoid3d_walk", "terrain": "stairs_up,gaps", "terrain_levels": 3}],
+                         ids=["clip", "library", "terrain"])
 def test_state_dict_continues_exactly(extra):
     """An environment restored from another's state_dict steps identically (same observations, rewards and
     restarts), including the random restarts after timeouts: of one clip, of a library (clip draws and their
@@ -314,6 +314,9 @@ def test_state_dict_continues_exactly(extra):
     a, b = _env(time_limit=3 / 30, **extra), _env(time_limit=3 / 30, **extra)
     a.reset()
     b.reset()
+    if "terrain" in extra:  # the restarts draw tiles: the state must carry them
+        b._level.fill_(2)
+        b._offset.fill_(0.0)
     gen = torch.Generator().manual_seed(0)
     for _ in range(2):
         a.step(0.1 * torch.randn(4, 28, generator=gen))

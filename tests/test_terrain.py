@@ -104,8 +104,8 @@ def _heading_rotation(xquat_wxyz: np.ndarray) -> np.ndarray:
 
 
 def test_imitation_over_terrain_reference_and_scan():
-    """--terrain: the reference root stands on the terrain (the clip's root height plus MuJoCo's ray height under
-    it) and the observation's height scan is the root's height above mj_ray's terrain at each grid point in the
+    """--terrain: the reference root stands on the terrain (the clip's root height plus the highest of MuJoCo's
+    ray heights in a 0.5 m square about it) and the observation's height scan is the root's height above mj_ray's terrain at each grid point in the
     root's heading frame."""
     import torch
 
@@ -115,12 +115,13 @@ def test_imitation_over_terrain_reference_and_scan():
 
     env = ImitationEnv(EnvConfig(motion="humanoid3d_walk", num_envs=5, terrain="stairs_up", terrain_levels=3),
                        device=DEVICE, seed=2)
-    t0 = torch.tensor([0.3, 4.9, 5.6, 6.3, 8.0])  # the walk's root at x = 0.4 to 8 m: tile 1's stairs from 6 m
+    t0 = torch.tensor([0.3, 4.9, 5.6, 6.3, 8.0])  # the walk's root 0.4 to 8 m along its tile
     env.reset(t0)
     flat = wmimic.make_data(env.m, 5)
     wmimic.reference_state(env.m, flat, env.motion, env._wp["clip_time"])
     ref = env.d_ref.qpos.numpy()
-    under = _mj_heights(env.mjm, ref[:, :2])
+    patch = np.array([(0.25 * i, 0.25 * j) for i in (-1, 0, 1) for j in (-1, 0, 1)])  # the 0.5 m square of 9
+    under = np.array([_mj_heights(env.mjm, ref[w, :2] + patch).max() for w in range(5)])
     assert (under > 0.05).sum() >= 2  # some of the worlds do stand on steps
     np.testing.assert_allclose(ref[:, 2], flat.qpos.numpy()[:, 2] + under, atol=2e-5)
     np.testing.assert_allclose(ref[:, 3:], flat.qpos.numpy()[:, 3:], atol=0)
@@ -177,8 +178,8 @@ def _quat_mat(q) -> np.ndarray:
 
 def test_terrain_curriculum_and_rows():
     """Worlds spread over the rows (world i on sub-terrain i mod 2, at its row's middle) and, under the
-    curriculum, start at level 0 and move one harder after an episode that crossed its 6 m tile, one easier after
-    a fall, within the levels."""
+    curriculum, start at level 0 and move one harder after an episode that walked more than half its 6 m tile,
+    one easier after a fall, within the levels."""
     import torch
 
     from wmimic.env import EnvConfig, ImitationEnv
@@ -193,5 +194,6 @@ def test_terrain_curriculum_and_rows():
     done = torch.tensor([True, True, True, True, False, True])
     fell = torch.tensor([False, True, False, True, False, False])
     root_x = torch.tensor([6.5, 9.0, 18.5, 14.0, 7.0, 8.0], dtype=torch.float64)
-    # by hand: crossed (6.5 >= 6), fell, crossed at the top level (stays 2), fell, not done, ended short of 12 m
+    # by hand: walked 6.5 m (more than half a tile, 3 m), fell, walked 6.5 m at the top level (stays 2), fell, not
+    # done, walked 2 m
     assert env.terrain_levels(done, fell, root_x).tolist() == [1, 0, 2, 1, 0, 1]

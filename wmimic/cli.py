@@ -547,14 +547,14 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--minutes", type=POSITIVE, default=None, help="wall-clock budget instead of iterations")
     p.add_argument("--time-limit", type=POSITIVE, default=20.0, help="longest episode [s]")
     p.add_argument("--terrain", default="", metavar="KIND,KIND,...",
-                   help="imitate over terrain: sub-terrains (stairs_up, stairs_down, gaps, beam, stones, slope, "
-                        "rough), a row of tiles of rising difficulty each along the clip's way (default: the flat "
-                        "floor)")
+                   help="imitate over terrain: sub-terrains (flat, stairs_up, stairs_down, gaps, beam, stones, "
+                        "slope, rough), a row of tiles of rising difficulty each along the clip's way (default: the "
+                        "flat floor)")
     p.add_argument("--terrain-levels", type=COUNT, default=5, help="tiles per sub-terrain (default: 5)")
     p.add_argument("--terrain-curriculum", action="store_true",
                    help="start every world on the easiest tile of its sub-terrain, one harder after an episode that "
-                        "crossed its tile, one easier after a fall (the mean level is logged as terrain_level); "
-                        "without it, each restart draws a tile at random")
+                        "walked more than half its tile, one easier after a fall (the mean tile index is logged as "
+                        "terrain_level); without it, each restart draws a tile at random")
     p.add_argument("--obs", choices=("tracking", "deepmimic"), default="tracking",
                    help="observation: DeepMimic's plus future reference frames as targets, or DeepMimic's alone")
     p.add_argument("--fall-contacts", type=_body_list, default=None, metavar="BODY,BODY,...",

@@ -26,13 +26,13 @@ from wmimic.mjcf import load_mjcf
 from wmimic.kernels import env as _env
 from wmimic.motion import Motion, MotionLibrary, Termination, load_clips
 from wmimic.terrain import add_terrain, box_arrays, parse_terrain, scan_points, terrain_boxes
-
-TILE = (6.0, 3.0)
-"""The terrain's tile size along x (a level) and y (a sub-terrain's row) [m]."""
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
 from wmimic.tasks import make_task
+
+TILE = (6.0, 3.0)
+"""The terrain's tile size along x (a level) and y (a sub-terrain's row) [m]."""
 
 
 @dataclasses.dataclass
@@ -84,8 +84,8 @@ class EnvConfig:
     """Tiles per sub-terrain, difficulty 0 to 1."""
     terrain_curriculum: bool = False
     """Each world starts on a tile of its row (world i on sub-terrain i mod their number): False, a level drawn at
-    random at every restart; True, level 0 first, then one harder after an episode that crossed its tile and one
-    easier after a fall (Isaac Lab's rule)."""
+    random at every restart; True, level 0 first, then one harder after an episode that walked more than half its
+    tile (Isaac Lab's promotion rule) and one easier after a fall (:meth:`ImitationEnv.terrain_levels`)."""
     physics: str = "auto"
     """Who integrates the substeps: "warp" (wmimic's kernels, any device), "mujoco" (MuJoCo C through
     mujoco.rollout on all CPU cores, CPU device only: the same MJCF, PD kernel and substeps, the simulator wmimic is
@@ -330,7 +330,7 @@ class ImitationEnv:
             out.update({f"clip_weight/{name}": float(w) for name, w in zip(self.clips.names,
                                                                           self.clip_weights().tolist())})
         if self._terrain is not None:
-            out["terrain_level"] = float(self._level.double().mean())
+            out["terrain_level"] = float(self._level.double().mean())  # the tile index, 0 to levels - 1
         return out
 
     def clip_of_worlds(self) -> torch.Tensor:
@@ -387,9 +387,10 @@ class ImitationEnv:
 
     def terrain_levels(self, done: torch.Tensor, fell: torch.Tensor, root_x: torch.Tensor) -> torch.Tensor:
         """The worlds' next tile levels (num_envs,) under the curriculum: one harder where an episode ended
-        (``done``) having crossed its tile (root x from the tile's near edge beyond a tile's length), one easier
-        where it ended in a fall, within [0, levels - 1]."""
-        crossed = done & ~fell & (root_x - self._level.double() * TILE[0] >= TILE[0])
+        (``done``) without a fall having walked more than half a tile's length from the tile's near edge (root x;
+        Isaac Lab's promotion rule), one easier where it ended in a fall (in place of Isaac Lab's "less than half
+        the commanded distance": a clip commands none), within [0, levels - 1]."""
+        crossed = done & ~fell & (root_x - self._level.double() * TILE[0] >= TILE[0] / 2)
         step = crossed.long() - (done & fell).long()
         return (self._level + step).clamp(0, self.cfg.terrain_levels - 1)
 

@@ -127,13 +127,13 @@ def read_usd(usd_path: str | os.PathLike, character: str | None = None) -> dict:
                     m4 = np.array(cache.GetLocalToWorldTransform(prim)).T  # USD row vectors -> column convention
                     pos[k, w, b], mat[k, w, b] = m4[:3, 3], m4[:3, :3]
         out[layer] = {"pos": pos, "mat": mat}
-    terrain = stage.GetPrimAtPath("/World/env_0/terrain")
-    if terrain.IsValid():  # static boxes, the same under every world: their world poses in world 0
+    terrain = stage.GetPrimAtPath("/World/Terrain")
+    if terrain.IsValid():  # static boxes in world coordinates, which the worlds share
         boxes = []
         for prim in terrain.GetChildren():
             m4 = np.array(cache.GetLocalToWorldTransform(prim)).T
             scale = np.linalg.norm(m4[:3, :3], axis=0)  # the Cube's half sizes (a cube of size 2, scaled)
-            boxes.append((m4[:3, 3] - out["offsets"][0], m4[:3, :3] / scale, scale))
+            boxes.append((m4[:3, 3], m4[:3, :3] / scale, scale))
         out["terrain"] = boxes
     if stage.GetPrimAtPath("/World/env_0/target").IsValid():
         arrows = [stage.GetPrimAtPath(f"/World/env_{w}/target") for w in range(nworld)]
@@ -252,7 +252,7 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
     center = 0.5 * (xy.min(0) + xy.max(0))
     geoms = _body_geoms(mjm)
     terrain = data.get("terrain", [])
-    ngeom = (len(geoms) * (2 if "ref" in data else 1) + 2 + len(terrain)) * len(worlds) + 16
+    ngeom = (len(geoms) * (2 if "ref" in data else 1) + 2) * len(worlds) + len(terrain) + 16
     bar = None
     if progress:
         from tqdm import tqdm
@@ -262,9 +262,9 @@ def render_frames(data: dict, frames: list[int] | None = None, world: int | None
         for k in frames:
             cam.lookat[:] = (center[0], center[1], 0.9) if camera == "fixed" else (track[k, 0], track[k, 1], 0.9)
             renderer.update_scene(scene_data, camera=cam)
+            for pos, mat, size in terrain:
+                _add_box(renderer.scene, pos - shift, mat, size)
             for w in worlds:
-                for pos, mat, size in terrain:
-                    _add_box(renderer.scene, pos + data["offsets"][w] - shift, mat, size)
                 for layer, rgba in (("ref", REF_RGBA), ("sim", SIM_RGBA)):
                     if layer in data:
                         _add_character(renderer.scene, geoms, data[layer]["pos"][k, w] - shift,

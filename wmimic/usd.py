@@ -185,13 +185,14 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
 
         /World                      default prim, Xform
           Ground                    Mesh, a square in the z = ground plane
+          Terrain/<geom>            the model's world-body boxes (its terrain, wmimic.terrain), static Cubes; the
+                                    worlds then stand where they are, not on a display grid
           env_0                     Xform translated by the world's display offset (a grid; poses are not changed)
             sim/<body>              Xform per body: time-sampled translate and orient (the simulated xpos, xquat)
               <geom>                Capsule or Cylinder (axis Z, height without the caps) / Sphere / Cube (size 2)
                                     / Sphere of radius 1 (an ellipsoid), the box and ellipsoid scaled by their
                                     sizes, placed by the geom's pose in the body
             ref/<body>              the reference motion, translucent (displayOpacity), when a ghost is written
-            terrain/<geom>          the model's world-body boxes (its terrain, wmimic.terrain), static Cubes
             target                  an Arrow visual (the heading task's target direction): shaft Cube, head Cone,
                                     ARROW_HEIGHT over the ground, time-sampled translate and rotateZ (degrees
                                     from +x)
@@ -212,7 +213,11 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
         raise ValueError(f"{path}: expected a .usda, .usdc or .usd file name")
     xpos, xquat = np.asarray(xpos), np.asarray(xquat)
     nframe, nworld = xpos.shape[:2]
-    offsets = grid_offsets(nworld) if offsets is None else np.asarray(offsets)
+    terrain = any(mjm.geom_bodyid[g] == 0 and mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+                  for g in range(mjm.ngeom))
+    if offsets is None:  # over terrain the worlds stand where they are, on it; else on a display grid
+        offsets = np.zeros((nworld, 3)) if terrain else grid_offsets(nworld)
+    offsets = np.asarray(offsets)
     if os.path.exists(path):
         os.remove(path)
     stage = Usd.Stage.CreateNew(path)
@@ -229,7 +234,14 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
     stage.SetDefaultPrim(world.GetPrim())
     lo = offsets.min(0) - 2.0
     hi = offsets.max(0) + 2.0
-    terrain = any(mjm.geom_bodyid[g] == 0 and mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX for g in range(mjm.ngeom))
+    if terrain:  # the ground under the whole terrain
+        for g in range(mjm.ngeom):
+            if mjm.geom_bodyid[g] == 0 and mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+                reach = float(np.linalg.norm(mjm.geom_size[g]))
+                lo = np.minimum(lo, mjm.geom_pos[g] - reach)
+                hi = np.maximum(hi, mjm.geom_pos[g] + reach)
+        boxes = UsdGeom.Xform.Define(stage, "/World/Terrain")
+        _add_geoms(stage, boxes.GetPrim(), mjm, 0, TERRAIN_COLOR, 1.0)
     ground_mesh = UsdGeom.Mesh.Define(stage, "/World/Ground")
     pts = [Gf.Vec3f(float(lo[0]), float(lo[1]), ground), Gf.Vec3f(float(hi[0]), float(lo[1]), ground),
            Gf.Vec3f(float(hi[0]), float(hi[1]), ground), Gf.Vec3f(float(lo[0]), float(hi[1]), ground)]
@@ -242,9 +254,6 @@ def write_usd(path: str | os.PathLike, mjm: mujoco.MjModel, fps: float, xpos: np
         env = UsdGeom.Xform.Define(stage, f"/World/env_{w}")
         env.AddTranslateOp().Set(Gf.Vec3d(*map(float, offsets[w])))
         _add_character(stage, Sdf.Path(f"/World/env_{w}/sim"), mjm, xpos[:, w], xquat[:, w], SIM_COLOR, 1.0)
-        if terrain:
-            boxes = UsdGeom.Xform.Define(stage, f"/World/env_{w}/terrain")
-            _add_geoms(stage, boxes.GetPrim(), mjm, 0, TERRAIN_COLOR, 1.0)
         if ref_xpos is not None:
             _add_character(stage, Sdf.Path(f"/World/env_{w}/ref"), mjm, np.asarray(ref_xpos)[:, w],
                            np.asarray(ref_xquat)[:, w], REF_COLOR, REF_OPACITY)
