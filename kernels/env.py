@@ -132,9 +132,10 @@ def termination(
     root: int,
     time_limit: float,
     clip_end: wp.array[float],
-    root_rot_fail: int,
-    body_fall: wp.array[int],
+    root_rot_fail: wp.array[int],
+    body_fall: wp.array2d[int],
     # Data in:
+    clip: wp.array[int],
     body_contact: wp.array2d[int],
     qpos: wp.array2d[float],
     xquat: wp.array2d[wp.vec4],
@@ -149,8 +150,9 @@ def termination(
     end_body: wp.array[int],
     root_angle: wp.array[float],
 ):
-    """A world falls when its state is not finite, when a body flagged in ``body_fall`` touches the ground (the
-    first such body is ``end_body``), or when (``root_rot_fail``) its root's rotation is more than pi/2 from the
+    """A world falls when its state is not finite, when a body flagged in its clip's row of ``body_fall`` (a
+    library's clips each have theirs; ``clip`` is each world's) touches the ground (the first such body is
+    ``end_body``), or when (its clip's ``root_rot_fail``) its root's rotation is more than pi/2 from the
     reference root's (DeepMimic's CheckRootRotFail; ``root_angle`` [rad] is that angle, in every world). Otherwise
     it times out at ``time_limit`` (the learner bootstraps it), or, for clips that do not loop (the world's
     ``clip_end`` > 0), it
@@ -158,17 +160,18 @@ def termination(
     says which, by precedence: a state not finite, a contact, the root rotation, the clip's end, the time limit.
     Launch dim: nworld."""
     worldid = wp.tid()
+    cid = clip[worldid]
     kind = int(END_NONE)
     body = int(-1)
     for b in range(nbody):
-        if body_fall[b] != 0 and body_contact[worldid, b] != 0 and body < 0:
+        if body_fall[cid, b] != 0 and body_contact[worldid, b] != 0 and body < 0:
             body = b
     q0 = quat_from_wxyz(xquat[worldid, root])
     q1 = quat_from_wxyz(ref_xquat[worldid, root])
     angle = quat_angle(quat_diff(q0, q1))
     if body >= 0:
         kind = END_CONTACT
-    elif root_rot_fail != 0 and angle > 0.5 * wp.pi:
+    elif root_rot_fail[cid] != 0 and angle > 0.5 * wp.pi:
         kind = END_ROOT_ROTATION
     for i in range(nq):
         if not wp.isfinite(qpos[worldid, i]):

@@ -46,18 +46,39 @@ def test_library_reference_follows_each_worlds_clip():
         wmimic.reference_state(m, d, lib, wp.array(time, dtype=float, device=DEVICE))
 
 
-def test_library_refuses_mixed_clips(tmp_path):
-    """The clips of a library are of one character and share one termination; else the error names them."""
+def test_library_refuses_mixed_characters():
     m = wmimic.put_model(wmimic.load_mjcf(wmimic.character_file("")), device=DEVICE)
-    shutil.copy(motion_path("humanoid3d_walk"), tmp_path / "walk.npz")
-    with np.load(motion_path("humanoid3d_walk")) as z:
-        doc = {k: z[k] for k in z.files}
-    np.savez(tmp_path / "flip.npz", **{**doc, "root_rot_fail": np.array(False)})
-    with pytest.raises(MotionError, match=r"share one termination .*flip: Termination\(.*root_rot_fail=False"):
-        load_clips(str(tmp_path), m)
     walk = load_clips("humanoid3d_walk", m)
     with pytest.raises(MotionError, match=r"one character; these are for \['humanoid', 'other'\]"):
         MotionLibrary((walk, dataclasses.replace(walk, character="other")))
+
+
+def test_library_clips_keep_their_own_termination(tmp_path):
+    """Each world ends as its clip says: a clip without contact falls and without the root-rotation failure (as a
+    manifest's overrides give it) never ends in a fall, while the same frames with the character's fall set do,
+    under the same large random actions."""
+    shutil.copy(motion_path("humanoid3d_walk"), tmp_path / "walk.npz")
+    manifest = tmp_path / "lib.toml"
+    manifest.write_text('[[clip]]\nfile = "walk.npz"\n\n[[clip]]\nfile = "humanoid3d_walk"\nfall_contacts = []\n'
+                        'root_rot_fail = false\n')
+    env = ImitationEnv(EnvConfig(motion=str(manifest), num_envs=64), device=DEVICE, seed=4)
+    assert env.terminations[1].fall_contacts == () and not env.terminations[1].root_rot_fail
+    assert env.terminations[0].root_rot_fail and "chest" in env.terminations[0].fall_contacts
+    env.reset()
+    rng = np.random.default_rng(1)
+    falls = np.zeros(2)
+    for _ in range(40):
+        clips = env.clip_of_worlds().cpu().numpy()
+        _, _, _, info = env.step(torch.as_tensor(rng.normal(size=(64, env.action_dim)) * 3, dtype=torch.float32,
+                                                 device=env.torch_device))
+        falls += np.bincount(clips[info["fall"].cpu().numpy()], minlength=2)
+    assert falls[0] > 5 and falls[1] == 0, falls
+    manifest.write_text('[[clip]]\nfile = "walk.npz"\nfall_contacts = ["tail"]\n')
+    with pytest.raises(MotionError, match=r"clip walk\.npz: field 'fall_contacts' names \['tail'\]"):
+        load_clips(str(manifest), env.m)
+    manifest.write_text('[[clip]]\nfile = "walk.npz"\nroot_rot_fail = "no"\n')
+    with pytest.raises(MotionError, match=r"field 'root_rot_fail' is 'no', expected true or false"):
+        load_clips(str(manifest), env.m)
 
 
 def test_library_draws_clips_and_phases_by_their_failures():

@@ -250,12 +250,16 @@ class ImitationEnv:
         self.obs_dim = self._goal_col + self.task.goal_dim
         self.reward_max = 1.0 if cfg.task == "none" else cfg.imitation_weight + cfg.task_weight
         """The largest reward of a step (normalized returns divide by it)."""
-        self.termination = self._termination(cfg, m)
+        self.terminations = tuple(self._termination(cfg, m, c.termination) for c in self.clips.clips)
+        """Each clip's termination (a library's clips may differ: a cartwheel's hands may touch the ground)."""
+        self.termination = self.terminations[0]
+        """The clip's termination (a library's first clip's; ``terminations`` has each clip's)."""
         names = m.body_names
-        falls = self.termination.fall_contacts
-        self.fall_bodies = np.array([b > 0 and names[b] in falls for b in range(m.nbody)])
-        """Bodies whose ground contact is a fall (nbody,) bool."""
-        self._fall = wp.array(self.fall_bodies.astype(np.int32), dtype=int, device=m.device)
+        falls = np.array([[b > 0 and names[b] in t.fall_contacts for b in range(m.nbody)] for t in self.terminations])
+        self.fall_bodies = falls[0]
+        """Bodies whose ground contact is a fall (nbody,) bool (a library's first clip's)."""
+        self._fall = wp.array(falls.astype(np.int32), dtype=int, device=m.device)
+        self._root_rot = wp.array([int(t.root_rot_fail) for t in self.terminations], dtype=int, device=m.device)
         self._clip_time = torch.zeros(n, device=td)
         self._phase = torch.zeros(n, device=td)
         self._steps = torch.zeros(n, dtype=torch.int64, device=td)
@@ -339,10 +343,9 @@ class ImitationEnv:
 
     # -- helpers -------------------------------------------------------------------------------------------
 
-    def _termination(self, cfg: EnvConfig, m) -> Termination:
-        """The clip's termination settings with the task's and the config's overrides, fall bodies resolved to
-        names."""
-        clip = self.clips.clips[0].termination  # a library's clips share theirs
+    def _termination(self, cfg: EnvConfig, m, clip: Termination) -> Termination:
+        """A clip's termination settings (``clip``) with the task's and the config's overrides, fall bodies
+        resolved to names."""
         contacts = cfg.fall_contacts if cfg.fall_contacts is not None else clip.fall_contacts
         names = m.body_names
         if contacts is None:
@@ -551,7 +554,9 @@ class ImitationEnv:
     def disable_falls(self):
         """Nothing ends an episode but the time limit (playback that keeps going after a fall)."""
         self._fall.zero_()
+        self._root_rot.zero_()
         self.termination = Termination(fall_contacts=(), root_rot_fail=False)
+        self.terminations = (self.termination,) * self.nclip
 
     def state_dict(self) -> dict:
         """The state that continues the worlds exactly (host copies)."""
@@ -623,7 +628,7 @@ class ImitationEnv:
         r_task = self.task.reward()
         wp.launch(_env.termination, dim=self.num_envs,
                   inputs=[m.nbody, m.nq, self._root, float(self.cfg.time_limit), self._wp["clip_end"],
-                          int(self.termination.root_rot_fail), self._fall, d.body_contact, d.qpos, d.xquat,
+                          self._root_rot, self._fall, self._wp["clip_id"], d.body_contact, d.qpos, d.xquat,
                           self.d_ref.xquat, self._wp["episode_time"], self._wp["clip_time"]],
                   outputs=[self._wp["fall"], self._wp["timeout"], self._wp["clip_done"], self._wp["end_kind"],
                            self._wp["end_body"], self._wp["root_angle"]], device=m.device)

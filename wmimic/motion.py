@@ -215,10 +215,6 @@ class MotionLibrary:
         if len(chars) > 1:
             raise MotionError(f"a motion library's clips are for one character; these are for {sorted(chars)}: "
                               + ", ".join(f"{c.name} ({c.character})" for c in self.clips))
-        terms = {c.termination for c in self.clips}
-        if len(terms) > 1:
-            raise MotionError("a motion library's clips share one termination (fall set, root-rotation failure); "
-                              "these differ: " + ", ".join(f"{c.name}: {c.termination}" for c in self.clips))
 
     @property
     def names(self) -> list[str]:
@@ -483,29 +479,34 @@ def motion_path(path_or_name: str | os.PathLike) -> str:
 
 
 def clip_hashes(clips: Motion | MotionLibrary) -> list[list[str]]:
-    """[name, sha256 of its frames, times and loop] per clip: what a checkpoint records of the clips it learned,
-    so that resuming or evaluating on other frames under the same names is refused."""
+    """[name, sha256 of its frames, times, loop and termination] per clip: what a checkpoint records of the clips
+    it learned, so that resuming on other frames (or terminations) under the same names is refused."""
     out = []
     for c in clips.clips:
         h = hashlib.sha256()
         for a in (np.ascontiguousarray(c.qpos, dtype=np.float64), np.ascontiguousarray(c.frame_times, np.float64)):
             h.update(a.tobytes())
         h.update(c.loop.encode())
+        h.update(repr(c.termination).encode())
         out.append([c.name, h.hexdigest()])
     return out
 
 
-def read_manifest(path: str) -> list[tuple[str, float]]:
+def read_manifest(path: str) -> list[tuple[str, float, dict]]:
     """A library's manifest, a TOML file of ``[[clip]]`` tables, each with ``file`` (a clip file, relative to the
-    manifest's folder, or a shipped name) and optionally ``weight`` (its base weight in the draw, positive; 1)::
+    manifest's folder, or a shipped name) and optionally ``weight`` (its base weight in the draw, positive; 1) and
+    the clip's termination overrides ``fall_contacts`` (body names; [] for none) and ``root_rot_fail`` (true or
+    false)::
 
         [[clip]]
         file = "walk.npz"
         [[clip]]
         file = "humanoid3d_run"
         weight = 2.0
+        root_rot_fail = false
 
-    Returns (file, weight) per clip. Raises MotionError naming the file, the clip and the field."""
+    Returns (file, weight, overrides) per clip, overrides a dict of :class:`Termination`'s fields. Raises
+    MotionError naming the file, the clip and the field."""
     import tomllib
 
     try:
@@ -524,17 +525,29 @@ def read_manifest(path: str) -> list[tuple[str, float]]:
     out = []
     for i, entry in enumerate(entries):
         where = f"{path}: clip {i + 1}"
-        extra = sorted(set(entry) - {"file", "weight"})
+        extra = sorted(set(entry) - {"file", "weight", "fall_contacts", "root_rot_fail"})
         if extra:
-            raise MotionError(f"{where}: unknown fields {extra}; expected 'file' and 'weight'")
+            raise MotionError(f"{where}: unknown fields {extra}; expected 'file', 'weight', 'fall_contacts' and "
+                              f"'root_rot_fail'")
         if not isinstance(entry.get("file"), str):
             raise MotionError(f"{where}: field 'file' is missing or not a string")
         weight = entry.get("weight", 1.0)
         if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight > 0 or weight == float("inf"):
             raise MotionError(f"{where}: field 'weight' is {weight!r}, expected a positive finite number")
+        overrides = {}
+        if "fall_contacts" in entry:
+            fc = entry["fall_contacts"]
+            if not isinstance(fc, list) or not all(isinstance(b, str) for b in fc):
+                raise MotionError(f"{where}: field 'fall_contacts' is {fc!r}, expected a list of body names")
+            overrides["fall_contacts"] = tuple(fc)
+        if "root_rot_fail" in entry:
+            if not isinstance(entry["root_rot_fail"], bool):
+                raise MotionError(f"{where}: field 'root_rot_fail' is {entry['root_rot_fail']!r}, expected true or "
+                                  f"false")
+            overrides["root_rot_fail"] = entry["root_rot_fail"]
         file = entry["file"]
         local = os.path.join(os.path.dirname(os.path.abspath(path)), file)
-        out.append((local if os.path.exists(local) else file, float(weight)))
+        out.append((local if os.path.exists(local) else file, float(weight), overrides))
     return out
 
 
@@ -546,7 +559,7 @@ def clip_files(spec: str) -> list[str]:
       FileNotFoundError: a folder with no clips in it.
     """
     if spec.endswith(".toml"):
-        return [f for f, _ in read_manifest(spec)]
+        return [f for f, _, _ in read_manifest(spec)]
     if os.path.isdir(spec):
         clips = sorted(str(p) for p in pathlib.Path(spec).iterdir()
                        if p.suffix in (".npz", ".txt", ".json") and not p.name.endswith(".retarget.json"))
@@ -563,7 +576,18 @@ def load_clips(spec: str, m: Model) -> Motion | MotionLibrary:
     spec = os.fspath(spec)
     if spec.endswith(".toml"):
         entries = read_manifest(spec)
-        return MotionLibrary(tuple(load_motion(f, m) for f, _ in entries), tuple(w for _, w in entries))
+        clips = []
+        for f, _, overrides in entries:
+            motion = load_motion(f, m)
+            if overrides:
+                unknown = [b for b in overrides.get("fall_contacts", ()) if b not in m.body_names[1:]]
+                if unknown:
+                    raise MotionError(f"{spec}: clip {os.path.basename(f)}: field 'fall_contacts' names {unknown}, "
+                                      f"which are not bodies of the character")
+                motion = dataclasses.replace(motion, termination=dataclasses.replace(motion.termination, **overrides),
+                                             _device={})
+            clips.append(motion)
+        return MotionLibrary(tuple(clips), tuple(w for _, w, _ in entries))
     files = clip_files(spec)
     if len(files) == 1 and not os.path.isdir(spec):
         return load_motion(files[0], m)

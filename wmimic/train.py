@@ -170,20 +170,26 @@ class Runner:
     def describe(self) -> str:
         """Returns what the run's environment does, in a few lines (the command line prints it)."""
         env = self.env
-        term = env.termination
         names = env.m.body_names[1:]
-        safe = [b for b in names if b not in term.fall_contacts]
-        falls = ("no contact falls" if not term.fall_contacts else
-                 f"falls on ground contact of any body but {', '.join(safe)}" if safe else
-                 "falls on ground contact of any body")
+
+        def falls_of(term) -> str:
+            safe = [b for b in names if b not in term.fall_contacts]
+            falls = ("no contact falls" if not term.fall_contacts else
+                     f"falls on ground contact of any body but {', '.join(safe)}" if safe else
+                     "falls on ground contact of any body")
+            return f"{falls}; root-rotation failure {'on' if term.root_rot_fail else 'off'}"
+
+        if len(set(env.terminations)) == 1:
+            falls = falls_of(env.termination)
+        else:
+            falls = "; ".join(f"{c.name}: {falls_of(t)}" for c, t in zip(env.clips.clips, env.terminations))
         ev = (f"best.pt by {self.cfg.eval_envs} evaluation episodes of up to {self.cfg.eval_seconds:g} s every "
               f"{self.cfg.eval_every} iterations" if self.eval_env is not None else "no evaluations, no best.pt")
         blend = "" if env.cfg.task == "none" else \
             f"; reward {env.cfg.imitation_weight:g} imitation + {env.cfg.task_weight:g} task"
         clips = ", ".join(f"{c.name} ({c.duration:.2f} s, loop {c.loop})" for c in env.clips.clips)
         clips = f"clip {clips}" if env.nclip == 1 else f"library of {env.nclip} clips: {clips}"
-        return (f"  {clips}; {falls}; "
-                f"root-rotation failure {'on' if term.root_rot_fail else 'off'}\n"
+        return (f"  {clips}; {falls}\n"
                 f"  {env.task.describe()}{blend}\n"
                 f"  observation {env.cfg.obs} ({env.obs_dim} values); {ev}")
 
