@@ -9,7 +9,8 @@ import warp as wp
 
 from .geom import terrain_height
 from .math import (
-    JNT_BALL, heading_quat_inv, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, quat_log, quat_normalize,
+    JNT_BALL, heading, heading_quat_inv, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, quat_log, quat_normalize,
+    rotate2,
 )
 
 
@@ -295,7 +296,7 @@ def scan_observation(
     dim: (nworld, npoint)."""
     worldid, k = wp.tid()
     r = xpos[worldid, root]
-    turn = wp.quat_inverse(heading_quat_inv(quat_from_wxyz(xquat[worldid, root])))
-    off = wp.quat_rotate(turn, wp.vec3(scan_points[k][0], scan_points[k][1], 0.0))
+    yaw = heading(quat_from_wxyz(xquat[worldid, root]))
+    off = rotate2(wp.cos(yaw), wp.sin(yaw), scan_points[k])
     h = terrain_height(nbox, box_pos, box_mat, box_size, ground, r[0] + off[0], r[1] + off[1])
     obs[worldid, col + k] = r[2] - h

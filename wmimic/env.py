@@ -172,8 +172,9 @@ class ImitationEnv:
         mjm = load_mjcf(character_file(cfg.character))
         self.terrain_boxes = []
         """The terrain's boxes (wmimic.terrain.Box), none on the flat floor."""
-        if cfg.terrain:
-            self.terrain_boxes = terrain_boxes(parse_terrain(cfg.terrain), cfg.terrain_levels, TILE)
+        kinds = parse_terrain(cfg.terrain) if cfg.terrain else ()
+        if kinds:
+            self.terrain_boxes = terrain_boxes(kinds, cfg.terrain_levels, TILE)
             mjm = add_terrain(character_file(cfg.character), self.terrain_boxes)
         self.mjm = mjm
         self.m = m = put_model(mjm, device=device)
@@ -208,26 +209,27 @@ class ImitationEnv:
             self._scan_points = wp.array(points, dtype=wp.vec2, device=m.device)
             if cfg.task != "none":
                 raise ValueError(f"task {cfg.task}: tasks over terrain are not done yet; train it on the flat floor")
-        self._nrow = len(parse_terrain(cfg.terrain)) if cfg.terrain else 1
-        td = wp.device_to_torch(m.device)
+        self._nrow = max(len(kinds), 1)
+        td = self.torch_device
         self._row = torch.arange(n, device=td) % self._nrow
         """Per world: its sub-terrain (row of tiles)."""
         self._level = torch.zeros(n, dtype=torch.int64, device=td)
         """Per world: its tile's difficulty level (column)."""
         self._offset = torch.zeros(n, 2, device=td)
-        """Per world: where its reference is moved to, the near middle of its tile [m]."""
+        """Per world: where its reference is moved to, the near middle of its tile [m] (from its row and level,
+        :meth:`_place_worlds`)."""
         self._goal_col = self._scan_col + npoint
         self.action_dim = m.nact
         self.d_target = [make_data(m, n) for _ in targets]
         self._target_steps = tuple(targets)
         self._root = root_body(m)
         self._gen = torch.Generator(device=self.torch_device).manual_seed(seed)
-        td = self.torch_device
         self._clip_dur = torch.tensor([c.duration for c in self.clips.clips], dtype=torch.float32, device=td)
         self._clip_loops = torch.tensor([c.loop == "wrap" for c in self.clips.clips], device=td)
         self._clip_id = torch.zeros(n, dtype=torch.int32, device=td)
         self._clip_end = torch.zeros(n, device=td)
-        """Per world: the clip time its episode ends at (its clip's duration), 0 for a looping clip."""
+        """Per world: the clip time its episode ends at (its clip's duration), 0 for a looping clip (from its clip,
+        :meth:`_place_worlds`)."""
         self._cell = torch.zeros(n, dtype=torch.int64, device=td)
         """Per world: its clip and start phase bin, clip * PHASE_BINS + bin (a library's draw)."""
         self._clip_episodes = torch.zeros(self.nclip * self.PHASE_BINS, dtype=torch.float64, device=td)
@@ -382,6 +384,14 @@ class ImitationEnv:
             self._over_terrain(d_target)
             kinematics(self.m, d_target)
 
+    def _place_worlds(self):
+        """Each world's clip end (from its clip) and its tile's offset (from its row and level)."""
+        dur = self._clip_dur[self._clip_id]
+        self._clip_end.copy_(torch.where(self._clip_loops[self._clip_id], torch.zeros_like(dur), dur))
+        if self._terrain is not None:
+            self._offset[:, 0] = self._level * TILE[0]
+            self._offset[:, 1] = (self._row - self._nrow / 2) * TILE[1] + TILE[1] / 2
+
     def _over_terrain(self, d):
         """The reference in ``d`` lifted onto the terrain (kernels/env.terrain_reference); nothing on a flat floor."""
         if self._terrain is not None:
@@ -429,14 +439,16 @@ class ImitationEnv:
                 cells = torch.multinomial(self.cell_weights(), self.num_envs, replacement=True, generator=self._gen)
                 clips, bins = cells // self.PHASE_BINS, cells % self.PHASE_BINS
             self._clip_id.copy_(torch.where(mask, clips.to(self.torch_device, torch.int32), self._clip_id))
+        self._place_worlds()  # the clip ends (the tiles again below, once their levels are drawn)
         dur = self._clip_dur[self._clip_id]
-        self._clip_end.copy_(torch.where(self._clip_loops[self._clip_id], torch.zeros_like(dur), dur))
         if start_times is None:
             draw = torch.rand(self.num_envs, generator=self._gen, device=self.torch_device)
             if self.nclip == 1:
                 draw *= float(self.motion.duration)
-            else:
-                draw = (draw + (bins if bins is not None else 0)) / (1 if bins is None else self.PHASE_BINS) * dur
+            elif bins is None:  # the clips were given
+                draw *= dur
+            else:  # within the drawn phase bin
+                draw = (draw + bins) / self.PHASE_BINS * dur
         else:
             draw = start_times.to(self.torch_device, torch.float32)
         # a clip that does not loop: leave at least one control step
@@ -459,8 +471,7 @@ class ImitationEnv:
                 level = torch.randint(self.cfg.terrain_levels, (self.num_envs,), generator=self._gen,
                                       device=self.torch_device)
             self._level.copy_(torch.where(mask, level, self._level))
-            self._offset[:, 0] = self._level * TILE[0]
-            self._offset[:, 1] = (self._row - self._nrow / 2) * TILE[1] + TILE[1] / 2
+            self._place_worlds()
         if self.nclip > 1:
             phase = torch.clamp(self._t0 / self._clip_dur[self._clip_id], 0.0, 1.0)
             start_bin = torch.clamp((phase * self.PHASE_BINS).long(), max=self.PHASE_BINS - 1)
@@ -568,7 +579,6 @@ class ImitationEnv:
                 "steps": self._steps.cpu().clone(), "generator": self._gen.get_state(),
                 "task": self.task.state_dict(), "clip_id": self._clip_id.cpu().clone(),
                 "cell": self._cell.cpu().clone(), "level": self._level.cpu().clone(),
-                "offset": self._offset.cpu().clone(),
                 "clip_episodes": self._clip_episodes.cpu().clone(), "clip_falls": self._clip_falls.cpu().clone()}
 
     def load_state_dict(self, state: dict):
@@ -596,9 +606,7 @@ class ImitationEnv:
             self._clip_falls.copy_(state["clip_falls"])
         if "level" in state:
             self._level.copy_(state["level"])
-            self._offset.copy_(state["offset"])
-        dur = self._clip_dur[self._clip_id]
-        self._clip_end.copy_(torch.where(self._clip_loops[self._clip_id], torch.zeros_like(dur), dur))
+        self._place_worlds()
         self._set_clip_time()
         self._observe("obs")
 
