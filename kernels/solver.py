@@ -108,34 +108,43 @@ def _active_list(
 ) -> int:
     """Lists the world's active rows in row order (``solver_active``, the first ``solver_nactive``) and, apart,
     its quadratic ones, the rows of the Hessian (``solver_quad``, the first ``solver_nquad``); raises
-    ``solver_hstale`` where the quadratic rows differ from the previous list's (the Hessian and its factor are then
-    to be remade: they depend on nothing else during a solve). Returns the active count to every thread of the
-    block. The block's last thread builds the lists between two barriers: the last, so that the CPU's cooperative
-    blocks, which run their threads in order between barriers, would show a missing barrier."""
+    ``solver_hstale`` where the quadratic rows differ from the previous list's (the Hessian is then to be remade:
+    it depends on nothing else during a solve). Returns the active count to every thread of the block. The
+    block's threads take the rows ``nthread`` at a time, each one row, and place them by a prefix sum over the
+    block (the order stays the rows'), between two barriers: what the block read of the lists before is read."""
     _block_sync()
-    if lane == nthread - 1:
-        n = int(0)
-        nq = int(0)
-        changed = int(0)
-        for k in range(nefc[worldid]):
+    n = nefc[worldid]
+    nact = int(0)
+    nquad = int(0)
+    changed = int(0)
+    for j in range((n + nthread - 1) // nthread):
+        k = j * nthread + lane
+        r = int(0)
+        state = int(0)
+        if k < n:
             r = efc_rows[worldid, k]
             state = efc_state[worldid, r]
-            if state != 0:
-                solver_active[worldid, n] = r
-                n += 1
-            if state == 1:
-                if solver_quad[worldid, nq] != r:
-                    changed = 1
-                solver_quad[worldid, nq] = r
-                nq += 1
-        if nq != solver_nquad[worldid]:
-            changed = 1
-        solver_nquad[worldid] = nq
-        if changed != 0:
+        act = wp.where(state != 0, 1, 0)
+        quad = wp.where(state == 1, 1, 0)
+        act_before = wp.untile(wp.tile_scan_exclusive(wp.tile(act)))
+        quad_before = wp.untile(wp.tile_scan_exclusive(wp.tile(quad)))
+        if act != 0:
+            solver_active[worldid, nact + act_before] = r
+        if quad != 0:
+            q = nquad + quad_before
+            if solver_quad[worldid, q] != r:
+                changed = 1
+            solver_quad[worldid, q] = r
+        nact += wp.tile_sum(wp.tile(act))[0]
+        nquad += wp.tile_sum(wp.tile(quad))[0]
+    changed = wp.tile_sum(wp.tile(changed))[0]
+    if lane == 0:
+        if changed != 0 or nquad != solver_nquad[worldid]:
             solver_hstale[worldid] = 1
-        solver_nactive[worldid] = n
+        solver_nquad[worldid] = nquad
+        solver_nactive[worldid] = nact
     _block_sync()
-    return solver_nactive[worldid]
+    return nact
 
 
 @wp.func
@@ -277,8 +286,8 @@ def solver_hessian(
 def newton_kernel(nv: int) -> wp.Kernel:
     """The next search direction for ``nv`` dofs (the tile shape is a compile-time constant, hence a kernel per
     ``nv``): Mgrad = H^-1 grad by a tiled float64 Cholesky of H's lower triangle (cuSolverDx on CUDA; H = M for
-    CG), factored where the Hessian kernel made H anew (``solver_hstale``; the factor is kept in ``solver_L``),
-    else solved with the kept factor; 0 off the island being solved; then search = Mgrad (Newton's method, ``cg`` 0), or for CG MuJoCo's
+    CG), which then stays current (``solver_hstale`` 0) until the quadratic rows change; 0 off the island being
+    solved; then search = Mgrad (Newton's method, ``cg`` 0), or for CG MuJoCo's
     Polak-Ribiere direction search = Mgrad + beta search with beta = grad' (Mgrad - Mgradold) /
     max(MINVAL, gradold' Mgradold), not clamped at 0 (a numpy CG matched MuJoCo 4.0.1's to 2e-13 so, and 4e-2 off
     with the clamp), 0 on an island's first; then, with p = -search, M p and J p of the
@@ -304,7 +313,6 @@ def newton_kernel(nv: int) -> wp.Kernel:
         solver_island_niter: wp.array[int],
         # Data in/out:
         solver_hstale: wp.array[int],
-        solver_L: wp.array3d[f64],
         solver_gradold: wp.array2d[f64],
         solver_Mgradold: wp.array2d[f64],
         # Data out:
@@ -317,16 +325,11 @@ def newton_kernel(nv: int) -> wp.Kernel:
         if solver_done[worldid] != 0:
             return
         nthread = wp.block_dim()
-        if solver_hstale[worldid] != 0:  # H was made anew: factor it and keep the factor
-            h = wp.tile_load(solver_H[worldid], shape=(nv, nv))
-            wp.tile_cholesky_inplace(h)
-            wp.tile_store(solver_L[worldid], h)
-            _block_sync()
-            if lane == 0:
-                solver_hstale[worldid] = 0
-        factor = wp.tile_load(solver_L[worldid], shape=(nv, nv))
-        wp.tile_store(solver_Mgrad[worldid],
-                      wp.tile_cholesky_solve(factor, wp.tile_load(solver_grad[worldid], shape=nv)))
+        h = wp.tile_load(solver_H[worldid], shape=(nv, nv))
+        wp.tile_cholesky_inplace(h)
+        wp.tile_store(solver_Mgrad[worldid], wp.tile_cholesky_solve(h, wp.tile_load(solver_grad[worldid], shape=nv)))
+        if lane == 0:  # H stays current until the quadratic rows change
+            solver_hstale[worldid] = 0
         _block_sync()
         island = solver_island[worldid]
         num = f64(0.0)

@@ -191,9 +191,10 @@ def test_terrain_curriculum_and_rows():
     np.testing.assert_allclose(ref[:, 1], np.array([-1.5, 1.5] * 3) + env.clips.clips[0].qpos[0, 1], atol=0.3)
     assert env._level.tolist() == [0] * 6
     env._level.copy_(torch.tensor([0, 1, 2, 2, 0, 1]))
-    done = torch.tensor([True, True, True, True, False, True])
-    fell = torch.tensor([False, True, False, True, False, False])
-    root_x = torch.tensor([6.5, 9.0, 18.5, 14.0, 7.0, 8.0], dtype=torch.float64)
+    td = env.torch_device
+    done = torch.tensor([True, True, True, True, False, True], device=td)
+    fell = torch.tensor([False, True, False, True, False, False], device=td)
+    root_x = torch.tensor([6.5, 9.0, 18.5, 14.0, 7.0, 8.0], dtype=torch.float64, device=td)
     # by hand: walked 6.5 m (more than half a tile, 3 m), fell, walked 6.5 m at the top level (stays 2), fell, not
     # done, walked 2 m
     assert env.terrain_levels(done, fell, root_x).tolist() == [1, 0, 2, 1, 0, 1]

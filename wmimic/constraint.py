@@ -88,7 +88,7 @@ def _solver_search(m: Model, d: Data):
     wp.launch_tiled(_sol.newton_kernel(m.nv), dim=d.nworld,
                     inputs=[int(m.solver_cg), m.efc_dofadr, m.efc_dofnum, m.efc_dof, d.qM, d.efc_rows, d.nefc,
                             d.efc_J, d.solver_grad, d.solver_done, d.solver_H, d.dof_island, d.solver_island,
-                            d.solver_island_niter, d.solver_hstale, d.solver_L, d.solver_gradold,
+                            d.solver_island_niter, d.solver_hstale, d.solver_gradold,
                             d.solver_Mgradold],
                     outputs=[d.solver_Mgrad, d.solver_search, d.solver_Mp, d.efc_Jp], block_dim=_dyn.TILE_BLOCK_DIM,
                     device=m.device)

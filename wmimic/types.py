@@ -513,11 +513,8 @@ class Data:
     solver_nquad: wp.array
     """Number of quadratic rows (nworld,) (solver scratch)."""
     solver_hstale: wp.array
-    """1 where the Hessian is to be made and factored anew: a solve or island starts, or its quadratic rows changed
-    (nworld,) (solver scratch)."""
-    solver_L: wp.array
-    """The Cholesky factor of ``solver_H`` the Newton kernel made last, float64 (nworld, nv, nv) (solver
-    scratch)."""
+    """1 where the Hessian is to be made anew: a solve or island starts, or its quadratic rows changed (nworld,)
+    (solver scratch)."""
     solver_Ma: wp.array
     """qM qacc (nworld, nv) (solver scratch)."""
     solver_Mp: wp.array
@@ -640,7 +637,6 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "solver_quad": ((nworld, m.njmax), int),
         "solver_nquad": ((nworld,), int),
         "solver_hstale": ((nworld,), int),
-        "solver_L": ((nworld, m.nv, m.nv), wp.float64),
         "solver_Ma": ((nworld, m.nv), wp.float64),
         "solver_Mp": ((nworld, m.nv), wp.float64),
         "solver_grad": ((nworld, m.nv), wp.float64),
