@@ -258,3 +258,7 @@ def test_play_lists_the_shipped_policies(capsys):
     assert "humanoid3d_spinkick" in spinkick and "cuda" in spinkick and "50.3M" in spinkick
     run = next(line for line in lines if line.startswith("run "))
     assert "humanoid3d_run" in run and "cuda" in run and "52.4M" in run
+    cartwheel = next(line for line in lines if line.startswith("cartwheel "))
+    assert "humanoid3d_cartwheel" in cartwheel and "cuda" in cartwheel and "36.7M" in cartwheel
+    punch = next(line for line in lines if line.startswith("punch_strike "))
+    assert "humanoid3d_punch" in punch and " strike " in punch and "cuda" in punch and "26.5M" in punch
