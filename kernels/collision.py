@@ -362,12 +362,17 @@ def contact_count(
     ncon: wp.array[int],
     body_contact: wp.array2d[int],
 ):
-    """``ncon`` per world and the per-body ground-contact flag (a contact with a geom of the world body: the
-    floor, for the early termination; contacts between two bodies do not count). Launch dim: (nworld, nconmax);
+    """``ncon`` per world and the per-body ground-contact flag (a contact with a geom of the world body, on either
+    side of the pair: the floor plane, which is always geom 1, or a terrain box, which is geom 2 against a sphere or
+    capsule; for the early termination; contacts between two bodies do not count). Launch dim: (nworld, nconmax);
     both zeroed."""
     worldid, slot = wp.tid()
     if contact_active[worldid, slot] == 0:
         return
     wp.atomic_add(ncon, worldid, 1)
-    if geom_bodyid[con_geom1[slot]] == 0:
-        body_contact[worldid, geom_bodyid[con_geom2[slot]]] = 1
+    b1 = geom_bodyid[con_geom1[slot]]
+    b2 = geom_bodyid[con_geom2[slot]]
+    if b1 == 0:
+        body_contact[worldid, b2] = 1
+    elif b2 == 0:
+        body_contact[worldid, b1] = 1

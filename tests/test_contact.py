@@ -142,6 +142,16 @@ def _sensitivity(mjm, x, rel=1e-7, n=3, seed=0):
     return worst
 
 
+def ground_touch(mjm, x) -> np.ndarray:
+    """Per body, 1 where one of MuJoCo's contacts (``x`` after mj_forward) pairs one of its geoms with a geom of the
+    world body (the floor, a terrain box), on either side of the pair."""
+    touch = np.zeros(mjm.nbody, dtype=int)
+    b1, b2 = mjm.geom_bodyid[x.contact.geom1], mjm.geom_bodyid[x.contact.geom2]
+    touch[b2[b1 == 0]] = 1
+    touch[b1[b2 == 0]] = 1
+    return touch
+
+
 def _our_contacts(m, d, w):
     act = d.contact_active.numpy()[w].astype(bool)
     g1, g2 = m.host["con_geom1"][act], m.host["con_geom2"][act]
@@ -199,10 +209,7 @@ def test_contacts_match_mujoco(case):
         mujoco.mj_forward(mjm, x)
         _assert_contacts_match(m, d, w, x, case)
         total += x.ncon
-        touch = np.zeros(mjm.nbody, dtype=int)  # ground contact: with a geom of the world body
-        ground = mjm.geom_bodyid[x.contact.geom1] == 0
-        touch[mjm.geom_bodyid[x.contact.geom2[ground]]] = 1
-        np.testing.assert_array_equal(d.body_contact.numpy()[w], touch)
+        np.testing.assert_array_equal(d.body_contact.numpy()[w], ground_touch(mjm, x))
     np.testing.assert_array_equal(d.ncon.numpy(), [x.ncon for x in mjds])
     assert total > 0, f"{case}: the states should touch the ground"
     if case in SELF:

@@ -64,7 +64,7 @@ def test_a_character_falling_on_each_sub_terrain_moves_as_in_mujoco(kind):
     """The humanoid dropped 5 cm above a tile's hardest terrain (unpowered), 300 steps beside mj_step: the contacts
     of every 30th state equal MuJoCo's (number, geom pairs, positions, frames, distances), and qpos stays within 1e-3 of MuJoCo's (or within
     100 times MuJoCo's own divergence after a 1e-6 change of the initial state, where contact makes it chaotic)."""
-    from test_contact import _assert_contacts_match, _divergence
+    from test_contact import _assert_contacts_match, _divergence, ground_touch
 
     boxes = tile_boxes(kind, -TILE[0] / 2, -TILE[1] / 2, 1.0, TILE, np.random.default_rng(2))
     mjm = add_terrain(wmimic.character_file(""), boxes)
@@ -82,6 +82,7 @@ def test_a_character_falling_on_each_sub_terrain_moves_as_in_mujoco(kind):
             wmimic.forward(m, d)
             mujoco.mj_forward(mjm, x)
             _assert_contacts_match(m, d, 0, x, kind)
+            np.testing.assert_array_equal(d.body_contact.numpy()[0], ground_touch(mjm, x), err_msg=kind)
             ncon.append(x.ncon)
             on_boxes += sum(mjm.geom_type[x.contact[i].geom1] == mujoco.mjtGeom.mjGEOM_BOX or
                             mjm.geom_type[x.contact[i].geom2] == mujoco.mjtGeom.mjGEOM_BOX for i in range(x.ncon))
@@ -92,6 +93,35 @@ def test_a_character_falling_on_each_sub_terrain_moves_as_in_mujoco(kind):
     if err >= 1e-3:
         bound = 100 * _divergence(mjm, [state], 300)
         assert err < bound, f"{kind}: qpos {err:.2e} from MuJoCo's after 300 steps, 100 x its divergence {bound:.2e}"
+
+
+def test_a_body_on_a_terrain_box_is_a_ground_contact():
+    """The humanoid lying on its back on a platform box: its spheres and capsules touch the box (MuJoCo makes the box
+    their pair's second geom), and those bodies are flagged as touching the ground, as MuJoCo's contacts say, so
+    that a fall onto terrain ends an episode as one onto the floor does."""
+    from test_contact import _assert_contacts_match, ground_touch
+
+    from wmimic.terrain import Box
+
+    mjm = add_terrain(wmimic.character_file(""), [Box((0.0, 0.0, 0.15), (1.5, 1.5, 0.15))])
+    x = mujoco.MjData(mjm)
+    x.qpos[:] = mjm.qpos0
+    x.qpos[3:7] = [np.cos(np.pi / 4), 0.0, -np.sin(np.pi / 4), 0.0]  # pitched back onto its back
+    mujoco.mj_kinematics(mjm, x)
+    chest_geom = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, "chest")
+    x.qpos[2] += 0.3 - (x.geom_xpos[chest_geom, 2] - mjm.geom_size[chest_geom, 0]) - 0.005  # the chest 5 mm into the top
+    mujoco.mj_forward(mjm, x)
+    m = wmimic.put_model(mjm, device=DEVICE)
+    d = wmimic.make_data(m, 1)
+    d.qpos.assign(x.qpos[None])
+    wmimic.forward(m, d)
+    _assert_contacts_match(m, d, 0, x, "lying on a box")
+    touch = ground_touch(mjm, x)
+    chest = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, "chest")
+    on_box = {int(mjm.geom_bodyid[x.contact[i].geom1]) for i in range(x.ncon)
+              if mjm.geom_type[x.contact[i].geom2] == mujoco.mjtGeom.mjGEOM_BOX and mjm.geom_bodyid[x.contact[i].geom2] == 0}
+    assert touch[chest] == 1 and chest in on_box  # the chest's sphere is the first geom of its pair with the box
+    np.testing.assert_array_equal(d.body_contact.numpy()[0], touch)
 
 
 def _heading_rotation(xquat_wxyz: np.ndarray) -> np.ndarray:
