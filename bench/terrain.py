@@ -1,7 +1,9 @@
 """Steps per second of wmimic.step with terrain boxes (wmimic/terrain.py) against the flat floor, on one device:
 the humanoid standing (its MJCF pose) on rough ground of a given number of boxes (``--boxes 0,10,100,1000``), and
-the largest qpos difference from mj_step after the timed steps. Without a broadphase every character geom is a pair
-with every box, so the cost grows with the terrain's size."""
+the largest qpos difference from mj_step after the timed steps. From ``BROADPHASE_MIN_BOXES`` boxes on the
+broadphase (wmimic.collision_driver.broadphase_layout) gives each character geom candidate slots for the boxes near
+it, so the contact slots and the cost stop growing with the terrain's size; below it every character geom is a
+pair with every box."""
 
 from __future__ import annotations
 
@@ -28,14 +30,14 @@ def rough_boxes(n: int):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--boxes", default="0,10,100,1000")
+    p.add_argument("--boxes", default="0,10,100,1000,10000")
     p.add_argument("--worlds", type=int, default=16)
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--device", default=None)
     args = p.parse_args()
     device = args.device or ("cuda" if wp.is_cuda_available() else "cpu")
     print(f"device {device}, {args.worlds} worlds, {args.steps} steps")
-    print(f"{'boxes':>6} {'contact slots':>13} {'steps/s':>12} {'vs flat':>8} {'qpos vs mj_step':>16}")
+    print(f"{'boxes':>6} {'broadphase':>10} {'contact slots':>13} {'steps/s':>12} {'vs flat':>8} {'qpos vs mj_step':>16}")
     flat = None
     for n in (int(v) for v in args.boxes.split(",")):
         boxes = rough_boxes(n)
@@ -59,7 +61,7 @@ def main():
             mujoco.mj_step(mjm, mjd)
         err = float(np.abs(d.qpos.numpy()[0] - mjd.qpos).max())
         flat = rate if flat is None else flat
-        print(f"{n:>6} {m.con_geom1.shape[0]:>13} {rate:>12,.0f} {rate / flat:>8.2f} {err:>16.1e}")
+        print(f"{n:>6} {'yes' if m.ncand else 'no':>10} {m.nconmax:>13} {rate:>12,.0f} {rate / flat:>8.2f} {err:>16.1e}")
 
 
 if __name__ == "__main__":

@@ -311,19 +311,25 @@ def _collide_kernel(colliders: dict[tuple[GeomType, GeomType], Collider]) -> wp.
         pair_slot: wp.array[int],
         pair_nslot: wp.array[int],
         pair_margin: wp.array[float],
+        pair_cand: wp.array[int],
         geom_type: wp.array[int],
+        geom_bodyid: wp.array[int],
         geom_size: wp.array[wp.vec3],
         # Data in:
         geom_xpos: wp.array2d[wp.vec3],
         geom_xmat: wp.array2d[wp.mat33],
+        cand_geom: wp.array2d[int],
         # Data out:
         contact_dist: wp.array2d[float],
         contact_pos: wp.array2d[wp.vec3],
         contact_frame: wp.array2d[wp.mat33],
         contact_active: wp.array2d[int],
+        contact_geom: wp.array2d[wp.vec2i],
     ):
         """As mj_collision's narrow phase for the model's geom pairs (geom1 of the lower type): a pair's slots are
-        cleared, then its collider fills them in order. Launch dim: (nworld, npair)."""
+        cleared, then its collider fills them in order. A broadphase candidate pair (``pair_cand``) takes the
+        terrain box the broadphase put in its slot as its world-body geom, or makes no contact where there is none.
+        Launch dim: (nworld, npair)."""
         worldid, pairid = wp.tid()
         g1 = pair_geom1[pairid]
         g2 = pair_geom2[pairid]
@@ -331,6 +337,17 @@ def _collide_kernel(colliders: dict[tuple[GeomType, GeomType], Collider]) -> wp.
         margin = pair_margin[pairid]
         for k in range(pair_nslot[pairid]):
             contact_active[worldid, slot + k] = 0
+        cand = pair_cand[pairid]
+        if cand >= 0:
+            box = cand_geom[worldid, cand]
+            if box < 0:
+                return
+            if geom_bodyid[g1] == 0:
+                g1 = box
+            else:
+                g2 = box
+        for k in range(pair_nslot[pairid]):
+            contact_geom[worldid, slot + k] = wp.vec2i(g1, g2)
         t1 = geom_type[g1]
         t2 = geom_type[g2]
         p1 = geom_xpos[worldid, g1]
@@ -348,6 +365,65 @@ def _collide_kernel(colliders: dict[tuple[GeomType, GeomType], Collider]) -> wp.
 
 
 collide = _collide_kernel(COLLIDERS)
+
+
+@wp.kernel
+def broadphase(
+    # Model:
+    bp_geom: wp.array[int],
+    bp_radius: wp.array[float],
+    bp_candadr: wp.array[int],
+    bp_candnum: wp.array[int],
+    bp_origin: wp.vec2,
+    bp_shape: wp.vec2i,
+    bp_cell: float,
+    bp_celladr: wp.array[int],
+    bp_cellbox: wp.array[int],
+    bp_boxgeom: wp.array[int],
+    bp_boxrange: wp.array[wp.vec4i],
+    bp_boxlo: wp.array[wp.vec3],
+    bp_boxhi: wp.array[wp.vec3],
+    # Data in:
+    geom_xpos: wp.array2d[wp.vec3],
+    # Data out:
+    cand_geom: wp.array2d[int],
+):
+    """The terrain boxes near each broadphase geom (wmimic.collision_driver.Broadphase): those whose world bounding
+    box meets the cube of the geom's query radius about its centre, into its candidate slots in grid order, the
+    rest -1. The grid cells the query's square covers are visited row by row; a box is taken in the first of them
+    that it covers, so once. Launch dim: (nworld, nbp_geom)."""
+    worldid, i = wp.tid()
+    c = geom_xpos[worldid, bp_geom[i]]
+    r = bp_radius[i]
+    adr = bp_candadr[i]
+    num = bp_candnum[i]
+    nx = bp_shape[0]
+    ny = bp_shape[1]
+    x0 = wp.clamp(int(wp.floor((c[0] - r - bp_origin[0]) / bp_cell)), 0, nx - 1)
+    x1 = wp.clamp(int(wp.floor((c[0] + r - bp_origin[0]) / bp_cell)), 0, nx - 1)
+    y0 = wp.clamp(int(wp.floor((c[1] - r - bp_origin[1]) / bp_cell)), 0, ny - 1)
+    y1 = wp.clamp(int(wp.floor((c[1] + r - bp_origin[1]) / bp_cell)), 0, ny - 1)
+    lo = c - wp.vec3(r)
+    hi = c + wp.vec3(r)
+    n = int(0)
+    for y in range(y0, y1 + 1):
+        for x in range(x0, x1 + 1):
+            cell = y * nx + x
+            for e in range(bp_celladr[cell], bp_celladr[cell + 1]):
+                b = bp_cellbox[e]
+                rng = bp_boxrange[b]
+                if x != wp.max(rng[0], x0) or y != wp.max(rng[2], y0):
+                    continue  # listed in an earlier cell of this query
+                blo = bp_boxlo[b]
+                bhi = bp_boxhi[b]
+                if blo[0] > hi[0] or bhi[0] < lo[0] or blo[1] > hi[1] or bhi[1] < lo[1] or blo[2] > hi[2] or \
+                        bhi[2] < lo[2]:
+                    continue
+                if n < num:
+                    cand_geom[worldid, adr + n] = bp_boxgeom[b]
+                n += 1
+    for k in range(n, num):
+        cand_geom[worldid, adr + k] = -1
 
 
 @wp.kernel

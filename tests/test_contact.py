@@ -154,7 +154,8 @@ def ground_touch(mjm, x) -> np.ndarray:
 
 def _our_contacts(m, d, w):
     act = d.contact_active.numpy()[w].astype(bool)
-    g1, g2 = m.host["con_geom1"][act], m.host["con_geom2"][act]
+    geoms = d.contact_geom.numpy()[w][act]
+    g1, g2 = geoms[:, 0], geoms[:, 1]
     return (g1, g2, d.contact_pos.numpy()[w][act], d.contact_frame.numpy()[w][act], d.contact_dist.numpy()[w][act],
             np.flatnonzero(act))
 

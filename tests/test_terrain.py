@@ -95,6 +95,115 @@ def test_a_character_falling_on_each_sub_terrain_moves_as_in_mujoco(kind):
         assert err < bound, f"{kind}: qpos {err:.2e} from MuJoCo's after 300 steps, 100 x its divergence {bound:.2e}"
 
 
+def _terrain_drops(mjm: mujoco.MjModel, boxes, nworld: int, seed: int) -> np.ndarray:
+    """qpos (nworld, nq): the humanoid at random places over the terrain, turned about z at random, its feet 2 to 10 cm
+    above the highest terrain under a 0.8 m square about it, and tilted a little (so that it falls)."""
+    rng = np.random.default_rng(seed)
+    lo = np.min([np.asarray(b.pos[:2]) - np.asarray(b.size[:2]) for b in boxes], 0)
+    hi = np.max([np.asarray(b.pos[:2]) + np.asarray(b.size[:2]) for b in boxes], 0)
+    around = np.stack(np.meshgrid(np.linspace(-0.4, 0.4, 9), np.linspace(-0.4, 0.4, 9)), -1).reshape(-1, 2)
+    qpos = np.tile(mjm.qpos0, (nworld, 1))
+    for w in range(nworld):
+        xy = rng.uniform(lo, hi)
+        yaw, tilt = rng.uniform(-np.pi, np.pi), rng.normal(0.0, 0.15, 2)
+        q = np.zeros(4)
+        mujoco.mju_euler2Quat(q, np.array([tilt[0], tilt[1], yaw]), "xyz")
+        qpos[w, :2] = xy
+        qpos[w, 2] += float(height_scan(boxes, xy + around).max()) + rng.uniform(0.02, 0.1)
+        qpos[w, 3:7] = q
+    return qpos
+
+
+def test_broadphase_lists_exactly_the_boxes_near_each_geom():
+    """Over a terrain of every sub-terrain (195 boxes), the broadphase's candidates of each geom in each world
+    are the boxes whose world bounding box (from MuJoCo's geom_xpos and geom_xmat) meets the cube of the geom's
+    bounding sphere plus margin and gap, each once, within its slots; the contact slots do not grow with the
+    terrain."""
+    boxes = terrain_boxes(SUBTERRAINS, levels=2, tile=TILE, seed=3)
+    mjm = add_terrain(wmimic.character_file(""), boxes)
+    m = wmimic.put_model(mjm, device=DEVICE)
+    small = wmimic.put_model(add_terrain(wmimic.character_file(""), tile_boxes("rough", 0.0, 0.0, 1.0, TILE,
+                                                                                np.random.default_rng(0))), "cpu")
+    assert len(boxes) > 150 and m.ncand > 0 and m.nconmax == small.nconmax
+    qpos = _terrain_drops(mjm, boxes, 24, seed=4)
+    d = wmimic.make_data(m, len(qpos))
+    d.qpos.assign(qpos)
+    wmimic.kinematics(m, d)
+    wmimic.collision(m, d)
+    cand = d.cand_geom.numpy()
+    geoms, adr, num = m.bp_geom.numpy(), m.bp_candadr.numpy(), m.bp_candnum.numpy()
+    terrain = [g for g in range(mjm.ngeom) if (mujoco.mj_id2name(mjm, mujoco.mjtObj.mjOBJ_GEOM, g) or "")
+               .startswith("terrain_")]
+    margin = mjm.geom_margin + mjm.geom_gap
+    listed = 0
+    for w in range(len(qpos)):
+        x = mujoco.MjData(mjm)
+        x.qpos[:] = qpos[w]
+        mujoco.mj_kinematics(mjm, x)
+        half = np.stack([np.abs(x.geom_xmat[b].reshape(3, 3)) @ mjm.geom_size[b] for b in terrain])
+        blo, bhi = x.geom_xpos[terrain] - half, x.geom_xpos[terrain] + half
+        for i, g in enumerate(geoms):
+            r = mjm.geom_rbound[g] + margin[g] + margin[terrain[0]]
+            near = np.all((blo <= x.geom_xpos[g] + r) & (bhi >= x.geom_xpos[g] - r), axis=1)
+            ours = cand[w, adr[i]:adr[i] + num[i]]
+            got = ours[ours >= 0]
+            assert len(set(got.tolist())) == len(got), f"world {w} geom {g}: a box listed twice"
+            assert sorted(got.tolist()) == sorted(np.asarray(terrain)[near].tolist()), f"world {w} geom {g}"
+            assert np.all(ours[len(got):] == -1)
+            listed += len(got)
+    assert listed > 12  # the feet do stand among boxes
+
+
+def test_window_bound_is_the_most_boxes_one_window_meets():
+    """The candidate slots' count: the most boxes whose cell ranges meet a window of w x w cells, against counting
+    every window position by hand (windows hanging over the edges included)."""
+    from wmimic.collision_driver import window_bound
+
+    rng = np.random.default_rng(7)
+    shape = (9, 6)
+    for _ in range(20):
+        x0, y0 = rng.integers(0, shape[0], 12), rng.integers(0, shape[1], 12)
+        ranges = np.stack([x0, np.minimum(x0 + rng.integers(0, 3, 12), shape[0] - 1), y0,
+                           np.minimum(y0 + rng.integers(0, 3, 12), shape[1] - 1)], 1)
+        for w in (1, 2, 4):
+            best = max(sum(1 for a, b, c, e in ranges if a <= i + w - 1 and b >= i and c <= j + w - 1 and e >= j)
+                       for i in range(-w + 1, shape[0]) for j in range(-w + 1, shape[1]))
+            assert window_bound(ranges, shape, w) == best
+
+
+def test_a_character_falling_on_a_large_terrain_moves_as_in_mujoco():
+    """Twelve humanoids dropped onto a terrain of every sub-terrain at two levels (the broadphase on), 150 steps
+    beside mj_step: the contacts of every 25th state equal MuJoCo's in every world, and the ground flags too."""
+    from test_contact import _assert_contacts_match, ground_touch
+
+    boxes = terrain_boxes(SUBTERRAINS, levels=2, tile=TILE, seed=3)
+    mjm = add_terrain(wmimic.character_file(""), boxes)
+    qpos = _terrain_drops(mjm, boxes, 12, seed=5)
+    m = wmimic.put_model(mjm, device=DEVICE)
+    assert m.ncand > 0
+    d = wmimic.make_data(m, len(qpos))
+    d.qpos.assign(qpos)
+    xs = []
+    for w in range(len(qpos)):
+        xs.append(mujoco.MjData(mjm))
+        xs[-1].qpos[:] = qpos[w]
+    on_boxes = 0
+    for step in range(150):
+        if step % 25 == 0:
+            wmimic.forward(m, d)
+            for w, x in enumerate(xs):
+                mujoco.mj_forward(mjm, x)
+                _assert_contacts_match(m, d, w, x, f"step {step}")
+                np.testing.assert_array_equal(d.body_contact.numpy()[w], ground_touch(mjm, x))
+                on_boxes += sum(mjm.geom_type[x.contact[i].geom1] == mujoco.mjtGeom.mjGEOM_BOX
+                                or mjm.geom_type[x.contact[i].geom2] == mujoco.mjtGeom.mjGEOM_BOX
+                                for i in range(x.ncon))
+        wmimic.step(m, d)
+        for x in xs:
+            mujoco.mj_step(mjm, x)
+    assert on_boxes > 20
+
+
 def test_a_body_on_a_terrain_box_is_a_ground_contact():
     """The humanoid lying on its back on a platform box: its spheres and capsules touch the box (MuJoCo makes the box
     their pair's second geom), and those bodies are flagged as touching the ground, as MuJoCo's contacts say, so

@@ -24,10 +24,17 @@ def collision(m: Model, d: Data):
     d.body_contact.zero_()
     if m.npair == 0:
         return
+    if m.nbp_geom:
+        wp.launch(_col.broadphase, dim=(d.nworld, m.nbp_geom),
+                  inputs=[m.bp_geom, m.bp_radius, m.bp_candadr, m.bp_candnum, m.bp_origin, m.bp_shape, m.bp_cell,
+                          m.bp_celladr, m.bp_cellbox, m.bp_boxgeom, m.bp_boxrange, m.bp_boxlo, m.bp_boxhi,
+                          d.geom_xpos],
+                  outputs=[d.cand_geom], device=m.device)
     wp.launch(_col.collide, dim=(d.nworld, m.npair),
-              inputs=[m.pair_geom1, m.pair_geom2, m.pair_slot, m.pair_nslot, m.pair_margin, m.geom_type,
-                      m.geom_size, d.geom_xpos, d.geom_xmat],
-              outputs=[d.contact_dist, d.contact_pos, d.contact_frame, d.contact_active], device=m.device)
+              inputs=[m.pair_geom1, m.pair_geom2, m.pair_slot, m.pair_nslot, m.pair_margin, m.pair_cand, m.geom_type,
+                      m.geom_bodyid, m.geom_size, d.geom_xpos, d.geom_xmat, d.cand_geom],
+              outputs=[d.contact_dist, d.contact_pos, d.contact_frame, d.contact_active, d.contact_geom],
+              device=m.device)
     wp.launch(_col.contact_count, dim=(d.nworld, m.nconmax),
               inputs=[m.con_geom1, m.con_geom2, m.geom_bodyid, d.contact_active],
               outputs=[d.ncon, d.body_contact], device=m.device)
@@ -60,6 +67,9 @@ class Pair:
     """Distance [m] within which a contact makes constraint rows."""
     gap: float
     """Distance [m] beyond the margin within which a contact is still detected."""
+    cand: int = -1
+    """-1 for a pair of fixed geoms; else a broadphase candidate slot (``Data.cand_geom``): its terrain box, the
+    pair's world-body geom, is the one the broadphase put there this step (none: no contact)."""
 
 
 def geom_pair_name(mjm: mujoco.MjModel, g1: int, g2: int) -> str:
@@ -190,14 +200,189 @@ def pair_layout(mjm: mujoco.MjModel) -> list[Pair]:
     return pairs
 
 
-def pair_fields(pairs: list[Pair], device: str) -> dict:
-    """The Model fields of the collision stage (``npair``, ``pair_*``) for ``pairs`` on ``device``; a pair's
-    contact slots follow the previous pair's."""
-    return {
+BROADPHASE_MIN_BOXES = 16
+"""World-body boxes with the same contact parameters (a terrain) from which on the broadphase pairs each other geom
+with candidate slots for the boxes near it instead of a pair per box."""
+BROADPHASE_CELL = 0.25
+"""Side [m] of the broadphase grid's square cells (a rough-ground box's)."""
+
+
+@dataclasses.dataclass
+class Broadphase:
+    """The broadphase of a terrain: its boxes in a grid of square cells in the ground plane, and per geom that may
+    touch them its query radius and candidate slots. A geom's query is the square of its bounding sphere plus the
+    pair's margin and gap; each box whose world bounding box meets the query's (in 3D) takes the geom's next
+    candidate slot, in the order of the grid's cells (rows of +x, along +y) and the boxes within a cell; a box is
+    listed by every cell its bounding box covers and reported by the first of them inside the query. ``candnum``
+    is the most boxes any query window of the geom's width in cells can list, so no box is ever left out."""
+
+    geom: np.ndarray
+    """The geoms with candidate slots (ngeom_bp,)."""
+    radius: np.ndarray
+    """Their query radius [m]: bounding sphere (geom_rbound) + margin + gap (ngeom_bp,)."""
+    candadr: np.ndarray
+    """First candidate slot of each (ngeom_bp,)."""
+    candnum: np.ndarray
+    """Candidate slots of each (ngeom_bp,)."""
+    origin: tuple[float, float]
+    """The grid's corner (x, y) [m]."""
+    shape: tuple[int, int]
+    """Cells along x and y."""
+    cell_adr: np.ndarray
+    """CSR offsets of each cell's boxes, row-major over (y, x) (nx ny + 1,)."""
+    cell_box: np.ndarray
+    """Box indices (into ``box_geom``) of each cell."""
+    box_geom: np.ndarray
+    """The terrain's box geoms (nbox,)."""
+    box_range: np.ndarray
+    """Cells each box's bounding box covers: x0, x1, y0, y1, inclusive (nbox, 4)."""
+    box_lo: np.ndarray
+    """World bounding box of each box, low corner (nbox, 3)."""
+    box_hi: np.ndarray
+    """High corner (nbox, 3)."""
+
+
+def box_bounds(mjm: mujoco.MjModel, geoms) -> tuple[np.ndarray, np.ndarray]:
+    """World axis-aligned bounding boxes (low, high corners (n, 3)) of world-body box geoms: centre -+ |R| size."""
+    lo, hi = [], []
+    for g in geoms:
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, mjm.geom_quat[g])
+        half = np.abs(mat.reshape(3, 3)) @ mjm.geom_size[g]
+        lo.append(mjm.geom_pos[g] - half)
+        hi.append(mjm.geom_pos[g] + half)
+    return np.asarray(lo, dtype=np.float64).reshape(-1, 3), np.asarray(hi, dtype=np.float64).reshape(-1, 3)
+
+
+def box_grid(lo: np.ndarray, hi: np.ndarray, cell: float = BROADPHASE_CELL):
+    """The grid of boxes with bounding boxes ``lo``-``hi`` (n, 3): (origin, shape, cell_adr, cell_box, box_range),
+    as :class:`Broadphase` describes them."""
+    origin = (float(lo[:, 0].min()), float(lo[:, 1].min()))
+    nx = int(np.floor((hi[:, 0].max() - origin[0]) / cell)) + 1
+    ny = int(np.floor((hi[:, 1].max() - origin[1]) / cell)) + 1
+    rng = np.stack([np.floor((lo[:, 0] - origin[0]) / cell), np.floor((hi[:, 0] - origin[0]) / cell),
+                    np.floor((lo[:, 1] - origin[1]) / cell), np.floor((hi[:, 1] - origin[1]) / cell)], 1)
+    rng = np.clip(rng.astype(np.int64), 0, [nx - 1, nx - 1, ny - 1, ny - 1])
+    cells = [[] for _ in range(nx * ny)]
+    for b, (x0, x1, y0, y1) in enumerate(rng):
+        for j in range(y0, y1 + 1):
+            for i in range(x0, x1 + 1):
+                cells[j * nx + i].append(b)
+    cell_adr = np.cumsum([0] + [len(c) for c in cells])
+    cell_box = np.asarray([b for c in cells for b in c], dtype=np.int64)
+    return origin, (nx, ny), cell_adr, cell_box, rng
+
+
+def window_bound(box_range: np.ndarray, shape: tuple[int, int], width: int) -> int:
+    """The most boxes whose cell ranges meet one window of ``width`` x ``width`` cells, over every window position
+    (windows may hang over the grid's edges): a box meets the windows whose first cell lies within ``width - 1``
+    cells before its range, so the count per window is a sum of rectangles (a 2D difference array)."""
+    nx, ny = shape
+    acc = np.zeros((ny + width + 1, nx + width + 1), dtype=np.int64)  # window origins -(width-1)..n-1, shifted
+    for x0, x1, y0, y1 in box_range:
+        acc[y0, x0] += 1
+        acc[y0, x1 + width] -= 1
+        acc[y1 + width, x0] -= 1
+        acc[y1 + width, x1 + width] += 1
+    return int(acc.cumsum(0).cumsum(1).max()) if len(box_range) else 0
+
+
+def query_width(radius: float, cell: float = BROADPHASE_CELL) -> int:
+    """Cells per axis a query of ``radius`` may span: its 2 radius, and one more for where it starts in a cell and
+    one for rounding."""
+    return int(np.floor(2.0 * radius / cell)) + 3
+
+
+def _contact_key(mjm: mujoco.MjModel, g: int) -> tuple:
+    """A geom's contact parameters: two terrain boxes with the same key pair alike with every other geom."""
+    fields = ("geom_contype", "geom_conaffinity", "geom_condim", "geom_priority", "geom_friction", "geom_solref",
+              "geom_solimp", "geom_margin", "geom_gap") + (("geom_solmix",) if hasattr(mjm, "geom_solmix") else ())
+    return tuple(tuple(np.atleast_1d(getattr(mjm, f)[g]).tolist()) for f in fields)
+
+
+def broadphase_layout(mjm: mujoco.MjModel, pairs: list[Pair]) -> tuple[list[Pair], Broadphase | None]:
+    """Replaces the pairs of a terrain's boxes by broadphase candidates: where at least
+    :data:`BROADPHASE_MIN_BOXES` world-body boxes share their contact parameters and are in no explicit
+    ``<pair>``, each geom that pairs with all of them (and alike with each) gets ``candnum`` candidate pairs in place
+    of its pairs with the boxes (at the first one's place), so that its contact slots grow with the boxes near it,
+    not with the terrain. Returns the pairs and the :class:`Broadphase` (None where there is no such terrain)."""
+    explicit = {int(g) for p in range(mjm.npair) for g in (mjm.pair_geom1[p], mjm.pair_geom2[p])}
+    groups: dict[tuple, list[int]] = {}
+    for g in range(mjm.ngeom):
+        if mjm.geom_bodyid[g] == 0 and mjm.geom_type[g] == int(GeomType.BOX) and g not in explicit:
+            groups.setdefault(_contact_key(mjm, g), []).append(g)
+    boxes = max(groups.values(), key=len, default=[])
+    if len(boxes) < BROADPHASE_MIN_BOXES:
+        return pairs, None
+    inbox = set(boxes)
+    by_geom: dict[int, list[Pair]] = {}
+    for p in pairs:
+        if (p.geom1 in inbox) != (p.geom2 in inbox):
+            by_geom.setdefault(p.geom2 if p.geom1 in inbox else p.geom1, []).append(p)
+
+    def same(a: Pair, b: Pair) -> bool:
+        return (a.nslot, a.condim, a.margin, a.gap) == (b.nslot, b.condim, b.margin, b.gap) and all(
+            np.array_equal(x, y) for x, y in ((a.friction, b.friction), (a.solref, b.solref), (a.solimp, b.solimp)))
+
+    moved = {g: ps for g, ps in by_geom.items() if len(ps) == len(boxes) and all(same(ps[0], p) for p in ps)}
+    if not moved:
+        return pairs, None
+    lo, hi = box_bounds(mjm, boxes)
+    origin, shape, cell_adr, cell_box, box_range = box_grid(lo, hi)
+    geoms, radius, candadr, candnum = [], [], [], []
+    out, done = [], set()
+    for p in pairs:
+        g = p.geom2 if p.geom1 in inbox else p.geom1
+        if g not in moved or (p.geom1 not in inbox and p.geom2 not in inbox):
+            out.append(p)
+            continue
+        if g in done:
+            continue
+        done.add(g)
+        r = float(mjm.geom_rbound[g]) + p.margin + p.gap
+        num = window_bound(box_range, shape, query_width(r))
+        geoms.append(g)
+        radius.append(r)
+        candadr.append(sum(candnum))
+        candnum.append(num)
+        for k in range(num):
+            out.append(dataclasses.replace(p, cand=candadr[-1] + k))
+    bp = Broadphase(np.asarray(geoms), np.asarray(radius), np.asarray(candadr), np.asarray(candnum), origin, shape,
+                    cell_adr, cell_box, np.asarray(boxes), box_range, lo, hi)
+    return out, bp
+
+
+def pair_fields(pairs: list[Pair], bp: Broadphase | None, device: str) -> dict:
+    """The Model fields of the collision stage (``npair``, ``pair_*``, ``ncand``, ``bp_*``) for ``pairs`` and the
+    broadphase ``bp`` on ``device``; a pair's contact slots follow the previous pair's."""
+    fields = {
         "npair": len(pairs),
         "pair_geom1": iarray([p.geom1 for p in pairs], device),
         "pair_geom2": iarray([p.geom2 for p in pairs], device),
         "pair_nslot": iarray([p.nslot for p in pairs], device),
         "pair_slot": iarray(np.cumsum([0] + [p.nslot for p in pairs])[:-1], device),
         "pair_margin": farray(np.asarray([p.margin + p.gap for p in pairs], dtype=np.float64), device),
+        "pair_cand": iarray([p.cand for p in pairs], device),
     }
+    if bp is None:  # one unused element where an array would be empty (a kernel argument needs one)
+        bp = Broadphase(np.zeros(0, int), np.zeros(0), np.zeros(0, int), np.zeros(0, int), (0.0, 0.0), (1, 1),
+                        np.zeros(2, int), np.zeros(1, int), np.zeros(1, int), np.zeros((1, 4), int), np.zeros((1, 3)),
+                        np.zeros((1, 3)))
+    fields.update({
+        "ncand": int(bp.candnum.sum()),
+        "nbp_geom": len(bp.geom),
+        "bp_geom": iarray(bp.geom, device),
+        "bp_radius": farray(bp.radius, device),
+        "bp_candadr": iarray(bp.candadr, device),
+        "bp_candnum": iarray(bp.candnum, device),
+        "bp_origin": wp.vec2(*bp.origin),
+        "bp_shape": wp.vec2i(*bp.shape),
+        "bp_cell": float(BROADPHASE_CELL),
+        "bp_celladr": iarray(bp.cell_adr, device),
+        "bp_cellbox": iarray(bp.cell_box, device),
+        "bp_boxgeom": iarray(bp.box_geom, device),
+        "bp_boxrange": wp.array(np.asarray(bp.box_range, dtype=np.int32), dtype=wp.vec4i, device=device),
+        "bp_boxlo": farray(bp.box_lo, device, wp.vec3),
+        "bp_boxhi": farray(bp.box_hi, device, wp.vec3),
+    })
+    return fields

@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from wmimic.character import character_data, ground_height
-from wmimic.collision_driver import pair_fields, pair_layout
+from wmimic.collision_driver import broadphase_layout, pair_fields, pair_layout
 from wmimic.constraint import constraint_layout, dof_mask, dof_pairs, tendon_layout
 from wmimic.control import actuator_layout
 from wmimic.mjcf import element_names, model_name
@@ -164,8 +164,8 @@ def put_model(mjm: mujoco.MjModel, device: str | None = None) -> Model:
     fields = _sizes(mjm)
     fields.update(_tree(mjm, mask, device))
     fields.update(actuator_layout(mjm, device))
-    pairs = pair_layout(mjm)
-    fields.update(pair_fields(pairs, device))
+    pairs, bp = broadphase_layout(mjm, pair_layout(mjm))
+    fields.update(pair_fields(pairs, bp, device))
     tendons, ten_dofs = tendon_layout(mjm, mask, device)
     fields.update(tendons)
     fields.update(constraint_layout(mjm, pairs, mask, ten_dofs, device))

@@ -290,6 +290,39 @@ class Model:
     pair_margin: wp.array
     """Detection distance of each pair: margin + gap (the two geoms' summed, or the explicit pair's), as MuJoCo 4.0
     detects contacts (npair,)."""
+    pair_cand: wp.array
+    """-1 for a pair of fixed geoms, else the broadphase candidate slot whose terrain box is the pair's world-body
+    geom (``Data.cand_geom``; wmimic.collision_driver.broadphase_layout) (npair,)."""
+    ncand: int
+    """Broadphase candidate slots per world (0 without a terrain broadphase)."""
+    nbp_geom: int
+    """Geoms with broadphase candidate slots."""
+    bp_geom: wp.array
+    """The geoms with broadphase candidate slots (nbp_geom,) (wmimic.collision_driver.Broadphase)."""
+    bp_radius: wp.array
+    """Their query radius [m]: bounding sphere plus margin and gap (nbp_geom,)."""
+    bp_candadr: wp.array
+    """First candidate slot of each (nbp_geom,)."""
+    bp_candnum: wp.array
+    """Candidate slots of each: the most terrain boxes a query of its radius can list (nbp_geom,)."""
+    bp_origin: wp.vec2
+    """Corner (x, y) [m] of the broadphase grid."""
+    bp_shape: wp.vec2i
+    """Cells of the grid along x and y."""
+    bp_cell: float
+    """Side of a grid cell [m]."""
+    bp_celladr: wp.array
+    """CSR offsets of each cell's boxes, cells row-major over (y, x) (ncell + 1,)."""
+    bp_cellbox: wp.array
+    """Box indices of each cell's list (into ``bp_boxgeom``)."""
+    bp_boxgeom: wp.array
+    """The terrain's box geoms (nbox,)."""
+    bp_boxrange: wp.array
+    """Cells each box covers: x0, x1, y0, y1, inclusive (nbox,) vec4i."""
+    bp_boxlo: wp.array
+    """World bounding box of each box, low corner (nbox,) vec3."""
+    bp_boxhi: wp.array
+    """High corner (nbox,) vec3."""
     con_geom1: wp.array
     """First geom of each contact slot (nconmax,)."""
     con_geom2: wp.array
@@ -465,6 +498,11 @@ class Data:
     """Contact frames, rows normal (from geom1 to geom2) and two tangents (nworld, nconmax) mat33."""
     contact_active: wp.array
     """1 where a contact slot holds a contact this step (nworld, nconmax)."""
+    contact_geom: wp.array
+    """The two geoms of each contact slot this step, as MuJoCo's contact.geom (a broadphase candidate's terrain box
+    changes from step to step) (nworld, nconmax) vec2i."""
+    cand_geom: wp.array
+    """The terrain box of each broadphase candidate slot this step, -1 for none (nworld, max(ncand, 1))."""
     body_contact: wp.array
     """1 where a body touches a geom of the world body, e.g. the floor (nworld, nbody)."""
     nefc: wp.array
@@ -615,6 +653,8 @@ def data_fields(m: Model, nworld: int) -> dict[str, tuple[tuple[int, ...], type]
         "contact_pos": ((nworld, m.nconmax), wp.vec3),
         "contact_frame": ((nworld, m.nconmax), wp.mat33),
         "contact_active": ((nworld, m.nconmax), int),
+        "contact_geom": ((nworld, m.nconmax), wp.vec2i),
+        "cand_geom": ((nworld, max(m.ncand, 1)), int),
         "body_contact": ((nworld, m.nbody), int),
         "nefc": ((nworld,), int),
         "efc_J": ((nworld, m.njmax, m.nv), float),
