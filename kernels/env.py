@@ -246,7 +246,11 @@ def pose_targets(
 @wp.kernel
 def terrain_reference(
     # Terrain:
-    nbox: int,
+    grid_origin: wp.vec2,
+    grid_shape: wp.vec2i,
+    grid_cell: float,
+    cell_adr: wp.array[int],
+    cell_box: wp.array[int],
     box_pos: wp.array[wp.vec3],
     box_mat: wp.array[wp.mat33],
     box_size: wp.array[wp.vec3],
@@ -268,15 +272,19 @@ def terrain_reference(
     h = ground
     for i in range(3):
         for j in range(3):
-            h = wp.max(h, terrain_height(nbox, box_pos, box_mat, box_size, ground, x + 0.25 * float(i - 1),
-                                         y + 0.25 * float(j - 1)))
+            h = wp.max(h, terrain_height(grid_origin, grid_shape, grid_cell, cell_adr, cell_box, box_pos, box_mat,
+                                         box_size, ground, x + 0.25 * float(i - 1), y + 0.25 * float(j - 1)))
     qpos[worldid, 2] = qpos[worldid, 2] + (h - ground)
 
 
 @wp.kernel
 def scan_observation(
     # Terrain:
-    nbox: int,
+    grid_origin: wp.vec2,
+    grid_shape: wp.vec2i,
+    grid_cell: float,
+    cell_adr: wp.array[int],
+    cell_box: wp.array[int],
     box_pos: wp.array[wp.vec3],
     box_mat: wp.array[wp.mat33],
     box_size: wp.array[wp.vec3],
@@ -298,5 +306,6 @@ def scan_observation(
     r = xpos[worldid, root]
     yaw = heading(quat_from_wxyz(xquat[worldid, root]))
     off = rotate2(wp.cos(yaw), wp.sin(yaw), scan_points[k])
-    h = terrain_height(nbox, box_pos, box_mat, box_size, ground, r[0] + off[0], r[1] + off[1])
+    h = terrain_height(grid_origin, grid_shape, grid_cell, cell_adr, cell_box, box_pos, box_mat, box_size, ground,
+                       r[0] + off[0], r[1] + off[1])
     obs[worldid, col + k] = r[2] - h

@@ -57,14 +57,22 @@ def lowest_point(
 
 
 @wp.func
-def terrain_height(nbox: int, box_pos: wp.array[wp.vec3], box_mat: wp.array[wp.mat33], box_size: wp.array[wp.vec3],
-                   ground: float, x: float, y: float) -> float:
+def terrain_height(grid_origin: wp.vec2, grid_shape: wp.vec2i, grid_cell: float, cell_adr: wp.array[int],
+                   cell_box: wp.array[int], box_pos: wp.array[wp.vec3], box_mat: wp.array[wp.mat33],
+                   box_size: wp.array[wp.vec3], ground: float, x: float, y: float) -> float:
     """The highest point where a vertical ray at (x, y) meets a box (centre, rotation, half sizes), or ``ground``:
-    a slab test in each box's frame."""
+    a slab test in each box's frame, for the boxes the grid lists in the cell of (x, y) (those whose bounding box
+    covers it; wmimic.terrain.box_arrays)."""
     top = float(50.0)  # the rays start here: terrain below 50 m, heights to float32's 4e-6 there
     p = wp.vec3(x, y, top)
     best = ground
-    for b in range(nbox):
+    cx = int(wp.floor((x - grid_origin[0]) / grid_cell))
+    cy = int(wp.floor((y - grid_origin[1]) / grid_cell))
+    if cx < 0 or cy < 0 or cx >= grid_shape[0] or cy >= grid_shape[1]:
+        return best
+    cell = cy * grid_shape[0] + cx
+    for e in range(cell_adr[cell], cell_adr[cell + 1]):
+        b = cell_box[e]
         rt = wp.transpose(box_mat[b])
         o = rt * (p - box_pos[b])
         d = rt * wp.vec3(0.0, 0.0, -1.0)
@@ -88,7 +96,11 @@ def terrain_height(nbox: int, box_pos: wp.array[wp.vec3], box_mat: wp.array[wp.m
 
 @wp.kernel
 def height_scan(
-    nbox: int,
+    grid_origin: wp.vec2,
+    grid_shape: wp.vec2i,
+    grid_cell: float,
+    cell_adr: wp.array[int],
+    cell_box: wp.array[int],
     box_pos: wp.array[wp.vec3],
     box_mat: wp.array[wp.mat33],
     box_size: wp.array[wp.vec3],
@@ -99,4 +111,5 @@ def height_scan(
 ):
     """:func:`terrain_height` at each of ``points`` (x, y). Launch dim: npoint."""
     i = wp.tid()
-    height[i] = terrain_height(nbox, box_pos, box_mat, box_size, ground, points[i][0], points[i][1])
+    height[i] = terrain_height(grid_origin, grid_shape, grid_cell, cell_adr, cell_box, box_pos, box_mat, box_size,
+                               ground, points[i][0], points[i][1])

@@ -155,9 +155,17 @@ def add_terrain(model: str | os.PathLike | mujoco.MjSpec, boxes: list[Box]) -> m
     return spec.compile()
 
 
+SCAN_CELL = 0.25
+"""Side [m] of the cells of the height scan's grid of boxes."""
+
+
 def box_arrays(boxes: list[Box], device: str) -> list:
-    """``[nbox, box_pos, box_mat, box_size]`` on ``device``: the terrain arguments of the height kernels
-    (kernels/geom.terrain_height); one unused box where there are none (a kernel argument needs an element)."""
+    """The terrain arguments of the height kernels (kernels/geom.terrain_height) on ``device``: the boxes in a grid
+    of :data:`SCAN_CELL` cells (its origin, shape, cell size, and each cell's boxes: those whose bounding box, grown
+    by 0.1 mm for rounding, covers the cell; wmimic.collision_driver.box_grid), then the boxes' centres, rotations
+    and half sizes. One unused box where there are none (a kernel argument needs an element)."""
+    from wmimic.collision_driver import box_grid
+
     n = max(len(boxes), 1)
     pos = np.zeros((n, 3), np.float32)
     size = np.zeros((n, 3), np.float32)
@@ -167,7 +175,16 @@ def box_arrays(boxes: list[Box], device: str) -> list:
         m9 = np.zeros(9)
         mujoco.mju_quat2Mat(m9, np.asarray(b.quat, dtype=np.float64))
         mat[i] = m9.reshape(3, 3)
-    return [len(boxes), wp.array(pos, dtype=wp.vec3, device=device), wp.array(mat, dtype=wp.mat33, device=device),
+    if boxes:
+        half = np.abs(mat.astype(np.float64)) @ size.astype(np.float64)[:, :, None]
+        lo, hi = pos - half[:, :, 0] - 1e-4, pos + half[:, :, 0] + 1e-4
+        origin, shape, cell_adr, cell_box, _ = box_grid(lo, hi, SCAN_CELL)
+    else:
+        origin, shape, cell_adr, cell_box = (0.0, 0.0), (1, 1), np.zeros(2, np.int32), np.zeros(1, np.int32)
+    return [wp.vec2(*origin), wp.vec2i(*shape), float(SCAN_CELL),
+            wp.array(np.asarray(cell_adr, np.int32), dtype=int, device=device),
+            wp.array(np.asarray(cell_box, np.int32), dtype=int, device=device),
+            wp.array(pos, dtype=wp.vec3, device=device), wp.array(mat, dtype=wp.mat33, device=device),
             wp.array(size, dtype=wp.vec3, device=device)]
 
 
