@@ -244,6 +244,19 @@ def pose_targets(
 
 
 @wp.kernel
+def onto_tile(
+    # Data in:
+    offset: wp.array[wp.vec2],
+    # Data in/out:
+    qpos: wp.array2d[float],
+):
+    """The reference root moved by the world's ``offset`` (x, y) [m] onto its tile. Launch dim: nworld."""
+    worldid = wp.tid()
+    qpos[worldid, 0] = qpos[worldid, 0] + offset[worldid][0]
+    qpos[worldid, 1] = qpos[worldid, 1] + offset[worldid][1]
+
+
+@wp.kernel
 def terrain_reference(
     # Terrain:
     grid_origin: wp.vec2,
@@ -255,20 +268,15 @@ def terrain_reference(
     box_mat: wp.array[wp.mat33],
     box_size: wp.array[wp.vec3],
     ground: float,
-    # Data in:
-    offset: wp.array[wp.vec2],
     # Data in/out:
     qpos: wp.array2d[float],
 ):
-    """The reference root over terrain: moved by the world's ``offset`` (x, y) [m] onto its tile, and its height
-    (qpos[2], above the flat floor in the clip) raised by the terrain's height above the floor under it: the
-    highest :func:`terrain_height` of a 0.5 m square of 9 points about the root, the ground the feet can stand on
-    (over a gap between platforms, the platforms'). Launch dim: nworld."""
+    """The reference root's height (qpos[2], above the flat floor in the clip) raised by the terrain's height above
+    the floor under it: the highest :func:`terrain_height` of a 0.5 m square of 9 points about the root, the ground
+    the feet can stand on (over a gap between platforms, the platforms'). Launch dim: nworld."""
     worldid = wp.tid()
-    x = qpos[worldid, 0] + offset[worldid][0]
-    y = qpos[worldid, 1] + offset[worldid][1]
-    qpos[worldid, 0] = x
-    qpos[worldid, 1] = y
+    x = qpos[worldid, 0]
+    y = qpos[worldid, 1]
     h = ground
     for i in range(3):
         for j in range(3):

@@ -278,6 +278,37 @@ def test_imitation_over_terrain_reference_and_scan():
                                    world_pts), atol=3e-5)
 
 
+def test_heading_task_over_terrain():
+    """--task heading with --terrain: the reference starts on the world's tile turned toward its goal, later follows
+    the simulated root, and stands on the terrain under it (the clip's root height plus the highest of MuJoCo's ray
+    heights in a 0.5 m square about it); the curriculum, which promotes by the way along the tile, is refused."""
+    import torch
+
+    from wmimic.env import EnvConfig, ImitationEnv
+
+    env = ImitationEnv(EnvConfig(motion="humanoid3d_walk", num_envs=4, terrain="stairs_up", terrain_levels=2,
+                                 task="heading"), device=DEVICE, seed=3)
+    env.reset(torch.tensor([0.3, 4.9, 5.6, 6.3]))
+    patch = np.array([(0.25 * i, 0.25 * j) for i in (-1, 0, 1) for j in (-1, 0, 1)])
+    flat = wmimic.make_data(env.m, 4)
+    lifted = 0
+    for step in range(12):
+        ref = env.d_ref.qpos.numpy()
+        wmimic.reference_state(env.m, flat, env.motion, env._wp["clip_time"])
+        under = np.array([_mj_heights(env.mjm, ref[w, :2] + patch).max() for w in range(4)])
+        np.testing.assert_allclose(ref[:, 2], flat.qpos.numpy()[:, 2] + under, atol=2e-5, err_msg=f"step {step}")
+        lifted += int((under > 0.05).sum())
+        # RSI starts each world on its reference; after that the task anchors the reference on the simulated root
+        np.testing.assert_allclose(ref[:, :2], env.d.qpos.numpy()[:, :2], atol=1e-5, err_msg=f"step {step}")
+        if step == 0:  # on its tile: levels 0, 1, 0, 1 are x 0 and 6 m on
+            np.testing.assert_allclose(ref[:, 0] - flat.qpos.numpy()[:, 0], [0.0, 6.0, 0.0, 6.0], atol=1e-5)
+        env.step(torch.zeros(4, env.action_dim, device=env.torch_device))
+    assert lifted > 0  # some references stood on steps
+    with pytest.raises(ValueError, match="without --terrain-curriculum"):
+        ImitationEnv(EnvConfig(motion="humanoid3d_walk", num_envs=2, terrain="stairs_up", terrain_curriculum=True,
+                               task="heading"), device=DEVICE)
+
+
 @pytest.mark.slow
 def test_train_over_terrain_from_the_command_line(tmp_path):
     from wmimic.checkpoint import load_checkpoint

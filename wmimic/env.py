@@ -207,8 +207,10 @@ class ImitationEnv:
             npoint = len(points)
             self._terrain = [*box_arrays(self.terrain_boxes, m.device), float(m.ground_height)]
             self._scan_points = wp.array(points, dtype=wp.vec2, device=m.device)
-            if cfg.task != "none":
-                raise ValueError(f"task {cfg.task}: tasks over terrain are not done yet; train it on the flat floor")
+            if cfg.task != "none" and cfg.terrain_curriculum:
+                raise ValueError(f"task {cfg.task}: the terrain curriculum promotes a world that walked half its tile "
+                                 "along the clip's way, which a task's goals do not keep to; give a task terrain "
+                                 "without --terrain-curriculum")
         self._nrow = max(len(kinds), 1)
         td = self.torch_device
         self._row = torch.arange(n, device=td) % self._nrow
@@ -373,16 +375,20 @@ class ImitationEnv:
             dur = self._clip_dur[self._clip_id]
             self._phase.copy_(torch.where(self._clip_loops[self._clip_id], torch.remainder(self._clip_time, dur) / dur,
                                           torch.clamp(self._clip_time / dur, 0.0, 1.0)))
-        reference_state(self.m, self.d_ref, self.clips, self._wp["clip_time"], self._wp["clip_id"])
-        self.task.adjust_reference(self.d_ref, current=True)
-        self._over_terrain(self.d_ref)
-        kinematics(self.m, self.d_ref)
+        self._reference(self.d_ref, "clip_time", current=True)
         for k, d_target in zip(self._target_steps, self.d_target):
             torch.add(self._clip_time, k * self.dt, out=self._target_time)
-            reference_state(self.m, d_target, self.clips, self._wp["target_time"], self._wp["clip_id"])
-            self.task.adjust_reference(d_target, current=False)
-            self._over_terrain(d_target)
-            kinematics(self.m, d_target)
+            self._reference(d_target, "target_time", current=False)
+
+    def _reference(self, d, time: str, current: bool):
+        """The reference at the clip times ``self._wp[time]`` into ``d``: the clip's state, moved onto the world's
+        tile, turned by the task (``current``: the step's own reference, which resets the task's anchors), raised
+        onto the terrain, and its kinematics."""
+        reference_state(self.m, d, self.clips, self._wp[time], self._wp["clip_id"])
+        self._over_terrain(d, lift=False)
+        self.task.adjust_reference(d, current=current)
+        self._over_terrain(d, lift=True)
+        kinematics(self.m, d)
 
     def _place_worlds(self):
         """Each world's clip end (from its clip) and its tile's offset (from its row and level)."""
@@ -392,11 +398,18 @@ class ImitationEnv:
             self._offset[:, 0] = self._level * TILE[0]
             self._offset[:, 1] = (self._row - self._nrow / 2) * TILE[1] + TILE[1] / 2
 
-    def _over_terrain(self, d):
-        """The reference in ``d`` lifted onto the terrain (kernels/env.terrain_reference); nothing on a flat floor."""
-        if self._terrain is not None:
-            wp.launch(_env.terrain_reference, dim=self.num_envs, inputs=[*self._terrain, self._wp["offset"]],
-                      outputs=[d.qpos], device=self.m.device)
+    def _over_terrain(self, d, lift: bool):
+        """The reference in ``d`` over terrain, in two parts around the task's turn of it: first moved onto the
+        world's tile (kernels/env.onto_tile), so that a task anchors it where the world is, then (``lift``) raised
+        onto the terrain under its root (kernels/env.terrain_reference); nothing on a flat floor."""
+        if self._terrain is None:
+            return
+        if lift:
+            wp.launch(_env.terrain_reference, dim=self.num_envs, inputs=self._terrain, outputs=[d.qpos],
+                      device=self.m.device)
+        else:
+            wp.launch(_env.onto_tile, dim=self.num_envs, inputs=[self._wp["offset"]], outputs=[d.qpos],
+                      device=self.m.device)
 
     def terrain_levels(self, done: torch.Tensor, fell: torch.Tensor, root_x: torch.Tensor) -> torch.Tensor:
         """The worlds' next tile levels (num_envs,) under the curriculum: one harder where an episode ended
