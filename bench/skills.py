@@ -76,7 +76,7 @@ def main() -> int:
     ap.add_argument("--eval-reserve-s", type=float, default=75.0, help="kept for the evaluations [s]")
     ap.add_argument("--episodes", type=int, default=64)
     ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--train-args", default="--eval-every 40 --eval-envs 32 --eval-seconds 10",
+    ap.add_argument("--train-args", default="--eval-every 40 --eval-envs 32 --eval-seconds 10 --save-every 10",
                     help="extra wmimic train arguments for every run")
     ap.add_argument("--resume", action="store_true", help="continue the runs in OUT")
     args = ap.parse_args()

@@ -56,6 +56,32 @@ def test_resume_continues_exactly(tmp_path):
     assert (tmp_path / "b" / "best.pt").is_file() and list((tmp_path / "b" / "tb").iterdir())
 
 
+def test_save_every_and_a_resume_after_a_hard_stop(tmp_path):
+    """--save-every 2: last.pt at iterations 2 and 4 and at the run's end (5); a run stopped hard after iteration 3
+    (its metrics.csv has row 3, its last.pt is iteration 2) resumes from 2, drops row 3 and ends as an unbroken
+    run does, bit for bit."""
+    import dataclasses
+    import shutil
+
+    full = dataclasses.replace(_cfg(tmp_path / "a", 5), save_every=2)
+    train(full, progress=False)
+    assert load_checkpoint(tmp_path / "a" / "last.pt")["iteration"] == 5
+    run = tmp_path / "b"
+    train(dataclasses.replace(full, out=str(run), iterations=2), progress=False)
+    shutil.copy(run / "last.pt", tmp_path / "at2.pt")
+    train(dataclasses.replace(full, out=str(run), iterations=3), resume=True, progress=False)
+    shutil.copy(tmp_path / "at2.pt", run / "last.pt")  # as if it had stopped before writing iteration 3
+    assert len((run / "metrics.csv").read_text().splitlines()) == 4
+    train(dataclasses.replace(full, out=str(run)), resume=True, progress=False)
+    iterations = [int(r.split(",")[0]) for r in (run / "metrics.csv").read_text().splitlines()[1:]]
+    assert iterations == [1, 2, 3, 4, 5]
+    a, b = _params(tmp_path / "a" / "last.pt"), _params(run / "last.pt")
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=f"parameter {k} differs after resume")
+    with pytest.raises(ValueError, match="save_every 0"):
+        dataclasses.replace(full, save_every=0).validate()
+
+
 def test_nan_stops_training_and_keeps_last_good_checkpoint(tmp_path, monkeypatch):
     from wmimic import env as env_mod
 

@@ -314,7 +314,7 @@ def train_cmd(args: argparse.Namespace) -> int:
         ppo = PPOConfig() if cuda else PPOConfig.cpu()
         iterations = args.iterations if args.iterations is not None else (0 if args.minutes else 40)
         cfg = TrainConfig(env=env, ppo=ppo, iterations=iterations, minutes=args.minutes or 0.0, seed=args.seed,
-                          device=device, out=out, eval_every=args.eval_every, eval_envs=args.eval_envs,
+                          device=device, out=out, eval_every=args.eval_every, save_every=args.save_every, eval_envs=args.eval_envs,
                           eval_seconds=args.eval_seconds, matmul_precision=args.matmul_precision)
     print(f"wmimic train: motion {cfg.env.motion}, {cfg.env.num_envs} worlds on {cfg.device}, "
           f"{'until iteration ' + str(cfg.iterations) if cfg.iterations else f'{cfg.minutes:g} min'}, run {cfg.out}")
@@ -571,6 +571,9 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument(flag, **kw)
     p.add_argument("--eval-every", type=INDEX, default=50,
                    help="iterations between the evaluations that pick best.pt (and after the last); 0: none")
+    p.add_argument("--save-every", type=COUNT, default=1,
+                   help="iterations between writes of last.pt (and after the last iteration, or a stop); more than 1 "
+                        "saves about 5%% of a GPU iteration, and a crash loses the iterations since the last write")
     p.add_argument("--eval-envs", type=COUNT, default=16, help="episodes of each evaluation, from fixed phases")
     p.add_argument("--eval-seconds", type=POSITIVE, default=10.0, help="length of the evaluation episodes [s]")
     p.add_argument("--seed", type=INDEX, default=0, help="random seed of the policy, the worlds and the updates")

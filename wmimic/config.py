@@ -25,6 +25,10 @@ class TrainConfig:
     eval_every: int = 50
     """Iterations between evaluations that pick ``best.pt`` (and after the run's last iteration); 0: none, and
     ``best.pt`` is not written."""
+    save_every: int = 1
+    """Iterations between writes of the resumable ``last.pt`` (and after the run's last iteration or a stop). A
+    write took 81 ms of a 1.5 s iteration on an H100 (bench/RESULTS.md); with more than 1, a crash or a NaN loses
+    the iterations since the last write."""
     eval_envs: int = 16
     """Episodes (worlds) of each evaluation, from fixed start times spread over the clip (wmimic.evaluation)."""
     eval_seconds: float = 10.0
@@ -50,6 +54,8 @@ class TrainConfig:
             raise ValueError(f"env.time_limit must be positive, got {self.env.time_limit}")
         if self.matmul_precision not in ("highest", "high", "medium"):
             raise ValueError(f"matmul_precision {self.matmul_precision!r}: expected highest, high or medium")
+        if self.save_every < 1:
+            raise ValueError(f"save_every {self.save_every} must be at least 1")
         if self.eval_every < 0 or self.eval_envs < 1 or not self.eval_seconds > 0:
             raise ValueError(f"eval_every {self.eval_every} must not be negative, eval_envs {self.eval_envs} must be "
                              f"at least 1 and eval_seconds {self.eval_seconds} positive")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
 import pathlib
 import signal
 import sys
@@ -52,7 +53,10 @@ __all__ = ["EVAL_COLUMNS", "Runner", "TrainConfig", "TrainingError", "train"]
 class _Logger:
     """CSV and TensorBoard, written by the training loop (rank 0 in distributed runs)."""
 
-    def __init__(self, out: pathlib.Path, resume: bool, extra: tuple[str, ...] = ()):
+    def __init__(self, out: pathlib.Path, resume_at: int, extra: tuple[str, ...] = ()):
+        """``resume_at``: the iteration a resumed run continues from (0 for a new run): rows of ``metrics.csv``
+        after it (iterations logged after the checkpoint, before a hard stop) are dropped, since the run does them
+        again."""
         self.extra = extra
         """Columns that only some rows have (the header is fixed by the first row written)."""
         self.csv_path = out / "metrics.csv"
@@ -64,9 +68,18 @@ class _Logger:
         else:
             self.writer = SummaryWriter(str(out / "tb"))
         self.header = None
-        if resume and self.csv_path.is_file():
-            with open(self.csv_path) as f:
-                self.header = next(csv.reader(f), None)
+        if resume_at > 0 and self.csv_path.is_file():
+            with open(self.csv_path, newline="") as f:
+                rows = list(csv.reader(f))
+            self.header = rows[0] if rows else None
+            if self.header and "iteration" in self.header:
+                col = self.header.index("iteration")
+                kept = [r for r in rows[1:] if r and int(r[col]) <= resume_at]
+                if len(kept) < len(rows) - 1:
+                    tmp = self.csv_path.with_name(f".{self.csv_path.name}.tmp")
+                    with open(tmp, "w", newline="") as f:
+                        csv.writer(f).writerows([self.header, *kept])
+                    os.replace(tmp, self.csv_path)
 
     def log(self, row: dict):
         if self.header is None:
@@ -103,10 +116,12 @@ class Runner:
     statistics across ranks; only rank 0 writes files but each rank's worlds' state, which every rank writes.
 
     Run directory (``cfg.out``): ``config.json`` (the resolved configuration), ``metrics.csv`` and TensorBoard event
-    files (one row / scalar set per iteration), ``last.pt`` (every iteration) and ``best.pt`` (the best evaluation
-    so far), both written atomically (a temporary file in the same folder, then ``os.replace``). ``--resume``
-    continues exactly where the run stopped. Ctrl-C lets the running iteration finish and its checkpoint be
-    written; a second Ctrl-C stops at once and discards the unfinished iteration (``last.pt`` keeps the one before).
+    files (one row / scalar set per iteration), ``last.pt`` (every ``save_every`` iterations and after the last) and
+    ``best.pt`` (the best evaluation so far), both written atomically (a temporary file in the same folder, then
+    ``os.replace``). ``--resume`` continues exactly from ``last.pt``'s iteration. Ctrl-C lets the running iteration
+    finish and its checkpoint be written; a second Ctrl-C stops at once (``last.pt`` keeps the last one written,
+    at most ``save_every`` iterations back; ``metrics.csv`` may then hold rows past it, which a resume writes
+    again).
 
     Checkpoint selection: every ``eval_every`` iterations, and after the run's last one, the policy's mean action
     runs ``eval_envs`` episodes of ``eval_seconds`` from fixed start times on a separate batch of worlds
@@ -301,7 +316,7 @@ class Runner:
         last iteration's metrics (the columns of ``metrics.csv``) with ``run_dir``, ``iteration`` and, after a
         Ctrl-C, ``stopped``."""
         cfg, dist = self.cfg, self.distributed
-        logger = _Logger(self.out, self.iteration > 0, extra=tuple(f"eval_{k}" for k in self.eval_columns)) \
+        logger = _Logger(self.out, self.iteration, extra=tuple(f"eval_{k}" for k in self.eval_columns)) \
             if self.rank0 else None
         deadline = time.time() + cfg.minutes * 60 if cfg.minutes > 0 else None
         bar = None
@@ -339,9 +354,10 @@ class Runner:
                 if self.eval_env is not None and (self.iteration % cfg.eval_every == 0
                                                   or (finished() and not stop.requested)):
                     self._select(metrics)
-                self.save(self.out / "last.pt")
-                if dist is not None:
-                    dist.barrier()
+                if self.iteration % cfg.save_every == 0 or finished() or stop.requested:
+                    self.save(self.out / "last.pt")
+                    if dist is not None:
+                        dist.barrier()
                 if logger is not None:
                     logger.log(metrics)
                 if bar is not None:
