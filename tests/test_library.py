@@ -150,9 +150,10 @@ def test_library_manifest(tmp_path):
             load_clips(str(manifest), m)
 
 
-def test_library_needs_task_none_and_the_tracking_observation():
-    with pytest.raises(ValueError, match="task heading: a task trains on one clip; --motion .* is a library of 2"):
-        ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=2, task="heading"), device=DEVICE)
+def test_library_refuses_a_one_clip_task_and_needs_the_tracking_observation():
+    with pytest.raises(ValueError, match=r"task strike: it trains on one clip; --motion .* is a library of 2 clips "
+                                         r"\(the tasks that steer over a library: heading\)"):
+        ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=2, task="strike"), device=DEVICE)
     with pytest.raises(ValueError, match="obs deepmimic: a library of 2 clips needs the tracking observation"):
         ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=2, obs="deepmimic"), device=DEVICE)
 
@@ -214,3 +215,111 @@ def test_library_training_resumes_exactly_and_evaluates_per_clip(tmp_path, capsy
                  "--json", str(tmp_path / "lib.json")]) == 0
     out = capsys.readouterr().out
     assert "humanoid3d_run.npz" in out and "humanoid3d_walk.npz" in out and "mean" in out
+
+
+def _pose_angle2(a: np.ndarray, b: np.ndarray, m) -> float:
+    """Sum over the joints but the root of the squared angle between two qpos (numpy, one joint at a time)."""
+    total = 0.0
+    for j in range(m.njnt):
+        jtype, adr = int(m.host["jnt_type"][j]), int(m.host["jnt_qposadr"][j])
+        if jtype == 0:  # free
+            continue
+        if jtype == 1:  # ball: the angle of q_a^-1 q_b
+            qa, qb = a[adr:adr + 4], b[adr:adr + 4]
+            total += (2.0 * np.arccos(min(1.0, abs(float(np.dot(qa, qb)))))) ** 2
+        else:
+            total += float(a[adr] - b[adr]) ** 2
+    return total
+
+
+def test_phase_match_finds_the_same_pose_in_a_shifted_clip():
+    """The walk against itself with its frames rolled by 7: each frame's match is the frame holding the same pose."""
+    from wmimic.motion import load_motion, phase_match
+
+    m = wmimic.put_model(wmimic.load_mjcf(wmimic.character_path("humanoid")), device="cpu")
+    walk = load_motion("humanoid3d_walk", m)
+    rolled = dataclasses.replace(walk, qpos=np.roll(walk.qpos, -7, axis=0))
+    n = walk.nframe
+    np.testing.assert_array_equal(phase_match(walk, rolled, m), (np.arange(n) - 7) % n)
+    np.testing.assert_array_equal(phase_match(walk, walk, m), np.arange(n))
+
+
+def test_heading_over_a_library_switches_clip_by_the_speed_asked():
+    """--task heading over walk and run with the schedule 0:0@walk's speed, 0.5:90@run's speed: the worlds walk, then
+    at 0.5 s switch to the run at the frame whose joint pose is nearest the walk's there (numpy), keeping the
+    reference's direction of travel, its root on the simulated root; under random goals every world follows the
+    clip nearest its target speed."""
+    import math
+
+    from wmimic.tasks.heading import parse_schedule
+
+    env = ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=3, task="heading"), device=DEVICE, seed=1)
+    walk, run = env.clips.clips
+    speeds = env.task._clip_speeds.cpu().numpy()
+    assert env.task.steer and speeds[1] > 3 * speeds[0]
+    items = parse_schedule(f"0:0@{speeds[0]:.4f},0.5:90@{speeds[1]:.4f}")
+    times, headings, target = zip(*items)
+    env.task.set_schedule(times, headings, target)
+    env.reset(torch.tensor([0.1, 0.4, 0.9]), torch.tensor([1, 0, 1]))  # the schedule's walk speed picks the walk
+    assert env.clip_of_worlds().tolist() == [0, 0, 0]
+    switched = None
+    for step in range(25):
+        before_t = (env._t0 + env._episode_time).cpu().numpy().copy()
+        yaw_before = env.task.ref_yaw.cpu().numpy() + env.task._clip_yaw().cpu().numpy()
+        env.step(torch.zeros(3, env.action_dim, device=env.torch_device))
+        clips = env.clip_of_worlds().tolist()
+        if switched is None and clips != [0, 0, 0]:
+            switched = step
+            assert clips == [1, 1, 1]
+            assert float(env._episode_time[0]) == pytest.approx(0.5, abs=env.dt / 2 + 1e-6)
+            # the run picks up where its pose is nearest the walk's at the step before the switch... its frame now
+            t_walk = np.remainder(before_t + env.dt, walk.duration)
+            t_run = (env._t0 + env._episode_time).cpu().numpy()
+            for w in range(3):
+                i = int(np.argmin(np.abs(walk.frame_times - t_walk[w])))
+                best = min(range(run.nframe), key=lambda j: _pose_angle2(walk.qpos[i], run.qpos[j], env.m))
+                assert t_run[w] == pytest.approx(float(run.frame_times[best]), abs=1e-5)
+            yaw_after = env.task.ref_yaw.cpu().numpy() + env.task._clip_yaw().cpu().numpy()
+            np.testing.assert_allclose(np.cos(yaw_after - yaw_before), 1.0, atol=1 - math.cos(0.15 + 1e-3))
+        np.testing.assert_allclose(env.d_ref.qpos.numpy()[:, :2], env.d.qpos.numpy()[:, :2], atol=1e-5)
+    assert switched is not None
+    # random goals: a world's clip is always the one nearest its target speed
+    env = ImitationEnv(EnvConfig(motion=LIBRARY, num_envs=16, task="heading",
+                                 task_options={"change_seconds": (0.1, 0.3)}), device=DEVICE, seed=2)
+    env.reset()
+    changed = 0
+    for _ in range(20):
+        env.step(torch.zeros(16, env.action_dim, device=env.torch_device))
+        nearest = np.argmin(np.abs(speeds[None, :] - env.task.speed.cpu().numpy()[:, None]), axis=1)
+        np.testing.assert_array_equal(env.clip_of_worlds().cpu().numpy(), nearest)
+        changed += int((nearest == 1).sum())
+    assert 0 < changed < 16 * 20  # both gaits are followed
+
+
+def test_heading_schedule_with_speeds_parses_and_refuses_mixes():
+    import argparse
+    import math
+
+    from wmimic.tasks.heading import parse_schedule
+
+    assert parse_schedule("0:0,4:90") == [(0.0, 0.0, None), (4.0, math.radians(90), None)]
+    assert parse_schedule("0:0@1.0,4:90@3.0") == [(0.0, 0.0, 1.0), (4.0, math.radians(90), 3.0)]
+    for bad, match in (("0:0@1,4:90", "with every item or with none"), ("0:0@-1", "speed '-1'"),
+                       ("0:0@fast", "SECONDS:DEGREES@SPEED"), ("1:0@1", "must start at 0")):
+        with pytest.raises(argparse.ArgumentTypeError, match=match):
+            parse_schedule(bad)
+
+
+@pytest.mark.slow
+def test_steering_over_a_library_from_the_command_line(tmp_path, capsys):
+    """Train the heading task over walk and run for an iteration, evaluate it, and play it walking then turning and
+    running (the schedule's speeds pick the clips)."""
+    run = tmp_path / "steer"
+    assert main(["train", "--motion", LIBRARY, "--task", "heading", "--iterations", "1", "--num-envs", "4",
+                 "--device", DEVICE, "--eval-every", "0", "--out", str(run), "--no-progress"]) == 0
+    assert "the clip nearest the target speed is followed" in capsys.readouterr().out
+    assert main(["eval", "--checkpoint", str(run / "last.pt"), "--episodes", "2", "--seconds", "0.5"]) == 0
+    usd = tmp_path / "s.usda"
+    assert main(["play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1", "--num-envs",
+                 "1", "--device", DEVICE, "--heading-schedule", "0:0@1.0,0.5:90@3.0"]) == 0
+    assert usd.is_file()

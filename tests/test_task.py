@@ -38,7 +38,7 @@ def test_registry_and_option_errors():
     env = ImitationEnv(EnvConfig(num_envs=2), device=DEVICE)
     assert env.task.name == "none" and env.obs_dim == 515 and env.task.reward() is None
     with pytest.raises(ValueError, match="no free root"):
-        make_task("heading", type("E", (), {"motion": type("M", (), {"free_root": False, "name": "x"})()})(), {})
+        make_task("heading", type("E", (), {"clips": (type("M", (), {"free_root": False, "name": "x"})(),)})(), {})
 
 
 def test_heading_reward_and_metrics_against_numpy_and_mujoco():

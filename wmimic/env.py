@@ -29,7 +29,7 @@ from wmimic.terrain import add_terrain, box_arrays, parse_terrain, scan_points, 
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
-from wmimic.tasks import make_task
+from wmimic.tasks import TASKS, make_task
 
 TILE = (6.0, 3.0)
 """The terrain's tile size along x (a level) and y (a sub-terrain's row) [m]."""
@@ -114,6 +114,12 @@ class TaskView:
     episode_time = property(lambda self: self._env._episode_time, doc="Seconds since each world's restart (N,).")
     clip_time = property(lambda self: self._env._wp["clip_time"],
                          doc="Each world's time in the clip [s] (N,), a Warp array (for kernels).")
+    clips = property(lambda self: self._env.clips.clips, doc="The clips (one, or a library's).")
+    clip_id = property(lambda self: self._env._clip_id, doc="Each world's clip in ``clips`` (N,) int32 (read it).")
+
+    def switch_clips(self, mask: torch.Tensor, clips: torch.Tensor):
+        """Moves the worlds of ``mask`` onto ``clips`` at their phase-matched frames (ImitationEnv.switch_clips)."""
+        self._env.switch_clips(mask, clips)
 
 
 class ImitationEnv:
@@ -246,9 +252,12 @@ class ImitationEnv:
         if self.nclip > 1 and cfg.obs != "tracking":
             raise ValueError(f"obs {cfg.obs}: a library of {self.nclip} clips needs the tracking observation, whose "
                              f"targets tell the policy which clip to follow")
-        if self.nclip > 1 and cfg.task != "none":
-            raise ValueError(f"task {cfg.task}: a task trains on one clip; --motion {cfg.motion} is a library of "
-                             f"{self.nclip} clips")
+        if self.nclip > 1 and cfg.task != "none" and cfg.task in TASKS and not TASKS[cfg.task].LIBRARY:
+            raise ValueError(f"task {cfg.task}: it trains on one clip; --motion {cfg.motion} is a library of "
+                             f"{self.nclip} clips (the tasks that steer over a library: "
+                             f"{', '.join(k for k, t in TASKS.items() if t.LIBRARY)})")
+        self._match = None
+        """A library's phase-matched frames, (nclip, nclip, most frames) long: made by :meth:`switch_clips`."""
         self.task = make_task(cfg.task, TaskView(self), cfg.task_options)
         """The goal (wmimic.tasks); the task ``none`` is imitation alone."""
         self.obs_dim = self._goal_col + self.task.goal_dim
@@ -340,6 +349,38 @@ class ImitationEnv:
         if self._terrain is not None:
             out["terrain_level"] = float(self._level.double().mean())  # the tile index, 0 to levels - 1
         return out
+
+    def switch_clips(self, mask: torch.Tensor, clips: torch.Tensor):
+        """Moves each world of ``mask`` (N,) bool whose clip differs from ``clips`` (N,) onto that clip, at the frame
+        of it whose joint pose is nearest the frame its clip is at now (wmimic.motion.phase_match; the tables are made
+        on the first call), keeping its episode clock: the reference goes on from a matching pose, so a steering task
+        can change gait mid-stride. Nothing for one clip."""
+        if self.nclip == 1:
+            return
+        td = self.torch_device
+        if self._match is None:
+            from wmimic.motion import phase_match
+
+            most = max(c.nframe for c in self.clips.clips)
+            match = np.zeros((self.nclip, self.nclip, most), dtype=np.int64)
+            times = np.full((self.nclip, most), np.inf)
+            for a, ca in enumerate(self.clips.clips):
+                times[a, :ca.nframe] = ca.frame_times
+                for b, cb in enumerate(self.clips.clips):
+                    match[a, b, :ca.nframe] = phase_match(ca, cb, self.m)
+            self._match = torch.as_tensor(match, device=td)
+            self._frame_times = torch.as_tensor(times, dtype=torch.float32, device=td)
+        cur = self._clip_id.long()
+        new = clips.to(td).long()
+        change = mask.to(td) & (new != cur)
+        now = self._t0 + self._episode_time  # the clip time (also of a world restarting, before its reference)
+        dur = self._clip_dur[cur]
+        t = torch.where(self._clip_loops[cur], torch.remainder(now, dur), torch.minimum(now.clamp(min=0.0), dur))
+        frame = torch.argmin(torch.abs(self._frame_times[cur] - t[:, None]), dim=1)  # the nearest frame now
+        start = self._frame_times[new, self._match[cur, new, frame]]
+        self._t0.copy_(torch.where(change, start - self._episode_time, self._t0))
+        self._clip_id.copy_(torch.where(change, new, cur).to(torch.int32))
+        self._place_worlds()
 
     def clip_of_worlds(self) -> torch.Tensor:
         """Each world's clip in ``clips.clips`` (num_envs,) int32, a copy."""

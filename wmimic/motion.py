@@ -227,6 +227,29 @@ class MotionLibrary:
         return self._device[device]
 
 
+def joint_pose_distance(a: np.ndarray, b: np.ndarray, m: Model) -> np.ndarray:
+    """Squared pose distance between every frame of qpos ``a`` (na, nq) and of ``b`` (nb, nq) over the joints but the
+    free root: per ball joint its rotation angle between the two, 2 acos |q_a . q_b|, per hinge or slide the
+    difference, summed as squares. Returns (na, nb)."""
+    out = np.zeros((len(a), len(b)))
+    for _, jtype, qadr, _ in _layout(m):
+        if jtype == JNT_FREE:
+            continue
+        if jtype == JNT_BALL:
+            dot = np.abs(a[:, qadr:qadr + 4] @ b[:, qadr:qadr + 4].T)
+            out += (2.0 * np.arccos(np.clip(dot, 0.0, 1.0))) ** 2
+        else:
+            out += (a[:, qadr, None] - b[None, :, qadr]) ** 2
+    return out
+
+
+def phase_match(a: Motion, b: Motion, m: Model) -> np.ndarray:
+    """For each frame of clip ``a``, the frame of clip ``b`` whose joint pose is nearest (:func:`joint_pose_distance`;
+    the first of equals): where a steering policy switching from ``a`` to ``b`` picks up ``b`` (a walk's left
+    stance in a run's left stance). Returns (a.nframe,) int."""
+    return np.argmin(joint_pose_distance(a.qpos, b.qpos, m), axis=1)
+
+
 def _layout(m: Model) -> list[tuple[str, int, int, int]]:
     """(name, type, qposadr, dofadr) of each joint of the model."""
     h = m.host

@@ -125,6 +125,9 @@ class Task:
     ROOT_ROT_FAIL: bool | None = None
     """The task's setting of DeepMimic's root-rotation failure, over the clip's (None: the clip's);
     ``EnvConfig.root_rot_fail`` overrides both."""
+    LIBRARY: bool = False
+    """Whether the task trains over a motion library (``--motion DIR``): it then handles each world's clip
+    (TaskView.clips, clip_id, switch_clips). Imitation alone (the task none) always does."""
     METRICS: tuple[str, ...] = ()
     """The names of the metrics that :meth:`metrics` returns (averaged over the counted steps)."""
     EVENTS: tuple[str, ...] = ()

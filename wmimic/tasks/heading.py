@@ -30,20 +30,28 @@ def clip_travel(motion) -> tuple[float, float]:
     return float(math.atan2(disp[1], disp[0])), speed
 
 
-def parse_schedule(text: str) -> list[tuple[float, float]]:
-    """``0:0,4:90,8:180`` (seconds:degrees) as (time [s], heading [rad]) pairs, the first at 0."""
-    pairs = []
+def parse_schedule(text: str) -> list[tuple[float, float, float | None]]:
+    """``0:0,4:90,8:180`` (seconds:degrees) or ``0:0@1.0,4:90@3.0`` (with a target speed [m/s] each) as (time [s],
+    heading [rad], speed or None) triples, the first at 0; every item gives a speed or none does."""
+    items = []
     for item in text.split(","):
+        when, _, speed = item.partition("@")
         try:
-            t, h = (float(v) for v in item.split(":"))
+            t, h = (float(v) for v in when.split(":"))
+            v = float(speed) if speed else None
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected SECONDS:DEGREES pairs separated by commas, like "
-                                             f"0:0,4:90,8:180; got {item!r} in {text!r}") from None
-        pairs.append((t, math.radians(h)))
-    times = [t for t, _ in pairs]
+            raise argparse.ArgumentTypeError(f"expected SECONDS:DEGREES or SECONDS:DEGREES@SPEED items separated by "
+                                             f"commas, like 0:0,4:90 or 0:0@1.0,4:90@3.0; got {item!r} in "
+                                             f"{text!r}") from None
+        if v is not None and not v >= 0.0:
+            raise argparse.ArgumentTypeError(f"speed {speed!r} in {text!r}: expected a speed >= 0 [m/s]")
+        items.append((t, math.radians(h), v))
+    times = [t for t, _, _ in items]
     if times[0] != 0.0 or any(b <= a for a, b in zip(times, times[1:])):
         raise argparse.ArgumentTypeError(f"the schedule's times {times} must start at 0 and increase")
-    return pairs
+    if len({v is None for _, _, v in items}) > 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a speed (@SPEED) with every item or with none")
+    return items
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +101,13 @@ class HeadingTask(Task):
     root-rotation failure is off for this task (a character turning behind the reference is not falling) unless
     ``EnvConfig.root_rot_fail`` turns it on; contact falls are the clip's.
 
+    Over a motion library (``--motion walk,run``, LIBRARY): each clip's travel heading and speed are its own, and the
+    task steers by speed: a world's target speed is drawn at a restart within 0.8 to 1 times its clip's speed, and
+    at each change of goal anywhere in ``speed`` (by default 0.8 times the slowest clip's speed to the fastest's);
+    the world then switches to the clip whose speed is nearest, at that clip's phase-matched frame (the nearest
+    joint pose, ImitationEnv.switch_clips), and the reference's yaw is carried over so that it keeps its direction.
+    A schedule's speeds (``0:0@1.0,4:90@3.0``) choose the clips the same way.
+
     Metrics (wmimic eval): ``goal_heading_err``, the angle between v_com and d* [rad], ``goal_within_1rad`` (the
     fraction of time it is within 1 rad), ``goal_speed`` (v_com . d* [m/s]), ``goal_speed_err`` (|v_com . d* - v*|),
     ``goal_speed_shortfall`` (what the reward penalizes, max(0, v* - v_com . d*)) and ``goal_target_speed`` (v*), all
@@ -101,6 +116,7 @@ class HeadingTask(Task):
 
     name = "heading"
     Options = HeadingOptions
+    LIBRARY = True
     ROOT_ROT_FAIL = False
     """The reference's heading is turned toward each new target, so a character turning behind it is not failing."""
     METRICS = ("goal_heading_err", "goal_within_1rad", "goal_speed", "goal_speed_err", "goal_speed_shortfall",
@@ -114,12 +130,20 @@ class HeadingTask(Task):
     def __init__(self, env, options: dict):
         super().__init__(env, options)
         o = self.options
-        if not env.motion.free_root:
-            raise ValueError(f"task heading: the clip {env.motion.name!r} has no free root to turn")
-        self.clip_heading, self.clip_speed = clip_travel(env.motion)
-        speed = o.speed if o.speed is not None else (0.8 * self.clip_speed, self.clip_speed)
-        self.speed_range, self.change_range = speed, o.change_seconds
+        for clip in env.clips:
+            if not clip.free_root:
+                raise ValueError(f"task heading: the clip {clip.name!r} has no free root to turn")
+        travel = [clip_travel(clip) for clip in env.clips]
+        self.clip_heading, self.clip_speed = travel[0]
+        """The (first) clip's travel heading [rad] and mean root speed [m/s]."""
         n, td = env.num_envs, env.torch_device
+        self.steer = len(env.clips) > 1
+        """Over a library: the clip follows the target speed."""
+        self._clip_headings = torch.tensor([h for h, _ in travel], device=td)
+        self._clip_speeds = torch.tensor([v for _, v in travel], device=td)
+        speeds = [v for _, v in travel]
+        speed = o.speed if o.speed is not None else (0.8 * min(speeds), max(speeds))
+        self.speed_range, self.change_range = speed, o.change_seconds
         z = lambda: torch.zeros(n, device=td)
         self.heading, self.speed, self.timer, self.since = z(), z(), z(), z()
         self.ref_yaw = z()
@@ -129,7 +153,7 @@ class HeadingTask(Task):
         self._out = {k: z() for k in ("reward", "heading_err", "along", "shortfall")}
         self._gen = torch.Generator(device=td)
         self.seed(env.base_seed)
-        self._schedule = None  # (times (K,), headings (N, K)) or None: random goals
+        self._schedule = None  # (times (K,), headings (N, K), speeds (N, K) or None) or None: random goals
         self._wp = {k: wp.from_torch(v) for k, v in (
             ("heading", self.heading), ("speed", self.speed), ("ref_yaw", self.ref_yaw),
             ("anchor_flag", self._anchor_flag), *self._out.items())}
@@ -144,10 +168,12 @@ class HeadingTask(Task):
 
     def describe(self) -> str:
         o = self.options
-        return (f"task heading: target speed {self.speed_range[0]:.2f} to {self.speed_range[1]:.2f} m/s (clip "
-                f"{self.clip_speed:.2f} m/s), a new direction every {self.change_range[0]:g} to "
-                f"{self.change_range[1]:g} s ({o.sharp_prob:.0%} drawn anywhere, else turned by at most "
-                f"{o.max_change:.2f} rad); the reference turns at most {o.turn_per_step:g} rad per step")
+        clips = (", ".join(f"{c.name} {v:.2f} m/s" for c, v in zip(self.env.clips, self._clip_speeds.tolist()))
+                 + "; the clip nearest the target speed is followed") if self.steer else f"clip {self.clip_speed:.2f} m/s"
+        return (f"task heading: target speed {self.speed_range[0]:.2f} to {self.speed_range[1]:.2f} m/s ({clips}), a "
+                f"new direction every {self.change_range[0]:g} to {self.change_range[1]:g} s ({o.sharp_prob:.0%} "
+                f"drawn anywhere, else turned by at most {o.max_change:.2f} rad); the reference turns at most "
+                f"{o.turn_per_step:g} rad per step")
 
     # -- goals ---------------------------------------------------------------------------------------------
 
@@ -155,24 +181,46 @@ class HeadingTask(Task):
         r = torch.rand(self.env.num_envs, generator=self._gen, device=self.env.torch_device)
         return lo + (hi - lo) * r
 
-    def _scheduled(self) -> torch.Tensor:
-        """The schedule's heading (N,) at each world's episode time."""
-        times, headings = self._schedule
+    def _scheduled(self) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The schedule's heading (N,) and speed (N,) or None at each world's episode time."""
+        times, headings, speeds = self._schedule
         idx = torch.searchsorted(times, self.env.episode_time.contiguous() + 1e-6, right=True) - 1
-        return headings.gather(1, idx.clamp(min=0)[:, None])[:, 0]
+        idx = idx.clamp(min=0)[:, None]
+        return headings.gather(1, idx)[:, 0], None if speeds is None else speeds.gather(1, idx)[:, 0]
+
+    def _clip_yaw(self) -> torch.Tensor:
+        """Each world's clip's travel heading (N,)."""
+        return self._clip_headings[self.env.clip_id.long()]
 
     def _goal_yaw(self) -> torch.Tensor:
-        return _wrap(self.heading - self.clip_heading)
+        return _wrap(self.heading - self._clip_yaw())
+
+    def _follow_speed(self, mask: torch.Tensor):
+        """Over a library: the worlds of ``mask`` switch to the clip nearest their target speed, keeping the
+        reference's direction (its yaw plus its clip's travel heading)."""
+        if not self.steer:
+            return
+        before = self._clip_yaw()
+        nearest = torch.argmin(torch.abs(self._clip_speeds[None, :] - self.speed[:, None]), dim=1)
+        self.env.switch_clips(mask, nearest)
+        self.ref_yaw.copy_(_wrap(self.ref_yaw + before - self._clip_yaw()))
 
     def reset(self, mask: torch.Tensor):
         # draws for every world (masked below), so that the random stream does not depend on which worlds restart
         heading = self._uniform(-math.pi, math.pi)
         speed = self._uniform(*self.speed_range)
+        if self.steer:  # within the drawn clip's own speed
+            speed = self._uniform(0.8, 1.0) * self._clip_speeds[self.env.clip_id.long()]
         timer = self._uniform(*self.change_range)
+        scheduled_speed = None
         if self._schedule is not None:
-            heading = self._scheduled()  # the restarting worlds' episode time is 0 here
+            heading, scheduled_speed = self._scheduled()  # the restarting worlds' episode time is 0 here
+            if scheduled_speed is not None:
+                speed = scheduled_speed
         self.heading.copy_(torch.where(mask, heading, self.heading))
         self.speed.copy_(torch.where(mask, speed, self.speed))
+        if scheduled_speed is not None:
+            self._follow_speed(mask)
         self.timer.copy_(torch.where(mask, timer, self.timer))
         self.since.masked_fill_(mask, 1e9)  # a restart faces the goal: its first second counts
         self.ref_yaw.copy_(torch.where(mask, self._goal_yaw(), self.ref_yaw))
@@ -195,9 +243,13 @@ class HeadingTask(Task):
             self.speed.copy_(torch.where(change, speed, self.speed))
             self.timer.copy_(torch.where(change, timer, self.timer))
         else:
-            new = self._scheduled()
+            new, new_speed = self._scheduled()
             change = torch.abs(_wrap(new - self.heading)) > 1e-6
             self.heading.copy_(new)
+            if new_speed is not None:
+                change |= torch.abs(new_speed - self.speed) > 1e-6
+                self.speed.copy_(new_speed)
+        self._follow_speed(change)
         self.since.masked_fill_(change, 0.0)
         step = _wrap(self._goal_yaw() - self.ref_yaw).clamp(-o.turn_per_step, o.turn_per_step)
         self.ref_yaw.copy_(_wrap(self.ref_yaw + step))
@@ -206,22 +258,32 @@ class HeadingTask(Task):
     def seed(self, seed: int):
         self._gen.manual_seed(int(seed) + 104729)
 
-    def set_schedule(self, times, headings):
-        """Headings [rad] (N, K) (or (K,), for every world) taking effect at episode times [s] (K,), the first
-        at 0; replaces the random goals (speeds stay as drawn at each restart)."""
+    def set_schedule(self, times, headings, speeds=None):
+        """Headings [rad] (N, K) (or (K,), for every world) and, if given, target speeds [m/s] (the same shape)
+        taking effect at episode times [s] (K,), the first at 0; replaces the random goals (without speeds, the
+        speeds stay as drawn at each restart). Over a library the speeds choose the clips."""
         td = self.env.torch_device
         times = torch.as_tensor(np.asarray(times, dtype=np.float32), device=td)
-        headings = torch.as_tensor(np.asarray(headings, dtype=np.float32), device=td)
-        if headings.ndim == 1:
-            headings = headings[None].expand(self.env.num_envs, -1)
         if times.ndim != 1 or len(times) == 0 or float(times[0]) != 0.0 or bool((times[1:] <= times[:-1]).any()):
             raise ValueError(f"heading schedule: times {times.tolist()} must start at 0 and increase")
-        if tuple(headings.shape) != (self.env.num_envs, len(times)):
-            raise ValueError(f"heading schedule: headings of shape {tuple(headings.shape)}, expected "
-                             f"({self.env.num_envs}, {len(times)})")
-        self._schedule = (times.contiguous(), headings.contiguous())
+        planned = []
+        for what, values in (("headings", headings), ("speeds", speeds)):
+            if values is None:
+                planned.append(None)
+                continue
+            values = torch.as_tensor(np.asarray(values, dtype=np.float32), device=td)
+            if values.ndim == 1:
+                values = values[None].expand(self.env.num_envs, -1)
+            if tuple(values.shape) != (self.env.num_envs, len(times)):
+                raise ValueError(f"heading schedule: {what} of shape {tuple(values.shape)}, expected "
+                                 f"({self.env.num_envs}, {len(times)})")
+            planned.append(values.contiguous())
+        self._schedule = (times.contiguous(), *planned)
 
     def evaluation_goals(self, seconds: float):
+        """The evaluation's schedule: a turn every EVAL_CHANGE_S from a different heading in each world; over a
+        library also a change of speed with each turn, through the clips' speeds in turn (world i starting at its
+        evaluation clip's, i mod the clips)."""
         n = self.env.num_envs
         times = np.arange(0.0, max(seconds, 1e-6), self.EVAL_CHANGE_S)
         headings = np.zeros((n, len(times)))
@@ -232,7 +294,12 @@ class HeadingTask(Task):
             for k in range(1, len(times)):
                 h += turns[(i + k - 1) % len(turns)]
                 headings[i, k] = math.atan2(math.sin(h), math.cos(h))
-        self.set_schedule(times, headings)
+        speeds = None
+        if self.steer:
+            clip_speeds = self._clip_speeds.cpu().numpy()
+            nclip = len(clip_speeds)
+            speeds = np.array([[clip_speeds[(i + k) % nclip] for k in range(len(times))] for i in range(n)])
+        self.set_schedule(times, headings, speeds)
 
     # -- per step ------------------------------------------------------------------------------------------
 
@@ -282,21 +349,23 @@ class HeadingTask(Task):
         return {
             "--heading": dict(type=float, default=None, metavar="DEGREES", dest="heading",
                               help="heading task: hold this target direction (degrees from +x, counter-clockwise)"),
-            "--heading-schedule": dict(type=parse_schedule, default=None, metavar="S:DEG,S:DEG,...",
+            "--heading-schedule": dict(type=parse_schedule, default=None, metavar="S:DEG[@SPEED],...",
                                        dest="heading_schedule",
                                        help="heading task: target directions at given seconds, e.g. "
-                                            "0:0,4:90,8:180,12:-90 (default: the evaluation's schedule, a turn "
-                                            "every 4 s)")}
+                                            "0:0,4:90,8:180,12:-90, each optionally with a target speed [m/s], "
+                                            "0:0@1.0,4:90@3.0 (over a library the speed picks the clip: walk, "
+                                            "then turn and run) (default: the evaluation's schedule, a turn every "
+                                            "4 s)")}
 
     def play_goals(self, given: dict, seconds: float):
         if "heading" in given and "heading_schedule" in given:
             raise ValueError("give --heading or --heading-schedule, not both")
         schedule = given.get("heading_schedule")
         if "heading" in given:
-            schedule = [(0.0, math.radians(given["heading"]))]
+            schedule = [(0.0, math.radians(given["heading"]), None)]
         if schedule is None:
             self.evaluation_goals(seconds)
             return
-        times, headings = zip(*schedule)
-        self.set_schedule(times, headings)
+        times, headings, speeds = zip(*schedule)
+        self.set_schedule(times, headings, None if speeds[0] is None else speeds)
 
