@@ -56,6 +56,7 @@ def test_resume_continues_exactly(tmp_path):
     assert (tmp_path / "b" / "best.pt").is_file() and list((tmp_path / "b" / "tb").iterdir())
 
 
+@pytest.mark.slow
 def test_save_every_and_a_resume_after_a_hard_stop(tmp_path):
     """--save-every 2: last.pt at iterations 2 and 4 and at the run's end (5); a run stopped hard after iteration 3
     (its metrics.csv has row 3, its last.pt is iteration 2) resumes from 2, drops row 3 and ends as an unbroken
