@@ -116,7 +116,10 @@ def main() -> int:
             run = key.rsplit(".", 1)[0]
             path = out / run / f"{which}.eval.json"
             if path.is_file():
-                evals.setdefault(run, {})[which] = json.loads(path.read_text())
+                res = json.loads(path.read_text())
+                if "rows" in res:  # a library's table: its task's run over all clips, else the clips' mean
+                    res = {**res["mean"], **res.get("library", {}), "clips": res["rows"]}
+                evals.setdefault(run, {})[which] = res
     rows = []
     for run, (name, _) in skills.items():
         if run not in evals:
@@ -152,7 +155,7 @@ def main() -> int:
         paper = f"{r['paper_normalized_return']} ({r['paper_samples_M']} M)" if r["paper_normalized_return"] else ""
         print(f"| {r['run']} ({r['checkpoint']}.pt, it {r['iteration']}) | {r['samples_M']:.1f} | {r['wall_min']:.1f} | "
               f"{r['normalized_return']:.3f} ({r['last_normalized_return']:.3f}) | {paper} | {r['fall_rate']:.2f} | {r['body_pos_err_world']:.3f} | "
-              f"{r['body_pos_err_heading']:.3f} | {r['root_pos_err']:.2f} / {r['root_pos_err_final']:.2f} |")
+              f"{r['body_pos_err_heading']:.3f} | {r.get('root_pos_err', float('nan')):.2f} / {r['root_pos_err_final']:.2f} |")
     strikes = [r for r in rows if "goal_hit_rate" in r]
     if strikes:
         print("\n| skill | hit rate | time to hit [s] | gap before the hit [m] | falls | normalized imitation return |")

@@ -318,7 +318,13 @@ def test_steering_over_a_library_from_the_command_line(tmp_path, capsys):
     assert main(["train", "--motion", LIBRARY, "--task", "heading", "--iterations", "1", "--num-envs", "4",
                  "--device", DEVICE, "--eval-every", "0", "--out", str(run), "--no-progress"]) == 0
     assert "the clip nearest the target speed is followed" in capsys.readouterr().out
-    assert main(["eval", "--checkpoint", str(run / "last.pt"), "--episodes", "2", "--seconds", "0.5"]) == 0
+    assert main(["eval", "--checkpoint", str(run / "last.pt"), "--episodes", "2", "--seconds", "0.5", "--json",
+                 str(tmp_path / "e.json")]) == 0
+    table = __import__("json").loads((tmp_path / "e.json").read_text())
+    assert [r["clip"] for r in table["rows"]] == ["humanoid3d_walk", "humanoid3d_run"]
+    lib = table["library"]  # the task's episodes over the library, switching clips
+    assert lib["task"] == "heading" and lib["episodes"] == 2 and 0.0 <= lib["goal_within_1rad"] <= 1.0
+    assert "over the library with its task (heading" in capsys.readouterr().out
     usd = tmp_path / "s.usda"
     assert main(["play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1", "--num-envs",
                  "1", "--device", DEVICE, "--heading-schedule", "0:0@1.0,0.5:90@3.0"]) == 0

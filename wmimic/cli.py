@@ -406,13 +406,18 @@ def eval_cmd(args: argparse.Namespace) -> int:
     from wmimic.motion import clip_files
 
     motion = args.motion
+    steering = False
     if motion is None:  # a policy of a library: the table of its clips
-        spec = load_checkpoint(args.checkpoint)["config"]["env"]["motion"]
+        env_cfg = load_checkpoint(args.checkpoint)["config"]["env"]
+        spec = env_cfg["motion"]
         if os.path.isdir(spec) or spec.endswith(".toml") or len(clip_files(spec)) > 1:
-            motion = spec
+            motion, steering = spec, env_cfg["task"] != "none"
     if motion is not None:
         table = evaluate_clips(args.checkpoint, clip_files(motion), episodes=args.episodes, device=args.device,
                                seconds=args.seconds, physics=args.physics)
+        if steering:  # a task over the library (the heading task steering by speed): its episodes over all clips
+            table["library"] = evaluate(args.checkpoint, episodes=args.episodes, device=args.device,
+                                        seconds=args.seconds, physics=args.physics)
         out = pathlib.Path(args.json or pathlib.Path(args.checkpoint).with_suffix(".clips.json"))
         if out.suffix == ".csv":
             raise ValueError(f"--json {out}: the table's JSON file; its CSV goes beside it as {out.stem}.csv")
@@ -428,6 +433,12 @@ def eval_cmd(args: argparse.Namespace) -> int:
             print(f"{r['clip']:<28} {r['episodes']:>8} {r['falls']:>6} {r['normalized_return']:>12.3f} "
                   f"{r['body_pos_err_heading']:>14.3f} m {r['body_pos_err_world']:>12.3f} m "
                   f"{r['root_pos_err_final']:>12.3f} m")
+        if steering:
+            lib = table["library"]
+            print(f"over the library with its task ({lib['task']}; {lib['episodes']} episodes, the goals changing clip): "
+                  + ", ".join(f"{k} {v:.3f}" for k, v in lib.items()
+                              if isinstance(v, float) and (k.startswith("goal_") or k in ("fall_rate",
+                                                                                          "normalized_return"))))
         print(f"written to {out} and {table_csv}")
         return 0
     res = evaluate(args.checkpoint, episodes=args.episodes, device=args.device, seconds=args.seconds,
