@@ -32,6 +32,16 @@ PAPER = {"walk": (0.985, 61), "run": (0.951, 53), "backflip": (0.729, 72), "spin
 source."""
 
 
+STRIKE_EPISODES = 128
+"""Episodes of a strike run's evaluations at least: the paper counts hits over at least 100."""
+
+
+def _task(extra: list[str]) -> str | None:
+    """The ``--task`` of a run's extra arguments (``--task=strike`` or ``--task``, ``strike``), or None."""
+    words = " ".join(extra).replace("=", " ").split()
+    return words[words.index("--task") + 1] if "--task" in words[:-1] else None
+
+
 def _wmimic(*args: str) -> list[str]:
     return [sys.executable, "-m", "wmimic", *args]
 
@@ -64,7 +74,7 @@ def main() -> int:
     (picked by its evaluations during training) and ``last.pt`` are evaluated deterministically (``wmimic eval``:
     ``--episodes`` episodes of ``--seconds`` for a looping clip, the clip's length otherwise); ``best.pt`` is the
     one reported and exported as ``OUT/NAME.pt`` (``last.pt``'s normalized return is shown beside it), and
-    ``OUT/skills.json`` holds every figure. Runs of a task get a second table of its metrics (``--episodes 128``
+    ``OUT/skills.json`` holds every figure. Runs of a task get a second table of its metrics (at least ``STRIKE_EPISODES``, 128, episodes
     for the strike task: the paper counts hits over at least 100). ``--resume`` continues the runs already in
     ``OUT`` for the budget (no warm-up). Returns the exit status, 0."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -108,9 +118,11 @@ def main() -> int:
     evals = {}
     for which in ("best", "last"):
         cmds = {f"{run}.{which}": _wmimic("eval", "--checkpoint", str(out / run / f"{which}.pt"), "--episodes",
-                                          str(args.episodes), "--seconds", str(args.seconds), "--json",
+                                          str(max(args.episodes, STRIKE_EPISODES) if _task(extra) == "strike"
+                                              else args.episodes),
+                                          "--seconds", str(args.seconds), "--json",
                                           str(out / run / f"{which}.eval.json"))
-                for run in skills if codes[run] == 0 and (out / run / f"{which}.pt").is_file()}
+                for run, (_, extra) in skills.items() if codes[run] == 0 and (out / run / f"{which}.pt").is_file()}
         _run_all(cmds, logs)
         for key in cmds:
             run = key.rsplit(".", 1)[0]
