@@ -329,3 +329,24 @@ def test_steering_over_a_library_from_the_command_line(tmp_path, capsys):
     assert main(["play", "--checkpoint", str(run / "last.pt"), "--usd", str(usd), "--seconds", "1", "--num-envs",
                  "1", "--device", DEVICE, "--heading-schedule", "0:0@1.0,0.5:90@3.0"]) == 0
     assert usd.is_file()
+
+
+@pytest.mark.slow
+def test_steering_training_resumes_exactly(tmp_path):
+    """The heading task over walk and run with goals changing every 0.1 to 0.3 s (clip switches in every rollout):
+    2 iterations and a resume to 3 end with the parameters, the worlds' clips and their clip times of 3 without a
+    break."""
+    def cfg(out, iterations):
+        c = _cfg(out, LIBRARY, iterations)
+        c.env.task, c.env.task_options = "heading", {"change_seconds": (0.1, 0.3)}
+        return c
+
+    train(cfg(tmp_path / "a", 3), progress=False)
+    train(cfg(tmp_path / "b", 2), progress=False)
+    train(cfg(tmp_path / "b", 3), resume=True, progress=False)
+    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k} after resume")
+    for k in ("clip_id", "t0"):
+        torch.testing.assert_close(a["env_state"][k], b["env_state"][k], rtol=0, atol=0, msg=k)
+    assert 0 < int(a["env_state"]["clip_id"].sum()) < len(a["env_state"]["clip_id"])  # both gaits in use
