@@ -7,7 +7,7 @@ import enum
 
 import warp as wp
 
-from .geom import terrain_height
+from .geom import Terrain, terrain_height
 from .math import (
     JNT_BALL, heading, heading_quat_inv, qpos_quat, quat_angle, quat_diff, quat_from_wxyz, quat_log, quat_normalize,
     rotate2,
@@ -258,16 +258,7 @@ def onto_tile(
 
 @wp.kernel
 def terrain_reference(
-    # Terrain:
-    grid_origin: wp.vec2,
-    grid_shape: wp.vec2i,
-    grid_cell: float,
-    cell_adr: wp.array[int],
-    cell_box: wp.array[int],
-    box_pos: wp.array[wp.vec3],
-    box_mat: wp.array[wp.mat33],
-    box_size: wp.array[wp.vec3],
-    ground: float,
+    terrain: Terrain,
     # Data in/out:
     qpos: wp.array2d[float],
 ):
@@ -277,26 +268,16 @@ def terrain_reference(
     worldid = wp.tid()
     x = qpos[worldid, 0]
     y = qpos[worldid, 1]
-    h = ground
+    h = terrain.ground
     for i in range(3):
         for j in range(3):
-            h = wp.max(h, terrain_height(grid_origin, grid_shape, grid_cell, cell_adr, cell_box, box_pos, box_mat,
-                                         box_size, ground, x + 0.25 * float(i - 1), y + 0.25 * float(j - 1)))
-    qpos[worldid, 2] = qpos[worldid, 2] + (h - ground)
+            h = wp.max(h, terrain_height(terrain, x + 0.25 * float(i - 1), y + 0.25 * float(j - 1)))
+    qpos[worldid, 2] = qpos[worldid, 2] + (h - terrain.ground)
 
 
 @wp.kernel
 def scan_observation(
-    # Terrain:
-    grid_origin: wp.vec2,
-    grid_shape: wp.vec2i,
-    grid_cell: float,
-    cell_adr: wp.array[int],
-    cell_box: wp.array[int],
-    box_pos: wp.array[wp.vec3],
-    box_mat: wp.array[wp.mat33],
-    box_size: wp.array[wp.vec3],
-    ground: float,
+    terrain: Terrain,
     # Model:
     root: int,
     col: int,
@@ -314,6 +295,5 @@ def scan_observation(
     r = xpos[worldid, root]
     yaw = heading(quat_from_wxyz(xquat[worldid, root]))
     off = rotate2(wp.cos(yaw), wp.sin(yaw), scan_points[k])
-    h = terrain_height(grid_origin, grid_shape, grid_cell, cell_adr, cell_box, box_pos, box_mat, box_size, ground,
-                       r[0] + off[0], r[1] + off[1])
+    h = terrain_height(terrain, r[0] + off[0], r[1] + off[1])
     obs[worldid, col + k] = r[2] - h

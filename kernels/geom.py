@@ -56,27 +56,49 @@ def lowest_point(
     geom_low[f, g] = geom_lowest(geom_type[g], geom_size[g], geom_xpos[f, g], geom_xmat[f, g])
 
 
+@wp.struct
+class Terrain:
+    """The terrain's boxes for the height kernels (wmimic.terrain.terrain_struct): in a grid of square cells, each
+    cell listing the boxes whose bounding box covers it, and the floor's height."""
+
+    grid_origin: wp.vec2
+    """Corner (x, y) of the grid [m]."""
+    grid_shape: wp.vec2i
+    """Cells along x and y."""
+    grid_cell: float
+    """Side of a cell [m]."""
+    cell_adr: wp.array[int]
+    """CSR offsets of each cell's boxes, cells row-major over (y, x) (ncell + 1,)."""
+    cell_box: wp.array[int]
+    """The boxes of each cell."""
+    box_pos: wp.array[wp.vec3]
+    """Each box's centre [m]."""
+    box_mat: wp.array[wp.mat33]
+    """Each box's rotation."""
+    box_size: wp.array[wp.vec3]
+    """Each box's half sizes [m]."""
+    ground: float
+    """The floor's height [m], where no box is."""
+
+
 @wp.func
-def terrain_height(grid_origin: wp.vec2, grid_shape: wp.vec2i, grid_cell: float, cell_adr: wp.array[int],
-                   cell_box: wp.array[int], box_pos: wp.array[wp.vec3], box_mat: wp.array[wp.mat33],
-                   box_size: wp.array[wp.vec3], ground: float, x: float, y: float) -> float:
-    """The highest point where a vertical ray at (x, y) meets a box (centre, rotation, half sizes), or ``ground``:
-    a slab test in each box's frame, for the boxes the grid lists in the cell of (x, y) (those whose bounding box
-    covers it; wmimic.terrain.box_arrays)."""
+def terrain_height(t: Terrain, x: float, y: float) -> float:
+    """The highest point where a vertical ray at (x, y) meets a box (centre, rotation, half sizes), or the ground:
+    a slab test in each box's frame, for the boxes the grid lists in the cell of (x, y)."""
     top = float(50.0)  # the rays start here: terrain below 50 m, heights to float32's 4e-6 there
     p = wp.vec3(x, y, top)
-    best = ground
-    cx = int(wp.floor((x - grid_origin[0]) / grid_cell))
-    cy = int(wp.floor((y - grid_origin[1]) / grid_cell))
-    if cx < 0 or cy < 0 or cx >= grid_shape[0] or cy >= grid_shape[1]:
+    best = t.ground
+    cx = int(wp.floor((x - t.grid_origin[0]) / t.grid_cell))
+    cy = int(wp.floor((y - t.grid_origin[1]) / t.grid_cell))
+    if cx < 0 or cy < 0 or cx >= t.grid_shape[0] or cy >= t.grid_shape[1]:
         return best
-    cell = cy * grid_shape[0] + cx
-    for e in range(cell_adr[cell], cell_adr[cell + 1]):
-        b = cell_box[e]
-        rt = wp.transpose(box_mat[b])
-        o = rt * (p - box_pos[b])
+    cell = cy * t.grid_shape[0] + cx
+    for e in range(t.cell_adr[cell], t.cell_adr[cell + 1]):
+        b = t.cell_box[e]
+        rt = wp.transpose(t.box_mat[b])
+        o = rt * (p - t.box_pos[b])
         d = rt * wp.vec3(0.0, 0.0, -1.0)
-        s = box_size[b]
+        s = t.box_size[b]
         tmin = float(-1.0e30)
         tmax = float(1.0e30)
         hit = int(1)
@@ -96,20 +118,11 @@ def terrain_height(grid_origin: wp.vec2, grid_shape: wp.vec2i, grid_cell: float,
 
 @wp.kernel
 def height_scan(
-    grid_origin: wp.vec2,
-    grid_shape: wp.vec2i,
-    grid_cell: float,
-    cell_adr: wp.array[int],
-    cell_box: wp.array[int],
-    box_pos: wp.array[wp.vec3],
-    box_mat: wp.array[wp.mat33],
-    box_size: wp.array[wp.vec3],
-    ground: float,
+    terrain: Terrain,
     points: wp.array[wp.vec2],
     # Out:
     height: wp.array[float],
 ):
     """:func:`terrain_height` at each of ``points`` (x, y). Launch dim: npoint."""
     i = wp.tid()
-    height[i] = terrain_height(grid_origin, grid_shape, grid_cell, cell_adr, cell_box, box_pos, box_mat, box_size,
-                               ground, points[i][0], points[i][1])
+    height[i] = terrain_height(terrain, points[i][0], points[i][1])

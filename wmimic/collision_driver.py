@@ -242,16 +242,20 @@ class Broadphase:
     """High corner (nbox, 3)."""
 
 
+def box_aabb(pos: np.ndarray, mat: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounding boxes (low, high corners (n, 3)) of boxes of centres ``pos`` (n, 3), rotations ``mat``
+    (n, 3, 3) and half sizes ``size`` (n, 3): centre -+ |R| size."""
+    half = np.einsum("nij,nj->ni", np.abs(np.asarray(mat, dtype=np.float64)), np.asarray(size, dtype=np.float64))
+    pos = np.asarray(pos, dtype=np.float64)
+    return pos - half, pos + half
+
+
 def box_bounds(mjm: mujoco.MjModel, geoms) -> tuple[np.ndarray, np.ndarray]:
-    """World axis-aligned bounding boxes (low, high corners (n, 3)) of world-body box geoms: centre -+ |R| size."""
-    lo, hi = [], []
-    for g in geoms:
-        mat = np.zeros(9)
-        mujoco.mju_quat2Mat(mat, mjm.geom_quat[g])
-        half = np.abs(mat.reshape(3, 3)) @ mjm.geom_size[g]
-        lo.append(mjm.geom_pos[g] - half)
-        hi.append(mjm.geom_pos[g] + half)
-    return np.asarray(lo, dtype=np.float64).reshape(-1, 3), np.asarray(hi, dtype=np.float64).reshape(-1, 3)
+    """World axis-aligned bounding boxes (:func:`box_aabb`) of world-body box geoms."""
+    mats = np.zeros((len(geoms), 9))
+    for i, g in enumerate(geoms):
+        mujoco.mju_quat2Mat(mats[i], mjm.geom_quat[g])
+    return box_aabb(mjm.geom_pos[geoms].reshape(-1, 3), mats.reshape(-1, 3, 3), mjm.geom_size[geoms].reshape(-1, 3))
 
 
 def box_grid(lo: np.ndarray, hi: np.ndarray, cell: float = BROADPHASE_CELL):

@@ -25,7 +25,7 @@ from wmimic.io import make_data, put_model
 from wmimic.mjcf import load_mjcf
 from wmimic.kernels import env as _env
 from wmimic.motion import Motion, MotionLibrary, Termination, load_clips
-from wmimic.terrain import add_terrain, box_arrays, parse_terrain, scan_points, terrain_boxes
+from wmimic.terrain import add_terrain, parse_terrain, scan_points, terrain_boxes, terrain_struct
 from wmimic.reference import reference_state
 from wmimic.reward import REWARD_TERMS, imitation_reward, reward_buffers, root_body
 from wmimic.smooth import com_pos, com_vel, kinematics
@@ -211,7 +211,7 @@ class ImitationEnv:
                                  f"the clip has none")
             points = scan_points()
             npoint = len(points)
-            self._terrain = [*box_arrays(self.terrain_boxes, m.device), float(m.ground_height)]
+            self._terrain = terrain_struct(self.terrain_boxes, m.device, float(m.ground_height))
             self._scan_points = wp.array(points, dtype=wp.vec2, device=m.device)
             if cfg.task != "none" and cfg.terrain_curriculum:
                 raise ValueError(f"task {cfg.task}: the terrain curriculum promotes a world that walked half its tile "
@@ -446,7 +446,7 @@ class ImitationEnv:
         if self._terrain is None:
             return
         if lift:
-            wp.launch(_env.terrain_reference, dim=self.num_envs, inputs=self._terrain, outputs=[d.qpos],
+            wp.launch(_env.terrain_reference, dim=self.num_envs, inputs=[self._terrain], outputs=[d.qpos],
                       device=self.m.device)
         else:
             wp.launch(_env.onto_tile, dim=self.num_envs, inputs=[self._wp["offset"]], outputs=[d.qpos],
@@ -480,7 +480,7 @@ class ImitationEnv:
                       outputs=[self._wp[out]], device=m.device)
         if self._terrain is not None:
             wp.launch(_env.scan_observation, dim=(self.num_envs, self._scan_points.shape[0]),
-                      inputs=[*self._terrain, self._root, self._scan_col, self._scan_points, d.xpos, d.xquat],
+                      inputs=[self._terrain, self._root, self._scan_col, self._scan_points, d.xpos, d.xquat],
                       outputs=[self._wp[out]], device=m.device)
         self.task.observe(self._wp[out], self._goal_col)
 

@@ -159,12 +159,12 @@ SCAN_CELL = 0.25
 """Side [m] of the cells of the height scan's grid of boxes."""
 
 
-def box_arrays(boxes: list[Box], device: str) -> list:
-    """The terrain arguments of the height kernels (kernels/geom.terrain_height) on ``device``: the boxes in a grid
-    of :data:`SCAN_CELL` cells (its origin, shape, cell size, and each cell's boxes: those whose bounding box, grown
-    by 0.1 mm for rounding, covers the cell; wmimic.collision_driver.box_grid), then the boxes' centres, rotations
-    and half sizes. One unused box where there are none (a kernel argument needs an element)."""
-    from wmimic.collision_driver import box_grid
+def terrain_struct(boxes: list[Box], device: str, ground: float = 0.0) -> _geom.Terrain:
+    """The terrain argument of the height kernels (kernels/geom.Terrain) on ``device``: the boxes' centres,
+    rotations and half sizes, in a grid of :data:`SCAN_CELL` cells, each cell listing the boxes whose bounding box,
+    grown by 0.1 mm for rounding, covers it (wmimic.collision_driver.box_grid), and the floor's height ``ground``.
+    One unused box where there are none (a kernel argument needs an element)."""
+    from wmimic.collision_driver import box_aabb, box_grid
 
     n = max(len(boxes), 1)
     pos = np.zeros((n, 3), np.float32)
@@ -176,16 +176,19 @@ def box_arrays(boxes: list[Box], device: str) -> list:
         mujoco.mju_quat2Mat(m9, np.asarray(b.quat, dtype=np.float64))
         mat[i] = m9.reshape(3, 3)
     if boxes:
-        half = np.abs(mat.astype(np.float64)) @ size.astype(np.float64)[:, :, None]
-        lo, hi = pos - half[:, :, 0] - 1e-4, pos + half[:, :, 0] + 1e-4
-        origin, shape, cell_adr, cell_box, _ = box_grid(lo, hi, SCAN_CELL)
+        lo, hi = box_aabb(pos, mat, size)
+        origin, shape, cell_adr, cell_box, _ = box_grid(lo - 1e-4, hi + 1e-4, SCAN_CELL)
     else:
         origin, shape, cell_adr, cell_box = (0.0, 0.0), (1, 1), np.zeros(2, np.int32), np.zeros(1, np.int32)
-    return [wp.vec2(*origin), wp.vec2i(*shape), float(SCAN_CELL),
-            wp.array(np.asarray(cell_adr, np.int32), dtype=int, device=device),
-            wp.array(np.asarray(cell_box, np.int32), dtype=int, device=device),
-            wp.array(pos, dtype=wp.vec3, device=device), wp.array(mat, dtype=wp.mat33, device=device),
-            wp.array(size, dtype=wp.vec3, device=device)]
+    t = _geom.Terrain()
+    t.grid_origin, t.grid_shape, t.grid_cell = wp.vec2(*origin), wp.vec2i(*shape), float(SCAN_CELL)
+    t.cell_adr = wp.array(np.asarray(cell_adr, np.int32), dtype=int, device=device)
+    t.cell_box = wp.array(np.asarray(cell_box, np.int32), dtype=int, device=device)
+    t.box_pos = wp.array(pos, dtype=wp.vec3, device=device)
+    t.box_mat = wp.array(mat, dtype=wp.mat33, device=device)
+    t.box_size = wp.array(size, dtype=wp.vec3, device=device)
+    t.ground = float(ground)
+    return t
 
 
 def scan_points(length: float = 1.6, width: float = 1.0, spacing: float = 0.1, behind: float = 0.6) -> np.ndarray:
@@ -204,7 +207,7 @@ def height_scan(boxes: list[Box], points: np.ndarray, ground: float = 0.0, devic
     flat = pts.reshape(-1, 2)
     out = wp.zeros(len(flat), dtype=float, device=device)
     wp.launch(_geom.height_scan, dim=len(flat), device=device,
-              inputs=[*box_arrays(boxes, device), float(ground), wp.array(flat, dtype=wp.vec2, device=device)],
+              inputs=[terrain_struct(boxes, device, ground), wp.array(flat, dtype=wp.vec2, device=device)],
               outputs=[out])
     return out.numpy().reshape(pts.shape[:-1])
 
