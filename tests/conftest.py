@@ -120,6 +120,24 @@ def assert_close(actual, expected, name: str, atol: float = 0.0, rtol: float = 0
     )
 
 
+def train_with_a_break(cfg, tmp_path, iterations: int = 3) -> tuple[dict, dict]:
+    """Trains ``cfg(out, n)`` (a TrainConfig for run folder ``out`` and ``n`` iterations) for ``iterations`` in
+    ``tmp_path / "a"``, and to ``iterations - 1`` then resumed to ``iterations`` in ``tmp_path / "b"``; asserts the
+    two policies' parameters equal bit for bit and returns both runs' last checkpoints (a, b)."""
+    import torch
+
+    from wmimic.checkpoint import load_checkpoint
+    from wmimic.train import train
+
+    train(cfg(tmp_path / "a", iterations), progress=False)
+    train(cfg(tmp_path / "b", iterations - 1), progress=False)
+    train(cfg(tmp_path / "b", iterations), resume=True, progress=False)
+    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k} after resume")
+    return a, b
+
+
 def reference_pd_ctrl(mjm: mujoco.MjModel, qpos: np.ndarray, action: np.ndarray) -> np.ndarray:
     """DeepMimic's PD control computed from MuJoCo's own model fields, independently of wmimic's layout: the
     action holds a rotation vector per ball joint and a target per hinge or slide, joints in order, free joints

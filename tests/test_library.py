@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
-from conftest import DEVICE
+from conftest import DEVICE, train_with_a_break
 
 import wmimic
 from wmimic.checkpoint import TrainingError, load_checkpoint
@@ -195,12 +195,7 @@ def test_library_training_resumes_exactly_and_evaluates_per_clip(tmp_path, capsy
     lib.mkdir()
     for name in ("humanoid3d_walk", "humanoid3d_run"):
         shutil.copy(motion_path(name), lib / f"{name}.npz")
-    train(_cfg(tmp_path / "a", str(lib), 3), progress=False)
-    train(_cfg(tmp_path / "b", str(lib), 2), progress=False)
-    train(_cfg(tmp_path / "b", str(lib), 3), resume=True, progress=False)
-    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
-    for k in a["model"]:
-        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k} after resume")
+    a, b = train_with_a_break(lambda out, n: _cfg(out, str(lib), n), tmp_path)
     assert [c[0] for c in a["clips"]] == ["humanoid3d_run", "humanoid3d_walk"]
     with open(tmp_path / "a" / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
@@ -341,12 +336,7 @@ def test_steering_training_resumes_exactly(tmp_path):
         c.env.task, c.env.task_options = "heading", {"change_seconds": (0.1, 0.3)}
         return c
 
-    train(cfg(tmp_path / "a", 3), progress=False)
-    train(cfg(tmp_path / "b", 2), progress=False)
-    train(cfg(tmp_path / "b", 3), resume=True, progress=False)
-    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
-    for k in a["model"]:
-        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k} after resume")
+    a, b = train_with_a_break(cfg, tmp_path)
     for k in ("clip_id", "t0"):
         torch.testing.assert_close(a["env_state"][k], b["env_state"][k], rtol=0, atol=0, msg=k)
     assert 0 < int(a["env_state"]["clip_id"].sum()) < len(a["env_state"]["clip_id"])  # both gaits in use

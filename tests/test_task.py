@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from conftest import DEEPMIMIC, DEVICE, assert_close, needs_deepmimic
+from conftest import DEEPMIMIC, DEVICE, assert_close, needs_deepmimic, train_with_a_break
 
 from wmimic import quat
 from wmimic.env import EnvConfig, ImitationEnv
@@ -384,21 +384,13 @@ def test_play_target_puts_every_world_s_target_at_one_point():
 
 @pytest.mark.parametrize("task", ["heading", "strike"])
 def test_training_with_a_task_resumes_exactly(tmp_path, task):
-    from wmimic.checkpoint import load_checkpoint
-    from wmimic.train import train
-
     def cfg(out, iterations):
         c = _train_cfg(out, iterations)
         c.env.task = task
         c.env.task_options = {"change_seconds": [0.2, 0.5]} if task == "heading" else {"after_hit": "new"}
         return c
 
-    train(cfg(tmp_path / "a", 3), progress=False)
-    train(cfg(tmp_path / "b", 2), progress=False)
-    train(cfg(tmp_path / "b", 3), resume=True, progress=False)
-    a, b = (load_checkpoint(tmp_path / r / "last.pt") for r in "ab")
-    for k in a["model"]:
-        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=f"parameter {k}")
+    a, b = train_with_a_break(cfg, tmp_path)
     for k, v in a["env_state"]["task"].items():
         if k != "generator":
             torch.testing.assert_close(v, b["env_state"]["task"][k], rtol=0, atol=0, msg=f"task state {k}")

@@ -10,7 +10,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
-from conftest import DEVICE
+from conftest import DEVICE, train_with_a_break
 
 from wmimic.env import EnvConfig
 from wmimic.ppo import Normalizer, PPOConfig
@@ -32,12 +32,7 @@ def _params(path):
 
 @pytest.mark.slow
 def test_resume_continues_exactly(tmp_path):
-    train(_cfg(tmp_path / "a", 3), progress=False)
-    train(_cfg(tmp_path / "b", 2), progress=False)
-    train(_cfg(tmp_path / "b", 3), resume=True, progress=False)
-    a, b = _params(tmp_path / "a" / "last.pt"), _params(tmp_path / "b" / "last.pt")
-    for k in a:
-        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=f"parameter {k} differs after resume")
+    train_with_a_break(_cfg, tmp_path)
     rows_a = (tmp_path / "a" / "metrics.csv").read_text().splitlines()
     rows_b = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
     assert len(rows_a) == len(rows_b) == 4
